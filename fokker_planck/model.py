@@ -1,0 +1,354 @@
+"""One description of a stochastic Lie–Poisson system on the coadjoint sphere of so(3).
+
+The same :class:`Model` drives the spectral Fokker–Planck solver and the Monte Carlo
+sampler.  The Stratonovich SDE (MATH.md §2) is
+
+    dΠ = [Π × ∇h + D_θ(Π)] dt + Σ_i Π × σ_i ∘ dW_i,     |Π| = c,
+
+with the dissipative drift D_θ either the Casimir double bracket θ Π × (Π × ∇h)
+(``form="casimir"``) or the noise-matched drift -θ D ∇h, D = Σ_i a_i a_iᵀ,
+a_i = Π × σ_i (``form="noise-matched"``).  Every term is a rotation of Π:
+
+    dΠ = (ω(Π) dt - Σ_i σ_i ∘ dW_i) × Π,
+
+    ω = -∇h - θ Π × ∇h                       (casimir),
+    ω = -∇h + θ Σ_i ((Π × σ_i)·∇h) σ_i       (noise-matched),
+
+which is how both the solver and the sampler consume the model (:meth:`Model.omega`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+from .errors import InvalidParameterError, InvalidTypeError
+
+__all__ = [
+    "Hamiltonian",
+    "QuadraticHamiltonian",
+    "FunctionHamiltonian",
+    "rigid_body",
+    "Noise",
+    "Dissipation",
+    "Model",
+    "LEVI_CIVITA",
+    "DISSIPATION_FORMS",
+]
+
+#: ε_ijk as a (3, 3, 3) array.
+LEVI_CIVITA = np.zeros((3, 3, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    LEVI_CIVITA[_i, _j, _k] = 1.0
+    LEVI_CIVITA[_i, _k, _j] = -1.0
+
+DISSIPATION_FORMS = ("casimir", "noise-matched")
+
+
+def _finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError(f"{name} must be an array of real numbers, got {value!r}") from exc
+    if shape is not None and arr.shape != shape:
+        raise InvalidTypeError(f"{name} must have shape {shape}, got shape {arr.shape}: {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+def _finite_scalar(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidTypeError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+@runtime_checkable
+class Hamiltonian(Protocol):
+    """A smooth Hamiltonian h(Π) on R³.
+
+    ``value(Pi)`` and ``gradient(Pi)`` take arrays of shape (..., 3) and return shapes
+    (...) and (..., 3).  ``degree`` is the polynomial degree of h in Π (the solver
+    dealiases products with ∇h exactly up to it); ``quadratic_form`` returns (A, b) with
+    h = ½ Π·AΠ + b·Π when h has that form, else None.
+    """
+
+    degree: int
+
+    def value(self, Pi: np.ndarray) -> np.ndarray: ...
+
+    def gradient(self, Pi: np.ndarray) -> np.ndarray: ...
+
+    def quadratic_form(self) -> tuple[np.ndarray, np.ndarray] | None: ...
+
+
+@dataclass(frozen=True)
+class QuadraticHamiltonian:
+    """h(Π) = ½ Π·AΠ + b·Π with A symmetric (any sign) and b a constant field.
+
+    Covers the rigid body (A = I⁻¹, b = 0) and magnets with uniaxial or easy-plane
+    anisotropy in a Zeeman field.
+    """
+
+    matrix: np.ndarray
+    field: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    degree: int = 2
+
+    def __post_init__(self) -> None:
+        A = _finite_array("matrix", self.matrix, (3, 3))
+        if not np.allclose(A, A.T, rtol=0, atol=1e-14 * max(1.0, np.abs(A).max())):
+            raise InvalidParameterError(f"matrix must be symmetric, got {A.tolist()}")
+        b = _finite_array("field", self.field, (3,))
+        A = 0.5 * (A + A.T)
+        A.setflags(write=False)
+        b = b.copy()
+        b.setflags(write=False)
+        object.__setattr__(self, "matrix", A)
+        object.__setattr__(self, "field", b)
+        object.__setattr__(self, "degree", 2 if np.any(A != 0) else (1 if np.any(b != 0) else 0))
+
+    def value(self, Pi: np.ndarray) -> np.ndarray:
+        Pi = np.asarray(Pi, dtype=float)
+        return 0.5 * np.einsum("...i,ij,...j->...", Pi, self.matrix, Pi) + Pi @ self.field
+
+    def gradient(self, Pi: np.ndarray) -> np.ndarray:
+        Pi = np.asarray(Pi, dtype=float)
+        return Pi @ self.matrix + self.field
+
+    def quadratic_form(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.matrix, self.field
+
+    def describe(self) -> dict:
+        return {"kind": "quadratic", "matrix": self.matrix.tolist(), "field": self.field.tolist()}
+
+
+def rigid_body(inertia) -> QuadraticHamiltonian:
+    """The free rigid body h = ½ Π·I⁻¹Π with principal moments ``inertia`` (3,), all > 0."""
+    I = _finite_array("inertia", inertia, (3,))
+    if np.any(I <= 0):
+        raise InvalidParameterError(f"inertia must be three positive moments, got {I.tolist()}")
+    return QuadraticHamiltonian(matrix=np.diag(1.0 / I))
+
+
+@dataclass(frozen=True)
+class FunctionHamiltonian:
+    """A user Hamiltonian given by two vectorised callables.
+
+    ``degree`` is the spherical-harmonic bandwidth the solver assumes for ∇h when it
+    chooses its dealiasing grid (exact for polynomials of that degree, aliased beyond).
+    """
+
+    value_fn: Callable[[np.ndarray], np.ndarray]
+    gradient_fn: Callable[[np.ndarray], np.ndarray]
+    degree: int = 8
+
+    def __post_init__(self) -> None:
+        if not callable(self.value_fn) or not callable(self.gradient_fn):
+            raise InvalidTypeError("value_fn and gradient_fn must be callables of Pi (..., 3)")
+        if isinstance(self.degree, bool) or not isinstance(self.degree, (int, np.integer)) or self.degree < 0:
+            raise InvalidParameterError(f"degree must be a non-negative integer, got {self.degree!r}")
+
+    def value(self, Pi: np.ndarray) -> np.ndarray:
+        return np.asarray(self.value_fn(np.asarray(Pi, dtype=float)), dtype=float)
+
+    def gradient(self, Pi: np.ndarray) -> np.ndarray:
+        return np.asarray(self.gradient_fn(np.asarray(Pi, dtype=float)), dtype=float)
+
+    def quadratic_form(self) -> None:
+        return None
+
+    def describe(self) -> dict:
+        return {"kind": "function", "degree": int(self.degree)}
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Noise from linear stochastic potentials Φ_i = σ_i·Π: the vectors σ_i as rows (k, 3).
+
+    The Fokker–Planck operator depends only on S = Σ_i σ_i σ_iᵀ (:attr:`covariance`).
+    """
+
+    vectors: np.ndarray
+
+    def __post_init__(self) -> None:
+        v = _finite_array("noise vectors", self.vectors)
+        if v.ndim == 1 and v.shape == (3,):
+            v = v[None, :]
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise InvalidTypeError(f"noise vectors must have shape (k, 3), got shape {v.shape}")
+        if v.shape[0] == 0:
+            raise InvalidParameterError("noise needs at least one vector sigma_i, got none")
+        if not np.any(v != 0):
+            raise InvalidParameterError(f"noise vectors are all zero: {v.tolist()}; expected at least one non-zero")
+        v = v.copy()
+        v.setflags(write=False)
+        object.__setattr__(self, "vectors", v)
+
+    @classmethod
+    def isotropic(cls, sigma: float) -> "Noise":
+        """σ_i = σ e_i, i = 1, 2, 3 (σ > 0)."""
+        s = _finite_scalar("sigma", sigma)
+        if s <= 0:
+            raise InvalidParameterError(f"sigma must be > 0, got {sigma!r}")
+        return cls(vectors=s * np.eye(3))
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """S = Σ_i σ_i σ_iᵀ, shape (3, 3)."""
+        return self.vectors.T @ self.vectors
+
+    @property
+    def isotropic_sigma(self) -> float | None:
+        """σ if S = σ² 𝟙 (to round-off), else None."""
+        S = self.covariance
+        s2 = np.trace(S) / 3.0
+        if np.allclose(S, s2 * np.eye(3), rtol=0, atol=1e-13 * max(s2, 1e-300)):
+            return math.sqrt(s2)
+        return None
+
+    @property
+    def rank(self) -> int:
+        """Number of independent noise directions (ergodic on the sphere when ≥ 2)."""
+        return int(np.linalg.matrix_rank(self.vectors, tol=1e-12 * np.abs(self.vectors).max()))
+
+    def describe(self) -> dict:
+        return {"vectors": self.vectors.tolist()}
+
+
+@dataclass(frozen=True)
+class Dissipation:
+    """Double-bracket dissipation of strength θ ≥ 0 in one of :data:`DISSIPATION_FORMS`."""
+
+    theta: float = 0.0
+    form: Literal["casimir", "noise-matched"] = "casimir"
+
+    def __post_init__(self) -> None:
+        t = _finite_scalar("theta", self.theta)
+        if t < 0:
+            raise InvalidParameterError(f"theta must be >= 0, got {self.theta!r}")
+        if self.form not in DISSIPATION_FORMS:
+            raise InvalidParameterError(
+                f"dissipation form must be one of {', '.join(DISSIPATION_FORMS)}, got {self.form!r}"
+            )
+        object.__setattr__(self, "theta", t)
+
+    def describe(self) -> dict:
+        return {"theta": self.theta, "form": self.form}
+
+
+@dataclass(frozen=True)
+class Model:
+    """A stochastic Lie–Poisson system on S²_c: Hamiltonian, noise, dissipation, radius c."""
+
+    hamiltonian: Hamiltonian
+    noise: Noise
+    dissipation: Dissipation = field(default_factory=Dissipation)
+    casimir: float = 1.0
+
+    def __post_init__(self) -> None:
+        c = _finite_scalar("casimir (radius c)", self.casimir)
+        if c <= 0:
+            raise InvalidParameterError(f"casimir (radius c = |Pi|) must be > 0, got {self.casimir!r}")
+        object.__setattr__(self, "casimir", c)
+        if not isinstance(self.hamiltonian, Hamiltonian):
+            raise InvalidTypeError(
+                f"hamiltonian must provide value, gradient, degree and quadratic_form, got {self.hamiltonian!r}"
+            )
+        if not isinstance(self.noise, Noise):
+            raise InvalidTypeError(f"noise must be a Noise, got {self.noise!r}")
+        if not isinstance(self.dissipation, Dissipation):
+            raise InvalidTypeError(f"dissipation must be a Dissipation, got {self.dissipation!r}")
+
+    @property
+    def radius(self) -> float:
+        return self.casimir
+
+    # -- the rotation rate ω(Π) of the drift --------------------------------------
+    def omega(self, Pi: np.ndarray) -> np.ndarray:
+        """ω(Π) with deterministic drift ω × Π (see module docstring); shape (..., 3)."""
+        Pi = np.asarray(Pi, dtype=float)
+        g = self.hamiltonian.gradient(Pi)
+        w = -g
+        theta = self.dissipation.theta
+        if theta > 0:
+            if self.dissipation.form == "casimir":
+                w = w - theta * np.cross(Pi, g)
+            else:
+                sig = self.noise.vectors
+                proj = np.einsum("...e,...ie->...i", g, np.cross(Pi[..., None, :], sig))  # (Π×σ_i)·∇h
+                w = w + theta * proj @ sig
+        return w
+
+    def drift(self, Pi: np.ndarray) -> np.ndarray:
+        """Deterministic Stratonovich drift ω(Π) × Π, shape (..., 3)."""
+        Pi = np.asarray(Pi, dtype=float)
+        return np.cross(self.omega(Pi), Pi)
+
+    def omega_polynomial(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Coefficients of ω_j = w0_j + W1_ja Π_a + W2_jab Π_a Π_b, or None if h is not quadratic.
+
+        Shapes (3,), (3, 3), (3, 3, 3).  Used for the exact sparse assembly.
+        """
+        qf = self.hamiltonian.quadratic_form()
+        if qf is None:
+            return None
+        A, b = (np.asarray(q, dtype=float) for q in qf)
+        eps = LEVI_CIVITA
+        w0 = -b.copy()
+        W1 = -A.copy()
+        W2 = np.zeros((3, 3, 3))
+        theta = self.dissipation.theta
+        if theta > 0:
+            if self.dissipation.form == "casimir":
+                # -θ (Π × (AΠ + b))_j = -θ ε_jae Π_a (A_ed Π_d + b_e)
+                W1 += -theta * np.einsum("jae,e->ja", eps, b)
+                W2 += -theta * np.einsum("jae,ed->jad", eps, A)
+            else:
+                # θ Σ_i σ_ij ε_eab Π_a σ_ib (AΠ + b)_e = T_jae Π_a (AΠ + b)_e,  T = θ S_jb ε_eab
+                T = theta * np.einsum("jb,eab->jae", self.noise.covariance, eps)
+                W1 += np.einsum("jae,e->ja", T, b)
+                W2 += np.einsum("jae,ed->jad", T, A)
+        return w0, W1, W2
+
+    @property
+    def omega_degree(self) -> int:
+        """Polynomial degree of ω in Π (what the dealiasing grid must resolve)."""
+        d = max(self.hamiltonian.degree - 1, 0)
+        if self.dissipation.theta > 0:
+            d += 1
+        return d
+
+    # -- the exact invariant measure, where MATH.md §4 gives one --------------------
+    @property
+    def gibbs_beta(self) -> float | None:
+        """β of the Gibbs law exp(-βh)/Z when one is known, 0 for the uniform law, else None.
+
+        θ = 0 with noise of rank ≥ 2: uniform (β = 0).  Casimir form with isotropic
+        noise: β = 2θ/σ².  Noise-matched form, any noise of rank ≥ 2: β = 2θ.
+        """
+        if self.noise.rank < 2:
+            return None
+        theta = self.dissipation.theta
+        if theta == 0:
+            return 0.0
+        if self.dissipation.form == "noise-matched":
+            return 2.0 * theta
+        sigma = self.noise.isotropic_sigma
+        if sigma is None:
+            return None
+        return 2.0 * theta / sigma**2
+
+    def describe(self) -> dict:
+        h = self.hamiltonian
+        return {
+            "hamiltonian": h.describe() if hasattr(h, "describe") else repr(h),
+            "noise": self.noise.describe(),
+            "dissipation": self.dissipation.describe(),
+            "casimir": self.casimir,
+        }

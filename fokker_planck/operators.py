@@ -1,0 +1,274 @@
+"""Spectral operators on S²_c and the Fokker–Planck operator of a :class:`~fokker_planck.model.Model`.
+
+The forward Kolmogorov equation (MATH.md §3), conservative form, with respect to the
+area element dA of S²_c:
+
+    ∂P/∂t = 𝓛P = -div_S[(ω × Π) P] + ½ Σ_i A_i(A_i P),        A_i = (Π × σ_i)·∇.
+
+With the rotation generators L_j f = (e_j × Π)·∇f, which are divergence-free on the
+sphere, a drift of the form v = ω(Π) × Π = Σ_j ω_j (e_j × Π) has div_S(vP) = Σ_j L_j(ω_j P),
+and A_i = -Σ_j σ_ij L_j.  Hence
+
+    𝓛P = -Σ_j L_j(ω_j P) + ½ Σ_jk S_jk L_j L_k P,            S = Σ_i σ_i σ_iᵀ.
+
+Every term is L_j applied to something, and L_j maps each degree l to itself with no
+l = 0 component: mass ∫P dA is conserved exactly, to round-off, by the discretisation.
+
+Spectral facts used (real basis of :mod:`conventions`):
+  * L₃ = ∂_φ;  L₁ = i(J₊ + J₋)/2,  L₂ = (J₊ - J₋)/2 with the ladder operators
+    J_± Y_lm = √((l ∓ m)(l ± m + 1)) Y_{l,m±1} (Condon–Shortley phase);
+  * cos ϑ Y_lm = a_lm Y_{l+1,m} + a_{l-1,m} Y_{l-1,m},  a_lm = √(((l+1)² - m²)/((2l+1)(2l+3)));
+  * multiplication by n₁ = [n₃, L₂] and by n₂ = [L₁, n₃]  (from [L_j, n_k] = L_j n_k).
+Products with ω (a polynomial of degree d in Π for quadratic h) are assembled in the
+space of degree lmax + d and truncated once, which makes the Galerkin matrix exact.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+
+from .basis import SphereBasis
+from .model import Model
+
+__all__ = ["SpectralLayout", "rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator"]
+
+
+@dataclass(frozen=True)
+class SpectralLayout:
+    """Index arithmetic of the real basis of degree ≤ lmax (no SHTns object needed)."""
+
+    lmax: int
+
+    @cached_property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(l, m, part) of every real index, shape (size,) each."""
+        L = self.lmax
+        lm = [(l, m) for m in range(L + 1) for l in range(m, L + 1)]
+        l0 = np.array([p[0] for p in lm])
+        m0 = np.array([p[1] for p in lm])
+        pos = m0 > 0
+        return (
+            np.concatenate([l0, l0[pos]]),
+            np.concatenate([m0, m0[pos]]),
+            np.concatenate([np.zeros(l0.size, int), np.ones(int(pos.sum()), int)]),
+        )
+
+    @property
+    def size(self) -> int:
+        return (self.lmax + 1) ** 2
+
+    def restriction(self, lmax: int) -> np.ndarray:
+        """Indices (into this layout) of the basis functions of degree ≤ lmax, in that layout's order."""
+        l, m, part = self.arrays
+        key = {(int(a), int(b), int(c)): i for i, (a, b, c) in enumerate(zip(l, m, part))}
+        sl, sm, spart = SpectralLayout(lmax).arrays
+        return np.array([key[(int(a), int(b), int(c))] for a, b, c in zip(sl, sm, spart)])
+
+
+def _full_index(l: np.ndarray, m: np.ndarray) -> np.ndarray:
+    return l * l + l + m
+
+
+@lru_cache(maxsize=16)
+def _real_complex_maps(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """E: real coefficients → complex coefficients for all m; F: back (take the real part)."""
+    l, m, part = SpectralLayout(lmax).arrays
+    n_full = (lmax + 1) ** 2
+    n = l.size
+    rows, cols, vals = [], [], []
+    frows, fcols, fvals = [], [], []
+    s2 = math.sqrt(2.0)
+    for k in range(n):
+        lk, mk, pk = int(l[k]), int(m[k]), int(part[k])
+        ip = lk * lk + lk + mk
+        if mk == 0:
+            rows.append(ip), cols.append(k), vals.append(1.0)
+            frows.append(k), fcols.append(ip), fvals.append(1.0)
+            continue
+        im = lk * lk + lk - mk
+        sgn = (-1.0) ** mk
+        if pk == 0:
+            rows += [ip, im]
+            cols += [k, k]
+            vals += [1 / s2, sgn / s2]
+            frows.append(k), fcols.append(ip), fvals.append(s2)
+        else:
+            rows += [ip, im]
+            cols += [k, k]
+            vals += [-1j / s2, sgn * 1j / s2]
+            frows.append(k), fcols.append(ip), fvals.append(1j * s2)
+    E = sp.csr_matrix((np.array(vals, complex), (rows, cols)), shape=(n_full, n))
+    F = sp.csr_matrix((np.array(fvals, complex), (frows, fcols)), shape=(n, n_full))
+    return E, F
+
+
+def _to_real(K: sp.spmatrix, lmax: int) -> sp.csr_matrix:
+    E, F = _real_complex_maps(lmax)
+    R = (F @ K @ E).tocsr()
+    R = sp.csr_matrix(R.real)
+    R.eliminate_zeros()
+    return R
+
+
+@lru_cache(maxsize=16)
+def rotation_generators(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """The matrices of L₁, L₂, L₃ in the real basis of degree ≤ lmax (each maps degree l to l)."""
+    n_full = (lmax + 1) ** 2
+    ls = np.concatenate([np.full(2 * l + 1, l) for l in range(lmax + 1)])
+    ms = np.concatenate([np.arange(-l, l + 1) for l in range(lmax + 1)])
+    src = _full_index(ls, ms)
+    up = ms < ls
+    cp = np.sqrt((ls[up] - ms[up]) * (ls[up] + ms[up] + 1.0))
+    Jp = sp.csr_matrix((cp, (_full_index(ls[up], ms[up] + 1), src[up])), shape=(n_full, n_full))
+    dn = ms > -ls
+    cm = np.sqrt((ls[dn] + ms[dn]) * (ls[dn] - ms[dn] + 1.0))
+    Jm = sp.csr_matrix((cm, (_full_index(ls[dn], ms[dn] - 1), src[dn])), shape=(n_full, n_full))
+    Lz = sp.diags(1j * ms.astype(float))
+    Lx = 0.5j * (Jp + Jm)
+    Ly = 0.5 * (Jp - Jm)
+    return tuple(_to_real(K, lmax) for K in (Lx, Ly, Lz))  # type: ignore[return-value]
+
+
+@lru_cache(maxsize=16)
+def coordinate_multipliers(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """Multiplication by n₁, n₂, n₃ (unit vector components), truncated to degree ≤ lmax."""
+    l, m, part = SpectralLayout(lmax).arrays
+    n = l.size
+    key = {(int(a), int(b), int(c)): i for i, (a, b, c) in enumerate(zip(l, m, part))}
+    rows, cols, vals = [], [], []
+    for k in range(n):
+        lk, mk, pk = int(l[k]), int(m[k]), int(part[k])
+        a = math.sqrt(((lk + 1) ** 2 - mk * mk) / ((2 * lk + 1) * (2 * lk + 3)))
+        if lk + 1 <= lmax:
+            rows.append(key[(lk + 1, mk, pk)]), cols.append(k), vals.append(a)
+        if lk - 1 >= mk:
+            b = math.sqrt((lk * lk - mk * mk) / ((2 * lk - 1) * (2 * lk + 1)))
+            rows.append(key[(lk - 1, mk, pk)]), cols.append(k), vals.append(b)
+    Mz = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    Lx, Ly, _ = rotation_generators(lmax)
+    Mx = (Mz @ Ly - Ly @ Mz).tocsr()
+    My = (Lx @ Mz - Mz @ Lx).tocsr()
+    for M in (Mx, My):
+        M.data[np.abs(M.data) < 1e-15] = 0.0
+        M.eliminate_zeros()
+    return Mx, My, Mz
+
+
+@lru_cache(maxsize=16)
+def _restriction_matrix(lmax_big: int, lmax: int) -> sp.csr_matrix:
+    idx = SpectralLayout(lmax_big).restriction(lmax)
+    n_big = (lmax_big + 1) ** 2
+    return sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)), shape=(idx.size, n_big))
+
+
+class FokkerPlanckOperator:
+    """The Fokker–Planck generator 𝓛 of a model, discretised up to degree ``lmax``.
+
+    𝓛P = -Σ_j L_j(ω_j P) + ½ Σ_jk S_jk L_j L_k P   (module docstring), acting on the real
+    coefficient vector x of shape ((lmax+1)²,).
+
+    * :meth:`apply` is the matrix-free pseudo-spectral application: one synthesis, three
+      products ω_j P on a grid that is exact for quadratic h, three analyses, and the
+      sparse generators.
+    * :attr:`matrix` = :attr:`drift_matrix` + :attr:`diffusion_matrix` is the assembled
+      sparse Galerkin matrix (exact assembly for quadratic h; column-wise pseudo-spectral
+      assembly otherwise).
+    """
+
+    def __init__(self, model: Model, *, lmax: int) -> None:
+        self.model = model
+        self.basis = SphereBasis(lmax=lmax, radius=model.casimir, extra_degree=max(model.omega_degree, 1))
+        self.lmax = self.basis.lmax
+        self.size = self.basis.size
+        self._omega_grid = np.ascontiguousarray(np.moveaxis(model.omega(self.basis.points), -1, 0))
+        self._gens = rotation_generators(self.lmax)
+
+    @cached_property
+    def energy_grid(self) -> np.ndarray:
+        """h at the grid nodes, shape (nlat, nphi)."""
+        return self.model.hamiltonian.value(self.basis.points)
+
+    # -- pieces ----------------------------------------------------------------
+    @cached_property
+    def diffusion_matrix(self) -> sp.csr_matrix:
+        """½ Σ_jk S_jk L_j L_k: block diagonal in l (isotropic: -½σ² l(l+1), diagonal)."""
+        S = self.model.noise.covariance
+        sigma = self.model.noise.isotropic_sigma
+        if sigma is not None:
+            l = self.basis.l.astype(float)
+            return sp.diags(-0.5 * sigma**2 * l * (l + 1)).tocsr()
+        D = sp.csr_matrix((self.size, self.size))
+        for j in range(3):
+            for k in range(3):
+                if S[j, k] != 0:
+                    D = D + (0.5 * S[j, k]) * (self._gens[j] @ self._gens[k])
+        D = D.tocsr()
+        D.eliminate_zeros()
+        return D
+
+    @cached_property
+    def drift_matrix(self) -> sp.csr_matrix:
+        """-Σ_j L_j M_{ω_j}, the transport and dissipative drift."""
+        poly = self.model.omega_polynomial()
+        if poly is None:
+            return self._drift_matrix_by_columns()
+        w0, W1, W2 = poly
+        c = self.model.casimir
+        deg = 2 if np.any(W2 != 0) else (1 if np.any(W1 != 0) else 0)
+        K = self.lmax + deg
+        R = _restriction_matrix(K, self.lmax)
+        E = R.T.tocsr()
+        M = coordinate_multipliers(K)
+        I = sp.identity((K + 1) ** 2, format="csr")
+        out = sp.csr_matrix((self.size, self.size))
+        for j in range(3):
+            inner = [W1[j, a] * I + c * sum((W2[j, a, b] * M[b] for b in range(3) if W2[j, a, b] != 0), sp.csr_matrix(I.shape)) for a in range(3)]
+            Mw = w0[j] * I + c * sum(M[a] @ inner[a] for a in range(3))
+            Mw_L = (R @ sp.csr_matrix(Mw) @ E).tocsr()
+            out = out - self._gens[j] @ Mw_L
+        out = out.tocsr()
+        out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
+        out.eliminate_zeros()
+        return out
+
+    def _drift_matrix_by_columns(self) -> sp.csr_matrix:
+        cols = []
+        e = np.zeros(self.size)
+        for k in range(self.size):
+            e[k] = 1.0
+            col = self.apply_drift(e)
+            e[k] = 0.0
+            col[np.abs(col) < 1e-15] = 0.0
+            cols.append(sp.csc_matrix(col[:, None]))
+        return sp.hstack(cols).tocsr()
+
+    @cached_property
+    def matrix(self) -> sp.csr_matrix:
+        """The assembled generator, sparse (size, size); row 0 (mass) is identically zero."""
+        G = (self.drift_matrix + self.diffusion_matrix).tocsr()
+        G.sort_indices()
+        return G
+
+    # -- matrix-free -------------------------------------------------------------
+    def apply_drift(self, x: np.ndarray) -> np.ndarray:
+        """-Σ_j L_j(ω_j P) by pseudo-spectral products on the dealiasing grid."""
+        b = self.basis
+        P = b.synthesis(x)
+        out = np.zeros(self.size)
+        for j in range(3):
+            out -= self._gens[j] @ b.analysis(self._omega_grid[j] * P)
+        return out
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """𝓛x, matrix-free (pseudo-spectral drift + sparse diffusion); shape (size,)."""
+        x = self.basis.check_coefficients(x)
+        return self.apply_drift(x) + self.diffusion_matrix @ x
+
+    def residual_norm(self, x: np.ndarray) -> float:
+        """‖𝓛P‖ in L²(dA) — the size of ∂P/∂t."""
+        return self.basis.l2_norm(self.matrix @ x)

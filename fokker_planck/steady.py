@@ -1,0 +1,141 @@
+"""Direct steady state and relaxation spectrum of the discretised generator 𝓛.
+
+Because every term of 𝓛 is a rotation generator applied to something, the row of the
+l = 0 coefficient of the matrix is identically zero (mass is conserved), so the matrix
+has the block form
+
+    𝓛 = [[0, 0], [g, 𝓛']]     (x = (x₀, x'), x₀ the l = 0 coefficient).
+
+* Steady state:  𝓛P = 0 with ∫P dA = 1.  Replacing the zero row by the mass functional
+  gives a non-singular sparse system, solved by one sparse LU.
+* Spectrum:  spec(𝓛) = {0} ∪ spec(𝓛').  The zero eigenvalue is removed exactly, not by
+  a shift, so shift-invert at σ = 0 on 𝓛' finds the slowest relaxation rates λ₁, λ₂, …
+  even when |λ₁| is 10⁻⁷ of the fast rates (high energy barriers), where a shift near 0
+  of the full 𝓛 cannot separate λ₁ from the null eigenvalue.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import InvalidParameterError
+from .operators import FokkerPlanckOperator
+
+__all__ = ["SteadyStateResult", "SpectrumResult", "steady_state", "relaxation_spectrum"]
+
+
+@dataclass(frozen=True)
+class SteadyStateResult:
+    """The outcome of :func:`steady_state`.
+
+    ``coefficients`` (size,) of P∞; ``residual`` = ‖𝓛P∞‖_{L²(dA)} relative to ‖P∞‖;
+    ``error_vs_exact`` = max over the grid of |P - P_exact| / max P_exact (None when no
+    exact measure is known); ``min_density`` on the grid.
+    """
+
+    coefficients: np.ndarray = field(repr=False)
+    converged: bool
+    residual: float
+    mass: float
+    min_density: float
+    error_vs_exact: float | None
+    wall_time_s: float
+    counters: dict
+    message: str
+
+
+@dataclass(frozen=True)
+class SpectrumResult:
+    """The slowest nonzero eigenvalues of 𝓛 (sorted by decreasing real part, i.e. slowest first)."""
+
+    eigenvalues: np.ndarray
+    relaxation_time: float
+    residuals: np.ndarray
+    converged: bool
+    wall_time_s: float
+    counters: dict
+    message: str
+
+
+def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
+    """Solve 𝓛P = 0, ∫P dA = 1 by one sparse LU (module docstring).
+
+    ``exact``: a callable density of points (…, 3) to compare with (optional).
+    ``converged`` means the relative residual is below ``rtol``.
+    """
+    t0 = time.perf_counter()
+    basis = operator.basis
+    # row 0 of the generator is identically zero: adding e₀e₀ᵀ imposes the mass
+    A = (operator.matrix + sp.csr_matrix(([1.0], ([0], [0])), shape=operator.matrix.shape)).tocsc()
+    rhs = np.zeros(operator.size)
+    rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))
+    lu = spla.splu(A, permc_spec="COLAMD")
+    x = lu.solve(rhs)
+    wall = time.perf_counter() - t0
+    res = operator.residual_norm(x) / basis.l2_norm(x)
+    P = basis.synthesis(x)
+    err = None
+    if exact is not None:
+        Pe = exact(basis.points)
+        err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
+    converged = bool(np.isfinite(res) and res < rtol)
+    return SteadyStateResult(
+        coefficients=x,
+        converged=converged,
+        residual=float(res),
+        mass=basis.mass(x),
+        min_density=float(P.min()),
+        error_vs_exact=err,
+        wall_time_s=wall,
+        counters={"unknowns": operator.size, "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz)},
+        message="sparse LU of the generator with the mass constraint" + ("" if converged else f"; residual {res:.3g} above rtol {rtol:g}"),
+    )
+
+
+def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12) -> SpectrumResult:
+    """The ``k`` slowest nonzero eigenvalues by shift-invert Arnoldi on the deflated 𝓛'."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise InvalidParameterError(f"k (number of eigenvalues) must be a positive integer, got {k!r}")
+    n = operator.size - 1
+    if k > n - 2:
+        raise InvalidParameterError(f"k must be <= {n - 2} for lmax={operator.lmax}, got {k}")
+    t0 = time.perf_counter()
+    Gp = operator.matrix[1:, 1:].tocsc()
+    lu = spla.splu(Gp, permc_spec="COLAMD")
+    counter = {"solves": 0}
+
+    def inv(v):
+        counter["solves"] += 1
+        if np.iscomplexobj(v):
+            return lu.solve(np.ascontiguousarray(v.real)) + 1j * lu.solve(np.ascontiguousarray(v.imag))
+        return lu.solve(v)
+
+    op = spla.LinearOperator((n, n), matvec=inv, dtype=float)
+    ncv = min(n - 1, max(2 * k + 1, 20))
+    mu, vecs = spla.eigs(op, k=k, which="LM", ncv=ncv, tol=tol)
+    lam = 1.0 / mu
+    order = np.argsort(-lam.real, kind="stable")
+    lam = lam[order]
+    vecs = vecs[:, order]
+    resid = np.array(
+        [np.linalg.norm(Gp @ vecs[:, i] - lam[i] * vecs[:, i]) / (abs(lam[i]) * np.linalg.norm(vecs[:, i])) for i in range(k)]
+    )
+    wall = time.perf_counter() - t0
+    rate = -float(lam[0].real)
+    converged = bool(np.all(resid < 1e-8) and rate > 0)
+    return SpectrumResult(
+        eigenvalues=lam,
+        relaxation_time=1.0 / rate if rate > 0 else math.inf,
+        residuals=resid,
+        converged=converged,
+        wall_time_s=wall,
+        counters={"unknowns": n, "solves": counter["solves"]},
+        message="shift-invert Arnoldi at 0 on the mass-deflated generator"
+        + ("" if converged else "; relative eigen-residuals above 1e-8 or a non-decaying mode"),
+    )
