@@ -56,7 +56,7 @@ class SpectrumResult:
 
     eigenvalues: np.ndarray
     relaxation_time: float
-    residuals: np.ndarray
+    residuals: np.ndarray  # backward errors ‖𝓛'v - λv‖ / (‖𝓛'‖₁‖v‖)
     converged: bool
     wall_time_s: float
     counters: dict
@@ -117,18 +117,18 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
         return lu.solve(v)
 
     op = spla.LinearOperator((n, n), matvec=inv, dtype=float)
-    ncv = min(n - 1, max(2 * k + 1, 20))
+    ncv = min(n - 1, max(2 * k + 1, 40))
     mu, vecs = spla.eigs(op, k=k, which="LM", ncv=ncv, tol=tol)
     lam = 1.0 / mu
     order = np.argsort(-lam.real, kind="stable")
     lam = lam[order]
     vecs = vecs[:, order]
-    resid = np.array(
-        [np.linalg.norm(Gp @ vecs[:, i] - lam[i] * vecs[:, i]) / (abs(lam[i]) * np.linalg.norm(vecs[:, i])) for i in range(k)]
-    )
+    # backward error of each pair: ‖𝓛'v - λv‖ / (‖𝓛'‖₁ ‖v‖)
+    gnorm = float(spla.onenormest(Gp))
+    resid = np.array([np.linalg.norm(Gp @ vecs[:, i] - lam[i] * vecs[:, i]) / (gnorm * np.linalg.norm(vecs[:, i])) for i in range(k)])
     wall = time.perf_counter() - t0
     rate = -float(lam[0].real)
-    converged = bool(np.all(resid < 1e-8) and rate > 0)
+    converged = bool(np.all(resid < 1e-12) and rate > 0)
     return SpectrumResult(
         eigenvalues=lam,
         relaxation_time=1.0 / rate if rate > 0 else math.inf,
@@ -137,5 +137,5 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
         wall_time_s=wall,
         counters={"unknowns": n, "solves": counter["solves"]},
         message="shift-invert Arnoldi at 0 on the mass-deflated generator"
-        + ("" if converged else "; relative eigen-residuals above 1e-8 or a non-decaying mode"),
+        + ("" if converged else "; backward errors above 1e-12 or a non-decaying mode"),
     )
