@@ -20,9 +20,10 @@ from .basis import SphereBasis, real_harmonics
 from .errors import FokkerPlanckError, InvalidParameterError, InvalidTypeError, NotConvergedError
 from .evolution import EvolutionResult, evolve
 from .measures import GibbsDensity, exact_invariant_density, sphere_quadrature, von_mises_fisher
-from .model import Dissipation, FunctionHamiltonian, Hamiltonian, Model, Noise, QuadraticHamiltonian, rigid_body
+from .model import Dissipation, FunctionHamiltonian, Hamiltonian, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
 from .operators import FokkerPlanckOperator, coordinate_multipliers, rotation_generators
 from .problem import FokkerPlanckProblem
+from .sde import SDE_SCHEMES, SampleResult, TimeAverage, get_sde_scheme, sample, uniform_on_sphere, von_mises_fisher_sample
 from .steady import SpectrumResult, SteadyStateResult, relaxation_spectrum, steady_state
 from .timestepping import SCHEMES, get_scheme
 
@@ -37,6 +38,7 @@ __all__ = [
     "FunctionHamiltonian",
     "GibbsDensity",
     "Hamiltonian",
+    "HeavyTop",
     "InvalidParameterError",
     "InvalidTypeError",
     "Model",
@@ -44,6 +46,13 @@ __all__ = [
     "NotConvergedError",
     "QuadraticHamiltonian",
     "SCHEMES",
+    "SDE_SCHEMES",
+    "SampleResult",
+    "TimeAverage",
+    "get_sde_scheme",
+    "sample",
+    "uniform_on_sphere",
+    "von_mises_fisher_sample",
     "SpectrumResult",
     "SphereBasis",
     "SteadyStateResult",

@@ -37,6 +37,8 @@ __all__ = [
     "Model",
     "LEVI_CIVITA",
     "DISSIPATION_FORMS",
+    "HeavyTop",
+    "HEAVY_TOP_CASIMIRS",
 ]
 
 #: ε_ijk as a (3, 3, 3) array.
@@ -316,6 +318,20 @@ class Model:
                 W2 += np.einsum("jae,ed->jad", T, A)
         return w0, W1, W2
 
+    def omega_coefficients(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(A, b, K) with ω = -g + K (g × Π), g = ∇h = AΠ + b, or None if h is not quadratic.
+
+        Casimir form: K = θ𝟙 (since -θ Π × g = θ g × Π); noise-matched form: K = θS, since
+        Σ_i ((Π × σ_i)·g) σ_i = Σ_i σ_i (σ_i·(g × Π)) = S (g × Π).  The sampler's kernels use it.
+        """
+        qf = self.hamiltonian.quadratic_form()
+        if qf is None:
+            return None
+        A, b = (np.array(q, dtype=float) for q in qf)
+        theta = self.dissipation.theta
+        K = theta * (np.eye(3) if self.dissipation.form == "casimir" else self.noise.covariance)
+        return A, b, K
+
     @property
     def omega_degree(self) -> int:
         """Polynomial degree of ω in Π (what the dealiasing grid must resolve)."""
@@ -350,5 +366,111 @@ class Model:
             "hamiltonian": h.describe() if hasattr(h, "describe") else repr(h),
             "noise": self.noise.describe(),
             "dissipation": self.dissipation.describe(),
+            "casimir": self.casimir,
+        }
+
+
+HEAVY_TOP_CASIMIRS = ("Pi.Gamma", "Gamma^2")
+
+
+@dataclass(frozen=True)
+class HeavyTop:
+    """The stochastic heavy top on se(3)*-like so(3) ⋉ R³ (MATH.md §6).
+
+    h = ½ Π·I⁻¹Π + mg Γ·χ, Ω = I⁻¹Π;  Stratonovich SDE
+
+        dΠ = [Π × Ω + mg Γ × χ + D_Π] dt + Σ_i (Π × σ_i + Γ × η_i) ∘ dW_i
+        dΓ = [Γ × Ω + D_Γ] dt + Σ_i Γ × σ_i ∘ dW_i
+
+    with w₁ = Γ × Ω, w₂ = Π × Ω + mg Γ × χ and the double bracket for the Casimir
+    ``"Pi.Gamma"``: D_Π = θ(Γ × w₁ + Π × w₂), D_Γ = θ Γ × w₂ (dh/dt = -θ(|w₁|² + |w₂|²)), or
+    ``"Gamma^2"``: D_Π = θ Γ × w₁, D_Γ = 0 (dh/dt = -θ|w₁|²).  Casimirs |Γ|², Π·Γ.
+    """
+
+    inertia: np.ndarray
+    chi: np.ndarray
+    mg: float = 1.0
+    sigma: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    eta: np.ndarray | None = None
+    theta: float = 0.0
+    casimir: str = "Pi.Gamma"
+
+    def __post_init__(self) -> None:
+        I = _finite_array("inertia", self.inertia, (3,))
+        if np.any(I <= 0):
+            raise InvalidParameterError(f"inertia must be three positive moments, got {I.tolist()}")
+        chi = _finite_array("chi", self.chi, (3,))
+        mg = _finite_scalar("mg", self.mg)
+        sig = _finite_array("sigma", self.sigma)
+        if sig.ndim == 1 and sig.shape == (3,):
+            sig = sig[None, :]
+        if sig.ndim != 2 or sig.shape[1] != 3:
+            raise InvalidTypeError(f"sigma must have shape (k, 3), got shape {sig.shape}")
+        eta = np.zeros_like(sig) if self.eta is None else _finite_array("eta", self.eta)
+        if eta.ndim == 1 and eta.shape == (3,):
+            eta = eta[None, :]
+        if eta.shape != sig.shape:
+            raise InvalidTypeError(f"eta must have the shape of sigma {sig.shape}, got {eta.shape}")
+        theta = _finite_scalar("theta", self.theta)
+        if theta < 0:
+            raise InvalidParameterError(f"theta must be >= 0, got {self.theta!r}")
+        if self.casimir not in HEAVY_TOP_CASIMIRS:
+            raise InvalidParameterError(f"heavy-top casimir must be one of {', '.join(HEAVY_TOP_CASIMIRS)}, got {self.casimir!r}")
+        for name, v in (("inertia", I), ("chi", chi), ("sigma", sig), ("eta", eta)):
+            v = v.copy()
+            v.setflags(write=False)
+            object.__setattr__(self, name, v)
+        object.__setattr__(self, "mg", mg)
+        object.__setattr__(self, "theta", theta)
+
+    @property
+    def inverse_inertia(self) -> np.ndarray:
+        return np.diag(1.0 / self.inertia)
+
+    def energy(self, X: np.ndarray) -> np.ndarray:
+        """h(Π, Γ) for states X (..., 6)."""
+        P, G = X[..., :3], X[..., 3:]
+        return 0.5 * np.sum(P * P / self.inertia, axis=-1) + self.mg * G @ self.chi
+
+    def casimirs(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(|Γ|², Π·Γ) for states X (..., 6)."""
+        P, G = X[..., :3], X[..., 3:]
+        return np.sum(G * G, axis=-1), np.sum(P * G, axis=-1)
+
+    def _w(self, X):
+        P, G = X[..., :3], X[..., 3:]
+        O = P / self.inertia
+        return P, G, O, np.cross(G, O), np.cross(P, O) + self.mg * np.cross(G, self.chi)
+
+    def drift(self, X: np.ndarray) -> np.ndarray:
+        """Deterministic Stratonovich vector field (dΠ/dt, dΓ/dt), shape (..., 6)."""
+        P, G, O, w1, w2 = self._w(X)
+        dP = np.cross(P, O) + self.mg * np.cross(G, self.chi)
+        dG = np.cross(G, O)
+        if self.theta > 0:
+            if self.casimir == "Pi.Gamma":
+                dP = dP + self.theta * (np.cross(G, w1) + np.cross(P, w2))
+                dG = dG + self.theta * np.cross(G, w2)
+            else:
+                dP = dP + self.theta * np.cross(G, w1)
+        return np.concatenate([dP, dG], axis=-1)
+
+    def energy_rate(self, X: np.ndarray) -> np.ndarray:
+        """dh/dt of the deterministic flow as MATH.md §6 states it."""
+        _, _, _, w1, w2 = self._w(X)
+        rate = np.sum(w1 * w1, axis=-1)
+        if self.casimir == "Pi.Gamma":
+            rate = rate + np.sum(w2 * w2, axis=-1)
+        return -self.theta * rate
+
+    def describe(self) -> dict:
+        return {
+            "kind": "heavy-top",
+            "inertia": self.inertia.tolist(),
+            "chi": self.chi.tolist(),
+            "mg": self.mg,
+            "sigma": self.sigma.tolist(),
+            "eta": self.eta.tolist(),
+            "theta": self.theta,
             "casimir": self.casimir,
         }
