@@ -11,9 +11,8 @@ import math
 from functools import cached_property
 
 import numpy as np
-import shtns
 
-from .conventions import MIN_NLAT, SHTNS_GRID_FLAGS, SHTNS_NORM
+from .conventions import MIN_NLAT, SHTNS_GRID_FLAGS, SHTNS_NORM, shtns
 from .errors import InvalidParameterError, InvalidTypeError
 
 __all__ = ["SphereBasis", "real_harmonics", "fft_size"]

@@ -31,7 +31,33 @@ Signs of the dynamics (MATH.md §2)
 
 from __future__ import annotations
 
-import shtns
+import os
+import sys
+
+
+def _import_shtns_quietly():
+    """Import SHTns without its C-level banner on standard output (it would corrupt --json)."""
+    if "shtns" in sys.modules:
+        return sys.modules["shtns"]
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):
+        import shtns as mod
+
+        return mod
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.close(devnull)
+        import shtns as mod
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    return mod
+
+
+shtns = _import_shtns_quietly()
 
 __all__ = [
     "SHTNS_NORM",
