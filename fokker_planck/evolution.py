@@ -104,7 +104,7 @@ def evolve(
     ``output_times``: increasing times in (0, t_end] at which observables and snapshots
     are taken (default: 50 equal intervals; t_end is always included).
     ``steady_tol``: stop at the first output time where ‖𝓛P‖/‖P‖ < steady_tol.
-    ``callback(t, x, observables)`` is called at every output time (e.g. to write
+    ``callback(t, x, observables)`` is called at t = 0 and every output time (e.g. to write
     snapshots as they come, so an interrupted run keeps them).
     For a stepping scheme, ``dt`` is required; output times are rounded to whole steps.
     """
@@ -131,6 +131,8 @@ def evolve(
     t0 = time.perf_counter()
     rows = [observables(operator, x, t=0.0, exact_grid=exact_grid)]
     snaps = [x.copy()]
+    if callback is not None:
+        callback(0.0, x, rows[0])
     norm0 = operator.basis.l2_norm(x)
     steps = matvecs = 0
     reached = False

@@ -1,0 +1,285 @@
+"""Case files: one TOML file describes one problem for the solver, the sampler and the validation.
+
+Every key has a default (:data:`SCHEMA`, which is also the documentation printed by
+``fokker-planck --help``) and unknown keys are errors.  Values are checked here, so a
+bad file fails with one line naming the key, the value and what was expected.
+
+Layout (all sections optional)::
+
+    [system]       kind, inertia, matrix, field, casimir, chi, mg, casimirs
+    [noise]        sigma | vectors, eta
+    [dissipation]  theta, form
+    [initial]      kind, mean, kappa
+    [solver]       lmax, method, dt
+    [time]         t_end, steady, steady_tol, snapshots, outputs
+    [monte-carlo]  particles, dt, seed, scheme, t_end, burn_in, block, workers
+    [validation]   kind, degree, bins, times, quick = {...}, full = {...}
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import FokkerPlanckError, InvalidParameterError
+from .model import DISSIPATION_FORMS, HEAVY_TOP_CASIMIRS, Dissipation, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
+from .problem import INITIAL_KINDS
+from .sde import SDE_SCHEMES
+from .timestepping import SCHEMES
+
+__all__ = ["CaseError", "Case", "load_case", "parse_case", "SCHEMA", "apply_overrides", "schema_text"]
+
+
+class CaseError(InvalidParameterError):
+    """A case file (or an option overriding it) has a bad key or value."""
+
+
+_NUM = "number"
+_POS = "positive number"
+_NONNEG = "non-negative number"
+_INT = "positive integer"
+_BOOL = "boolean"
+_VEC = "3-vector"
+_MAT = "3x3 matrix"
+_VECS = "list of 3-vectors"
+_TIMES = "list of positive times"
+
+#: section -> key -> (expected, default, help)
+SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
+    "system": {
+        "kind": (("rigid-body", "quadratic", "heavy-top"), "rigid-body", "rigid-body: h = ½Π·I⁻¹Π; quadratic: h = ½Π·AΠ + b·Π; heavy-top (sampler only)"),
+        "inertia": (_VEC, [1.0, 2.0, 3.0], "principal moments I (rigid-body, heavy-top)"),
+        "matrix": (_MAT, None, "symmetric A of a quadratic h"),
+        "field": (_VEC, [0.0, 0.0, 0.0], "linear term b of a quadratic h (Zeeman field)"),
+        "casimir": (_POS, 1.0, "radius c = |Π| of the coadjoint sphere (so(3))"),
+        "chi": (_VEC, [0.0, 0.0, 1.0], "centre of mass χ (heavy-top)"),
+        "mg": (_NUM, 1.0, "weight mg (heavy-top)"),
+        "casimirs": (HEAVY_TOP_CASIMIRS, "Pi.Gamma", "Casimir of the heavy-top double bracket"),
+    },
+    "noise": {
+        "sigma": (_POS, None, "isotropic noise σ_i = σ e_i (default 0.5 when no vectors are given)"),
+        "vectors": (_VECS, None, "noise vectors σ_i, one per row"),
+        "eta": (_VECS, None, "heavy-top Γ-noise vectors η_i (same count as σ_i)"),
+    },
+    "dissipation": {
+        "theta": (_NONNEG, 0.0, "strength θ ≥ 0"),
+        "form": (DISSIPATION_FORMS, "casimir", "casimir: θΠ×(Π×∇h); noise-matched: -θD∇h"),
+    },
+    "initial": {
+        "kind": (INITIAL_KINDS, "uniform", "initial density"),
+        "mean": (_VEC, [0.0, 0.0, 1.0], "von Mises–Fisher mean direction"),
+        "kappa": (_NONNEG, 10.0, "von Mises–Fisher concentration κ"),
+    },
+    "solver": {
+        "lmax": (_INT, 32, "spherical-harmonic truncation degree"),
+        "method": (tuple(["exponential"] + sorted(SCHEMES)), "exponential", "time integrator"),
+        "dt": (_POS, 0.05, "step of a stepping scheme"),
+    },
+    "time": {
+        "t_end": (_POS, 20.0, "final time (the cap when steady = true)"),
+        "steady": (_BOOL, False, "evolve until ‖∂P/∂t‖/‖P‖ < steady_tol"),
+        "steady_tol": (_POS, 1e-10, "steady-state criterion"),
+        "snapshots": (_TIMES, [], "times at which snapshots are written"),
+        "outputs": (_INT, 100, "number of observable records over [0, t_end]"),
+    },
+    "monte-carlo": {
+        "particles": (_INT, 100000, "number of sample paths"),
+        "dt": (_POS, 0.05, "time step"),
+        "seed": (_INT, 1, "seed of the random streams"),
+        "scheme": (tuple(sorted(SDE_SCHEMES)), "strang", "SDE scheme"),
+        "t_end": (_POS, None, "final time (default: [time] t_end)"),
+        "burn_in": (_NONNEG, None, "start of time averages (default: half of t_end)"),
+        "block": (_INT, 16, "streams of 4096 particles per batch"),
+        "workers": (_INT, 1, "worker processes"),
+    },
+    "validation": {
+        "kind": (("invariant", "transient", "energy-law", "heavy-top"), "invariant", "what is validated"),
+        "degree": (_INT, 4, "highest degree L of the ⟨Y_lm⟩ moments"),
+        "bins": (_INT, 24, "number of equal-area bins"),
+        "times": (_TIMES, [0.25, 1.0, 4.0], "comparison times of a transient"),
+        "record_every": (_INT, 10, "steps between time-average records"),
+        "quick": ("table", {}, "overrides of [monte-carlo]/[solver]/[time] for the quick mode"),
+        "full": ("table", {}, "overrides for the full mode"),
+    },
+}
+
+
+def schema_text() -> str:
+    lines = []
+    for sec, keys in SCHEMA.items():
+        lines.append(f"[{sec}]")
+        for key, (exp, default, help_) in keys.items():
+            exp_s = " | ".join(f'"{e}"' for e in exp) if isinstance(exp, tuple) else exp
+            lines.append(f"  {key:<11} {exp_s}; default {default!r}: {help_}")
+    return "\n".join(lines)
+
+
+def _fail(where: str, value, expected: str):
+    raise CaseError(f"{where} = {value!r}: expected {expected}")
+
+
+def _check(where: str, value, expected):
+    if isinstance(expected, tuple):
+        if value not in expected:
+            _fail(where, value, "one of " + ", ".join(map(str, expected)))
+        return value
+    if expected == "table":
+        if not isinstance(value, dict):
+            _fail(where, value, "a table")
+        return value
+    if expected == _BOOL:
+        if not isinstance(value, bool):
+            _fail(where, value, "true or false")
+        return value
+    if expected in (_NUM, _POS, _NONNEG):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            _fail(where, value, f"a finite {expected}")
+        if expected == _POS and value <= 0:
+            _fail(where, value, "a number > 0")
+        if expected == _NONNEG and value < 0:
+            _fail(where, value, "a number >= 0")
+        return float(value)
+    if expected == _INT:
+        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+            _fail(where, value, "a positive integer")
+        return int(value)
+    if expected == _VEC:
+        if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+            _fail(where, value, "a list of 3 finite numbers")
+        return [float(v) for v in value]
+    if expected == _MAT:
+        if not (isinstance(value, list) and len(value) == 3):
+            _fail(where, value, "a 3x3 matrix (list of 3 rows)")
+        return [_check(f"{where}[{i}]", row, _VEC) for i, row in enumerate(value)]
+    if expected == _VECS:
+        if not (isinstance(value, list) and len(value) >= 1):
+            _fail(where, value, "a non-empty list of 3-vectors")
+        return [_check(f"{where}[{i}]", row, _VEC) for i, row in enumerate(value)]
+    if expected == _TIMES:
+        if not isinstance(value, list):
+            _fail(where, value, "a list of positive times")
+        out = [_check(f"{where}[{i}]", t, _POS) for i, t in enumerate(value)]
+        if any(b <= a for a, b in zip(out, out[1:])):
+            _fail(where, value, "increasing times")
+        return out
+    raise AssertionError(expected)
+
+
+def _section(raw: dict, sec: str, source: str) -> dict:
+    given = raw.get(sec, {})
+    if not isinstance(given, dict):
+        _fail(f"{source}: [{sec}]", given, "a table")
+    out = {}
+    for key, val in given.items():
+        if key not in SCHEMA[sec]:
+            raise CaseError(f"{source}: unknown key [{sec}] {key!r}; valid keys: {', '.join(SCHEMA[sec])}")
+        out[key] = _check(f"{source}: [{sec}] {key}", val, SCHEMA[sec][key][0])
+    for key, (_, default, _) in SCHEMA[sec].items():
+        out.setdefault(key, copy.deepcopy(default))
+    return out
+
+
+@dataclass(frozen=True)
+class Case:
+    """A parsed case: the system (a :class:`Model` or :class:`HeavyTop`) and the run settings."""
+
+    name: str
+    source: str
+    system: Model | HeavyTop
+    sections: dict
+    raw: dict
+
+    @property
+    def is_heavy_top(self) -> bool:
+        return isinstance(self.system, HeavyTop)
+
+    def __getitem__(self, sec: str) -> dict:
+        return self.sections[sec]
+
+    @property
+    def mc_t_end(self) -> float:
+        t = self.sections["monte-carlo"]["t_end"]
+        return self.sections["time"]["t_end"] if t is None else t
+
+    @property
+    def burn_in(self) -> float:
+        b = self.sections["monte-carlo"]["burn_in"]
+        return 0.5 * self.mc_t_end if b is None else b
+
+    def with_mode(self, mode: str) -> "Case":
+        """The case with the [validation] quick/full overrides applied."""
+        over = self.sections["validation"].get(mode, {})
+        raw = copy.deepcopy(self.raw)
+        for sec, table in over.items():
+            if sec not in SCHEMA or sec == "validation" or not isinstance(table, dict):
+                raise CaseError(f"{self.source}: [validation.{mode}] {sec!r} must be a table of one of {', '.join(s for s in SCHEMA if s != 'validation')}")
+            raw.setdefault(sec, {}).update(table)
+        return parse_case(raw, source=self.source, name=self.name)
+
+
+def _build_system(s: dict, noise: dict, diss: dict, source: str) -> Model | HeavyTop:
+    vectors = noise["vectors"]
+    sigma = noise["sigma"]
+    if vectors is not None and sigma is not None:
+        raise CaseError(f"{source}: [noise] has both sigma and vectors; give one")
+    try:
+        if s["kind"] == "heavy-top":
+            vec = np.array(vectors) if vectors is not None else (0.5 if sigma is None else sigma) * np.eye(3)
+            eta = None if noise["eta"] is None else np.array(noise["eta"])
+            if diss["form"] != "casimir":
+                raise CaseError(f"{source}: [dissipation] form = {diss['form']!r}: the heavy top takes its Casimir from [system] casimirs")
+            return HeavyTop(inertia=s["inertia"], chi=s["chi"], mg=s["mg"], sigma=vec, eta=eta, theta=diss["theta"], casimir=s["casimirs"])
+        if noise["eta"] is not None:
+            raise CaseError(f"{source}: [noise] eta is only for kind = \"heavy-top\"")
+        if s["kind"] == "rigid-body":
+            h = rigid_body(s["inertia"])
+        else:
+            if s["matrix"] is None:
+                raise CaseError(f"{source}: [system] kind = \"quadratic\" needs matrix = [[..], [..], [..]]")
+            h = QuadraticHamiltonian(matrix=s["matrix"], field=s["field"])
+        nz = Noise(vectors=vectors) if vectors is not None else Noise.isotropic(0.5 if sigma is None else sigma)
+        return Model(hamiltonian=h, noise=nz, dissipation=Dissipation(diss["theta"], diss["form"]), casimir=s["casimir"])
+    except CaseError:
+        raise
+    except FokkerPlanckError as exc:
+        raise CaseError(f"{source}: {exc}") from None
+
+
+def parse_case(raw: dict, *, source: str = "<case>", name: str | None = None) -> Case:
+    for sec in raw:
+        if sec not in SCHEMA:
+            raise CaseError(f"{source}: unknown section [{sec}]; valid sections: {', '.join(SCHEMA)}")
+    sections = {sec: _section(raw, sec, source) for sec in SCHEMA}
+    system = _build_system(sections["system"], sections["noise"], sections["dissipation"], source)
+    return Case(name=name or Path(source).stem, source=source, system=system, sections=sections, raw=raw)
+
+
+def load_case(path: str | Path) -> Case:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise CaseError(f"cannot read case file {str(p)!r}: {exc.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{p}: not valid TOML: {exc}") from None
+    return parse_case(raw, source=str(p))
+
+
+def apply_overrides(case: Case, overrides: dict[tuple[str, str], Any]) -> Case:
+    """A new case with (section, key) values replaced, checked like file values."""
+    if not overrides:
+        return case
+    raw = copy.deepcopy(case.raw)
+    for (sec, key), val in overrides.items():
+        if sec == "noise" and key == "sigma":
+            raw.setdefault("noise", {}).pop("vectors", None)
+        raw.setdefault(sec, {})[key] = val
+    return parse_case(raw, source=case.source, name=case.name)
