@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import math
 import os
@@ -28,6 +27,8 @@ import numpy as np
 from .cases import Case, CaseError, apply_overrides, load_case, schema_text
 from .errors import FokkerPlanckError
 from .evolution import OBSERVABLE_NAMES
+from .files import jsonable as _jsonable
+from .files import write_json, write_npz
 from .provenance import provenance
 
 __all__ = ["main"]
@@ -56,41 +57,6 @@ def _prepare_out(path: str, force: bool) -> Path:
             out.unlink()
     out.mkdir(parents=True, exist_ok=True)
     return out
-
-
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name("." + path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
-def write_json(path: Path, obj: dict) -> None:
-    _atomic_bytes(path, (json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n").encode())
-
-
-def write_npz(path: Path, **arrays) -> None:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    _atomic_bytes(path, buf.getvalue())
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    if isinstance(x, complex):
-        return {"re": x.real, "im": x.imag}
-    return x
 
 
 class _Progress:
@@ -289,7 +255,14 @@ def _cmd_validate(args) -> dict:
     out = _prepare_out(args.out, args.force)
     cases = [_case(c, args) for c in args.cases]
     report = validate_cases(cases, out=out, mode="full" if args.full else "quick", progress=not args.json and sys.stderr.isatty())
-    lines = [f"{c['case']}: {'PASS' if c['passed'] else 'FAIL'} ({sum(k['passed'] for k in c['checks'])}/{len(c['checks'])} checks)" for c in report["cases"]]
+    lines = []
+    for c in report["cases"]:
+        own = [k for k in c["checks"] if k["kind"] != "claim"]
+        claims = [k for k in c["checks"] if k["kind"] == "claim"]
+        line = f"{c['case']}: {'PASS' if c['passed'] else 'FAIL'} ({sum(k['passed'] for k in own)}/{len(own)} checks pass)"
+        if claims:
+            line += "; paper claims: " + ", ".join("holds" if k["passed"] else "REFUTED" for k in claims)
+        lines.append(line)
     report["_text"] = "\n".join(lines) + f"\nreport: {out / 'report.html'}"
     report["_status"] = 0 if report["passed"] else 1
     return report
