@@ -88,6 +88,7 @@ _OVERRIDES = {
     "t_end": ("time", "t_end", float),
     "particles": ("monte-carlo", "particles", int),
     "mc_dt": ("monte-carlo", "dt", float),
+    "mc_t_end": ("monte-carlo", "t_end", float),
     "seed": ("monte-carlo", "seed", int),
     "scheme": ("monte-carlo", "scheme", str),
 }
@@ -95,7 +96,7 @@ _OVERRIDES = {
 
 def _add_overrides(p: argparse.ArgumentParser, keys: Sequence[str]) -> None:
     g = p.add_argument_group("overrides of the case file")
-    flags = {"t_end": "--t-end", "mc_dt": "--dt"}
+    flags = {"t_end": "--t-end", "mc_dt": "--dt", "mc_t_end": "--t-end"}
     for k in keys:
         sec, key, typ = _OVERRIDES[k]
         g.add_argument(flags.get(k, "--" + k), dest=k, type=typ, default=None, metavar=typ.__name__.upper(), help=f"[{sec}] {key}")
@@ -328,7 +329,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("case")
     s.add_argument("--out", required=True)
     s.add_argument("--force", action="store_true")
-    _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "theta", "sigma", "casimir", "t_end"])
+    _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "theta", "sigma", "casimir", "mc_t_end"])
     s.set_defaults(func=_cmd_sample)
 
     s = sub.add_parser("validate", parents=[common], help="solver vs sampler vs exact law, with a report", epilog=EXAMPLES["validate"], formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -363,6 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; files already written are complete", file=sys.stderr)
         return 130
+    except SystemExit as exc:  # argparse after --help
+        return int(exc.code or 0)
     status = int(result.pop("_status", 0))
     text = result.pop("_text", "")
     if getattr(args, "json", False):

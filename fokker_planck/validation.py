@@ -335,7 +335,7 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
     mc, v = case["monte-carlo"], case["validation"]
     degree = v["degree"]
     t_end = case.mc_t_end
-    times = [t for t in v["times"] if t < t_end] + [t_end]
+    times = sorted({t for t in v["times"] if t < t_end} | {case.burn_in, t_end})
     feats = moment_features(degree)
     accs = [lambda: TimeAverage(lambda X: feats(X[:, 3:]), t_start=case.burn_in, name="gamma-moments"),
             lambda: TimeAverage(lambda X: X[:, 3:], t_start=case.burn_in, name="gamma-mean")]
@@ -359,6 +359,14 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
             checks.append(Check(name="|Π(t)| ≤ |Π₀| + mg|χ||Γ| t on every path (paper §6.3)", kind="deterministic", statistic=worst, dof=None, p_value=None, tolerance=1e-9,
                                 passed=bool(worst <= 1e-9), detail="largest excess of |Π| over the bound at the snapshot times"))
     else:
+        # stationarity of the sampled law between the end of the burn-in and t_end, so that
+        # the claim below is tested against an invariant law and not a transient
+        from scipy import stats as _st
+
+        h0, h1 = ht.energy(r.snapshots[min(r.snapshots, key=lambda t: abs(t - case.burn_in))]), ht.energy(X)
+        zst = float((h1.mean() - h0.mean()) / math.sqrt(h0.var() / len(h0) + h1.var() / len(h1)))
+        checks.append(Check(name=f"stationarity: <h> at t = {case.burn_in:g} vs t = {t_end:g} (two-sample z)", kind="statistical", statistic=zst, dof=None,
+                            p_value=float(2 * _st.norm.sf(abs(zst))), detail=f"<h> = {h0.mean():.5g} and {h1.mean():.5g}; the two snapshots are strongly correlated, so this is conservative"))
         sig = ht.sigma
         S = sig.T @ sig
         s2 = np.trace(S) / 3

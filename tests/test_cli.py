@@ -1,0 +1,107 @@
+"""The command line: files it writes, its JSON, and one-line errors with status 2."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fokker_planck.cli import main
+
+PAPER = str(Path(__file__).resolve().parent.parent / "validation" / "cases" / "paper-rigid-body.toml")
+
+
+def _write(tmp_path, text, name="case.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def test_solve_direct_json(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["solve", PAPER, "--direct", "--lmax", "24", "--out", str(out), "--json", "--no-plot"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["converged"] and summary["error_vs_exact"] < 1e-12
+    z = np.load(out / "solution.npz")
+    assert z["points"].shape[1] == 3 and z["weights"].shape == z["density"].shape
+    assert z["weights"].sum() == pytest.approx(4 * math.pi, rel=1e-13)
+    assert np.sum(z["weights"] * z["density"]) == pytest.approx(1.0, rel=1e-13)
+    assert int(z["lmax"]) == 24
+    on_disk = json.loads((out / "summary.json").read_text())
+    for key in ("mass", "time", "converged", "residual", "wall_time_s", "error_vs_exact"):
+        assert key in on_disk
+    assert on_disk["provenance"]["git_revision"]
+
+
+def test_solve_evolution_writes_snapshots_and_observables(tmp_path, capsys):
+    case = _write(tmp_path, '[initial]\nkind = "von-mises-fisher"\nmean = [0, 0, 1]\nkappa = 5.0\n[time]\nt_end = 2.0\nsnapshots = [0.5, 1.0]\noutputs = 8\n[solver]\nlmax = 16\n')
+    out = tmp_path / "run"
+    assert main(["solve", case, "--out", str(out)]) == 0
+    assert "error vs" in capsys.readouterr().out
+    rows = (out / "observables.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("time,mass") and len(rows) == 1 + 9  # t = 0 and 8 outputs
+    assert sorted(p.name for p in (out / "snapshots").iterdir()) == ["t=0.5.npz", "t=1.npz"]
+    assert (out / "density.png").exists() and (out / "observables.png").exists()
+    assert main(["plot", str(out)]) == 0
+    assert (out / "snapshots" / "t=1.png").exists()
+
+
+def test_existing_output_needs_force(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    assert main(["solve", PAPER, "--direct", "--lmax", "8", "--out", str(out), "--no-plot"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--force" in err[0]
+    assert (out / "keep.txt").exists()
+    assert main(["solve", PAPER, "--direct", "--lmax", "8", "--out", str(out), "--no-plot", "--force"]) == 0
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("[system]\ninertia = [1, 2]\n", "[system] inertia"),
+        ("[system]\ninertai = [1, 2, 3]\n", "unknown key [system] 'inertai'"),
+        ("[noise]\nsigma = -1\n", "[noise] sigma = -1"),
+        ("[dissipation]\ntheta = -0.5\n", "[dissipation] theta = -0.5"),
+        ("[solver]\nlmax = 1\n", "lmax must be >= 2"),
+        ("[bogus]\nx = 1\n", "unknown section [bogus]"),
+        ("[dissipation]\nform = \"lindblad\"\n", "one of casimir, noise-matched"),
+        ("[system\n", "not valid TOML"),
+    ],
+)
+def test_bad_case_file_is_one_line_status_2(tmp_path, capsys, text, needle):
+    case = _write(tmp_path, text)
+    assert main(["solve", case, "--direct", "--out", str(tmp_path / "o"), "--no-plot"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert "Traceback" not in err[0]
+
+
+def test_bad_option_is_status_2(tmp_path, capsys):
+    assert main(["solve", PAPER, "--lmax", "abc", "--out", str(tmp_path / "o")]) == 2
+    assert "--lmax" in capsys.readouterr().err
+    assert main(["solve", PAPER, "--theta", "-1", "--direct", "--out", str(tmp_path / "o")]) == 2
+    assert "theta" in capsys.readouterr().err
+    assert main(["solve", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "cannot read case file" in capsys.readouterr().err
+
+
+def test_help_everywhere(capsys):
+    for argv in (["--help"], ["solve", "--help"], ["validate", "--help"], ["sample", "--help"]):
+        assert main(argv) == 0
+    assert "example" in capsys.readouterr().out
+
+
+def test_spectrum_and_sample(tmp_path, capsys):
+    assert main(["spectrum", PAPER, "--lmax", "16", "--k", "3", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["relaxation_time"] == pytest.approx(4.218, rel=1e-3) and len(s["eigenvalues"]) == 3
+    out = tmp_path / "mc"
+    assert main(["sample", PAPER, "--particles", "5000", "--dt", "0.1", "--t-end", "1.0", "--seed", "4", "--out", str(out)]) == 0
+    z = np.load(out / "samples.npz")
+    assert z["points"].shape == (5000, 3) and int(z["seed"]) == 4 and float(z["time"]) == pytest.approx(1.0)
+    assert np.allclose(np.linalg.norm(z["points"], axis=1), 1.0, atol=1e-13)

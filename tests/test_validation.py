@@ -1,0 +1,153 @@
+"""The validation: exact references, multiple testing, power against wrong models, every case in quick mode."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fokker_planck as fp
+from fokker_planck.cases import load_case
+from fokker_planck.sde import TimeAverage
+from fokker_planck.statistics import BinGrid, Check, holm, ks_energy, moment_features
+from fokker_planck.validation import Reference, compare_time_averages, rigid_body_uniform_energy_cdf, validate_case, validate_cases
+
+from .conftest import mc_seed
+
+CASES = sorted((Path(__file__).resolve().parent.parent / "validation" / "cases").glob("*.toml"))
+
+
+def _paper():
+    return fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))
+
+
+def test_bin_probabilities_are_exact():
+    """Against a per-bin product Gauss rule of the exact Gibbs density (entire: spectral)."""
+    m = _paper()
+    p = fp.FokkerPlanckProblem(m, lmax=32)
+    x = p.steady_state().coefficients
+    bins = BinGrid(24)
+    probs = bins.probabilities(x, 32, 1.0)
+    g, w = np.polynomial.legendre.leggauss(60)
+    ref = []
+    for b in range(bins.nz):
+        za, zb = bins.z_edges[b : b + 2]
+        z, wz = 0.5 * (zb - za) * g + 0.5 * (za + zb), 0.5 * (zb - za) * w
+        for s in range(bins.nphi):
+            a, c = bins.phi_edges[s : s + 2]
+            ph, wp = 0.5 * (c - a) * g + 0.5 * (a + c), 0.5 * (c - a) * w
+            Z, PH = np.meshgrid(z, ph, indexing="ij")
+            st = np.sqrt(1 - Z**2)
+            ref.append(np.sum(np.outer(wz, wp) * p.exact(np.stack([st * np.cos(PH), st * np.sin(PH), Z], -1))))
+    assert np.max(np.abs(probs - np.array(ref))) < 1e-14
+    uni = bins.probabilities(p.initial("uniform"), 32, 1.0)
+    assert np.allclose(uni, 1 / 24, rtol=0, atol=1e-15)
+
+
+def test_holm_step_down():
+    ps = [0.001, 0.04, 0.03, 0.2]
+    checks = [Check(name=str(i), kind="statistical", statistic=0.0, dof=1, p_value=p) for i, p in enumerate(ps)]
+    holm(checks, alpha=0.05)
+    # thresholds 0.05/4, 0.05/3, 0.05/2, 0.05: only the smallest p is rejected, then it stops
+    assert [c.passed for c in checks] == [False, True, True, True]
+
+
+def test_uniform_energy_law_is_exact():
+    """The 1-D formula against a fine quadrature, and its density peaks at the saddle c²/(2I₂)."""
+    inertia, c = (1.0, 2.0, 3.0), 1.3
+    h = fp.rigid_body(inertia)
+    pts, w = fp.sphere_quadrature(n=1500, radius=c)
+    hv = h.value(pts)
+    E = np.array([0.12, 0.2, 0.3, 0.42, 0.6, 0.8])
+    ref = np.array([np.sum(w[hv < e]) for e in E]) / (4 * math.pi * c * c)
+    got = rigid_body_uniform_energy_cdf(E, inertia, c)
+    assert np.max(np.abs(got - ref)) < 2e-3  # the node-count reference itself is O(1/n) accurate
+    grid = np.linspace(c * c / 6 + 1e-4, c * c / 2 - 1e-4, 2001)
+    cdf = rigid_body_uniform_energy_cdf(grid, inertia, c)
+    assert np.all(np.diff(cdf) >= -1e-12) and cdf[0] < 1e-3 and cdf[-1] > 1 - 1e-3
+    dens = np.gradient(cdf, grid)
+    assert abs(grid[np.argmax(dens)] - c * c / 4) < 5e-3
+
+
+@pytest.fixture(scope="module")
+def paper_time_averages():
+    """The paper's case, quick size: 32768 particles, Strang dt = 0.1, averages over t ∈ [35, 60]."""
+    m = _paper()
+    feats = moment_features(4)
+    bins = BinGrid(24)
+    r = fp.sample(m, particles=32768, dt=0.1, t_end=60.0, seed=mc_seed(1), scheme="strang", record_every=10,
+                  accumulators=[lambda: TimeAverage(feats, t_start=35.0), lambda: TimeAverage(bins.one_hot, t_start=35.0)])
+    return m, bins, r
+
+
+def _reference_density(h, beta, name, bins, lmax=48):
+    """An arbitrary Gibbs-type reference exp(-β h)/Z, projected on the basis."""
+    m = _paper()
+    p = fp.FokkerPlanckProblem(m, lmax=lmax)
+    g = fp.GibbsDensity.build(hamiltonian=h, beta=beta, radius=1.0)
+    return Reference(name=name, x=p.basis.analysis(g(p.basis.points)), lmax=lmax, radius=1.0, hamiltonian=m.hamiltonian, degree=4, bins=bins)
+
+
+def _verdict(ref, bins, r, m):
+    mom, occ = r.accumulators
+    checks = compare_time_averages(mom, occ, ref, degree=4, label="mc")
+    checks.append(ks_energy("ks", m.hamiltonian.value(r.final), ref.energy, seed=1))
+    holm(checks, alpha=0.01)
+    return all(c.passed for c in checks), checks
+
+
+def test_validation_accepts_the_right_model(paper_time_averages):
+    m, bins, r = paper_time_averages
+    ok, checks = _verdict(_reference_density(m.hamiltonian, 4.0, "right", bins), bins, r, m)
+    assert ok, [(c.name, c.p_value) for c in checks]
+
+
+@pytest.mark.parametrize(
+    "wrong",
+    ["beta off by 5%", "misprinted dissipation sign", "missing factor 1/2 on the noise"],
+)
+def test_validation_rejects_wrong_models(paper_time_averages, wrong):
+    """Power: at the quick sample size the validation FAILS against each classic mistake.
+
+    β off by 5 % (θ = 0.525); the printed sign +θΠ×(Π×∇h) has invariant law exp(+βh);
+    without the ½ of the generator the law is exp(-θh/σ²), i.e. β/2.
+    """
+    m, bins, r = paper_time_averages
+    A = np.diag([1.0, 0.5, 1 / 3])
+    refs = {
+        "beta off by 5%": (m.hamiltonian, 4.2),
+        "misprinted dissipation sign": (fp.QuadraticHamiltonian(matrix=-A), 4.0),
+        "missing factor 1/2 on the noise": (m.hamiltonian, 2.0),
+    }
+    h, beta = refs[wrong]
+    ok, checks = _verdict(_reference_density(h, beta, wrong, bins), bins, r, m)
+    assert not ok
+    assert min(c.p_value for c in checks) < 1e-6
+
+
+@pytest.mark.parametrize("path", CASES, ids=[p.stem for p in CASES])
+def test_every_case_passes_in_quick_mode(path):
+    result = validate_case(load_case(path), mode="quick")
+    own = [c for c in result["checks"] if c["kind"] != "claim"]
+    assert result["passed"], [(c["name"], c["statistic"], c["p_value"]) for c in own if not c["passed"]]
+    assert len(own) >= 2
+    assert all(c["p_value"] is None or 0 <= c["p_value"] <= 1 for c in result["checks"])
+
+
+def test_report_files(tmp_path):
+    case = load_case(CASES[[p.stem for p in CASES].index("paper-rigid-body")])
+    report = validate_cases([case], out=tmp_path, mode="quick")
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert data["passed"] == report["passed"]
+    text = (tmp_path / "report.html").read_text()
+    assert "data:image/png;base64" in text and "git_revision" in text
+    for c in data["cases"][0]["checks"]:
+        assert html.escape(c["name"]) in text
+    assert (tmp_path / "paper-rigid-body-density.png").stat().st_size > 1000
+    info = data["cases"][0]["info"]
+    assert info["seed"] == 1 and info["particles"] > 0
+    assert data["provenance"]["numpy"] == np.__version__
