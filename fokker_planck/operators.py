@@ -62,12 +62,18 @@ class SpectralLayout:
     def size(self) -> int:
         return (self.lmax + 1) ** 2
 
+    def index(self, l, m, part) -> np.ndarray:
+        """Positions of (l, m, part) in this layout (vectorised; m-major, cosine then sine)."""
+        l, m, part = (np.asarray(a, dtype=np.int64) for a in (l, m, part))
+        L = self.lmax
+        n_cos = (L + 1) * (L + 2) // 2
+        cos_off = m * (L + 1) - m * (m - 1) // 2  # Σ_{m' < m} (L + 1 - m')
+        sin_off = n_cos + cos_off - (L + 1)  # the sine block starts at m = 1
+        return np.where(part == 0, cos_off + (l - m), sin_off + (l - m))
+
     def restriction(self, lmax: int) -> np.ndarray:
         """Indices (into this layout) of the basis functions of degree ≤ lmax, in that layout's order."""
-        l, m, part = self.arrays
-        key = {(int(a), int(b), int(c)): i for i, (a, b, c) in enumerate(zip(l, m, part))}
-        sl, sm, spart = SpectralLayout(lmax).arrays
-        return np.array([key[(int(a), int(b), int(c))] for a, b, c in zip(sl, sm, spart)])
+        return self.index(*SpectralLayout(lmax).arrays)
 
 
 def _full_index(l: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -80,28 +86,20 @@ def _real_complex_maps(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     l, m, part = SpectralLayout(lmax).arrays
     n_full = (lmax + 1) ** 2
     n = l.size
-    rows, cols, vals = [], [], []
-    frows, fcols, fvals = [], [], []
+    k = np.arange(n)
     s2 = math.sqrt(2.0)
-    for k in range(n):
-        lk, mk, pk = int(l[k]), int(m[k]), int(part[k])
-        ip = lk * lk + lk + mk
-        if mk == 0:
-            rows.append(ip), cols.append(k), vals.append(1.0)
-            frows.append(k), fcols.append(ip), fvals.append(1.0)
-            continue
-        im = lk * lk + lk - mk
-        sgn = (-1.0) ** mk
-        if pk == 0:
-            rows += [ip, im]
-            cols += [k, k]
-            vals += [1 / s2, sgn / s2]
-            frows.append(k), fcols.append(ip), fvals.append(s2)
-        else:
-            rows += [ip, im]
-            cols += [k, k]
-            vals += [-1j / s2, sgn * 1j / s2]
-            frows.append(k), fcols.append(ip), fvals.append(1j * s2)
+    ip = l * l + l + m
+    im = l * l + l - m
+    zero, pos = m == 0, m > 0
+    cos_, sin_ = pos & (part == 0), pos & (part == 1)
+    sgn = np.where(m % 2 == 0, 1.0, -1.0)
+    # E: x → complex coefficients of all m (z = (x_C - i x_S)/√2, z_{-m} = (-1)^m conj z)
+    rows = np.concatenate([ip[zero], ip[cos_], im[cos_], ip[sin_], im[sin_]])
+    cols = np.concatenate([k[zero], k[cos_], k[cos_], k[sin_], k[sin_]])
+    vals = np.concatenate([np.ones(zero.sum()), np.full(cos_.sum(), 1 / s2), sgn[cos_] / s2, np.full(sin_.sum(), -1j / s2), sgn[sin_] * 1j / s2])
+    # F: back, taking the real part: x_C = Re z (m = 0), √2 Re z; x_S = Re(i√2 z)
+    frows, fcols = k, ip
+    fvals = np.where(zero, 1.0 + 0j, np.where(part == 0, s2 + 0j, 1j * s2))
     E = sp.csr_matrix((np.array(vals, complex), (rows, cols)), shape=(n_full, n))
     F = sp.csr_matrix((np.array(fvals, complex), (frows, fcols)), shape=(n, n_full))
     return E, F
@@ -137,18 +135,18 @@ def rotation_generators(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr
 @lru_cache(maxsize=16)
 def coordinate_multipliers(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
     """Multiplication by n₁, n₂, n₃ (unit vector components), truncated to degree ≤ lmax."""
-    l, m, part = SpectralLayout(lmax).arrays
+    lay = SpectralLayout(lmax)
+    l, m, part = lay.arrays
     n = l.size
-    key = {(int(a), int(b), int(c)): i for i, (a, b, c) in enumerate(zip(l, m, part))}
-    rows, cols, vals = [], [], []
-    for k in range(n):
-        lk, mk, pk = int(l[k]), int(m[k]), int(part[k])
-        a = math.sqrt(((lk + 1) ** 2 - mk * mk) / ((2 * lk + 1) * (2 * lk + 3)))
-        if lk + 1 <= lmax:
-            rows.append(key[(lk + 1, mk, pk)]), cols.append(k), vals.append(a)
-        if lk - 1 >= mk:
-            b = math.sqrt((lk * lk - mk * mk) / ((2 * lk - 1) * (2 * lk + 1)))
-            rows.append(key[(lk - 1, mk, pk)]), cols.append(k), vals.append(b)
+    cols = np.arange(n)
+    lf, mf = l.astype(float), m.astype(float)
+    up = l + 1 <= lmax
+    a = np.sqrt(((lf + 1) ** 2 - mf**2) / ((2 * lf + 1) * (2 * lf + 3)))
+    dn = l - 1 >= m
+    bcoef = np.sqrt(np.maximum(lf**2 - mf**2, 0.0) / ((2 * lf - 1) * (2 * lf + 1)))
+    rows = np.concatenate([lay.index(l[up] + 1, m[up], part[up]), lay.index(l[dn] - 1, m[dn], part[dn])])
+    vals = np.concatenate([a[up], bcoef[dn]])
+    cols = np.concatenate([cols[up], cols[dn]])
     Mz = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
     Lx, Ly, _ = rotation_generators(lmax)
     Mx = (Mz @ Ly - Ly @ Mz).tocsr()

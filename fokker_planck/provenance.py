@@ -26,6 +26,16 @@ def git_revision() -> str:
         return "unknown"
 
 
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def _version(pkg: str) -> str:
     try:
         return metadata.version(pkg)
@@ -45,6 +55,6 @@ def provenance() -> dict:
         "numba": _version("numba"),
         "matplotlib": _version("matplotlib"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}",
-        "processor": platform.processor() or "unknown",
+        "processor": _cpu_model(),
         "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }

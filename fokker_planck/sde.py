@@ -23,6 +23,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Callable, Sequence
 
 import numpy as np
@@ -306,7 +307,7 @@ class _FunctionInitial:
         return _check_initial(self.system, self.f(rng, hi - lo), hi - lo)
 
 
-def _run_streams(system, scheme_name, streams, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories):
+def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories):
     """Worker: run the given stream indices; returns (finals, snapshots, accumulators)."""
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
@@ -380,7 +381,7 @@ def sample(
     records = set(range(record_every, nsteps + 1, record_every)) if accumulators else set()
     marks = sorted(records | set(snap_steps) | {nsteps})
     seg_steps = np.diff([0] + marks).tolist()
-    seg_times = [m * dt for m in marks]
+    seg_times = [round(m * dt, 12) for m in marks]  # snapshot keys: whole steps, round-off removed
     snapshot_idx = [marks.index(k) for k in snap_steps]
 
     if isinstance(initial, str):
@@ -394,7 +395,8 @@ def sample(
 
     n_streams = (particles + STREAM_SIZE - 1) // STREAM_SIZE
     batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
-    args = (system, scheme, None, particles, int(seed), dt, seg_steps, seg_times, init, keep_final, snapshot_idx, tuple(accumulators))
+    run = partial(_run_streams, system, scheme, n_total=particles, seed=int(seed), dt=dt, seg_steps=seg_steps, seg_times=seg_times,
+                  initial=init, keep_final=keep_final, snapshot_idx=snapshot_idx, acc_factories=tuple(accumulators))
     finals, snaps, accs_total = {}, {i: {} for i in snapshot_idx}, [f() for f in accumulators]
     done_streams: list[int] = []
     interrupted = False
@@ -418,10 +420,10 @@ def sample(
     try:
         if workers == 1 or len(batches) == 1:
             for b in batches:
-                absorb(_run_streams(*(args[:2] + (b,) + args[3:])), b)
+                absorb(run(b), b)
         else:
             with ProcessPoolExecutor(max_workers=workers) as ex:
-                futs = [(ex.submit(_run_streams, *(args[:2] + (b,) + args[3:])), b) for b in batches]
+                futs = [(ex.submit(run, b), b) for b in batches]
                 for fut, b in futs:
                     absorb(fut.result(), b)
     except KeyboardInterrupt:

@@ -1,0 +1,135 @@
+"""Benchmark of the spectral solver (issue: steady state, one time step, relaxation time).
+
+Prints its figures and writes them, with the machine and versions, to
+validation/results/benchmarks-solver.json.  Run:  .venv/bin/python validation/bench_solver.py
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import fokker_planck as fp
+from fokker_planck.files import write_json
+from fokker_planck.provenance import provenance
+
+OUT = Path(__file__).resolve().parent / "results" / "benchmarks-solver.json"
+
+
+def paper(lmax=None):
+    return fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))
+
+
+COLD = """
+import time, json
+import fokker_planck as fp
+m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))
+t = time.perf_counter()
+{body}
+print(json.dumps(time.perf_counter() - t))
+"""
+
+
+def cold(body: str, repeats: int = 5) -> float:
+    """Median wall time of ``body`` in fresh interpreters (after the imports)."""
+    times = []
+    for _ in range(repeats):
+        out = subprocess.run([sys.executable, "-c", COLD.format(body=body)], capture_output=True, text=True, check=True).stdout
+        times.append(json.loads(out.strip().splitlines()[-1]))
+    return statistics.median(times)
+
+
+def warm(fn, repeats: int = 20) -> float:
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def main() -> dict:
+    res: dict = {"provenance": provenance()}
+    m = paper()
+    exact = fp.exact_invariant_density(m)
+
+    # 1. steady state at lmax 32, assembly included, to max relative error <= 1e-12
+    def steady32():
+        op = fp.FokkerPlanckOperator(m, lmax=32)
+        return fp.steady_state(op, exact=exact)
+
+    r = steady32()
+    res["steady_state_lmax32"] = {
+        "error_vs_gibbs": r.error_vs_exact,
+        "warm_s": warm(steady32),
+        "cold_s": cold("op = fp.FokkerPlanckOperator(m, lmax=32); r = fp.steady_state(op)"),
+        "target_s": 0.020,
+        "dedalus_reference_s": 0.66,
+    }
+
+    # 2. one time step at lmax 63
+    op63 = fp.FokkerPlanckOperator(m, lmax=63)
+    p63 = fp.FokkerPlanckProblem(m, lmax=63)
+    x = p63.initial("von-mises-fisher", mean=[1, 1, 1], kappa=10.0)
+    steps = {}
+    for name, dt in (("sbdf2", 0.02), ("cnab2", 0.02), ("crank-nicolson", 0.1), ("bdf2", 0.1)):
+        st = fp.get_scheme(name).stepper(drift=op63.drift_matrix, diffusion=op63.diffusion_matrix, dt=dt)
+        y = st.step(st.step(x))
+        t = time.perf_counter()
+        n = 300
+        for _ in range(n):
+            y = st.step(y)
+        steps[name] = {"per_step_s": (time.perf_counter() - t) / n, "dt": dt}
+    steps["matrix_free_apply"] = {"per_apply_s": warm(lambda: op63.apply(x), 200)}
+    steps["sparse_matvec"] = {"per_apply_s": warm(lambda: op63.matrix @ x, 200), "nnz": int(op63.matrix.nnz)}
+    res["time_step_lmax63"] = {**steps, "target_s": 0.0006, "dedalus_reference_s": 0.0063}
+
+    # 3. relaxation time at lmax 48, assembly included
+    def relax48():
+        return fp.relaxation_spectrum(fp.FokkerPlanckOperator(m, lmax=48), k=4)
+
+    s = relax48()
+    res["relaxation_time_lmax48"] = {
+        "relaxation_time": s.relaxation_time,
+        "eigenvalues": [[z.real, z.imag] for z in s.eigenvalues],
+        "warm_s": warm(relax48, 10),
+        "cold_s": cold("s = fp.relaxation_spectrum(fp.FokkerPlanckOperator(m, lmax=48), k=4)"),
+        "target_s": 0.2,
+    }
+
+    # 4. the Dedalus comparison run: time stepping at lmax 31 to 1e-10 of the Gibbs state
+    p31 = fp.FokkerPlanckProblem(m, lmax=31)
+    x0 = p31.initial("von-mises-fisher", mean=[1, 1, 1], kappa=10.0)
+
+    def to_gibbs(method, dt):
+        t = time.perf_counter()
+        r = p31.evolve(x0, t_end=400.0, output_times=np.arange(dt * 8, 400.0 + 1e-9, dt * 8), method=method, dt=dt)
+        err = r.history["error_vs_exact"]
+        hit = int(np.argmax(err < 1e-10)) if np.any(err < 1e-10) else None
+        return {"dt": dt, "wall_s": time.perf_counter() - t, "t_reach_1e-10": None if hit is None else float(r.history["time"][hit]),
+                "final_error": float(err[-1])}
+
+    res["evolve_to_gibbs_lmax31"] = {"bdf2_dt1.25": to_gibbs("bdf2", 1.25), "note": "wall time covers the whole run to t = 400 with observables every 8 steps"}
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    write_json(OUT, res)
+    return res
+
+
+if __name__ == "__main__":
+    r = main()
+    s, ts, rl = r["steady_state_lmax32"], r["time_step_lmax63"], r["relaxation_time_lmax48"]
+    print(f"steady state lmax 32 (assembly included): warm {s['warm_s'] * 1e3:.1f} ms, cold {s['cold_s'] * 1e3:.1f} ms, error vs Gibbs {s['error_vs_gibbs']:.2e} (target 20 ms; Dedalus 660 ms to 1e-10)")
+    for k in ("sbdf2", "cnab2", "crank-nicolson", "bdf2"):
+        print(f"one {k} step at lmax 63: {ts[k]['per_step_s'] * 1e3:.3f} ms (target 0.6 ms; Dedalus 6.3 ms)")
+    print(f"matrix-free apply at lmax 63: {ts['matrix_free_apply']['per_apply_s'] * 1e3:.3f} ms; sparse matvec {ts['sparse_matvec']['per_apply_s'] * 1e3:.3f} ms (nnz {ts['sparse_matvec']['nnz']})")
+    print(f"relaxation time at lmax 48: {rl['relaxation_time']:.10f}; warm {rl['warm_s'] * 1e3:.1f} ms, cold {rl['cold_s'] * 1e3:.1f} ms (target 200 ms)")
+    e = r["evolve_to_gibbs_lmax31"]["bdf2_dt1.25"]
+    print(f"bdf2, dt = 1.25, lmax 31: 1e-10 of Gibbs reached at t = {e['t_reach_1e-10']}, whole run {e['wall_s']:.2f} s")
+    print(f"wrote {OUT}")
