@@ -388,7 +388,11 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
 
         fig, ax = plt.subplots(figsize=(6.5, 4))
         for t, Xt in sorted(r.snapshots.items()):
-            ax.hist(np.sum(Xt[:, :3] ** 2, axis=1), bins=80, density=True, histtype="step", label=f"t = {t:g}")
+            line = ax.hist(np.sum(Xt[:, :3] ** 2, axis=1), bins=80, density=True, histtype="step", label=f"t = {t:g}")[2][0]
+            bound = (1.0 + ht.mg * np.linalg.norm(ht.chi) * t) ** 2  # |Π₀| = 1 for the uniform start
+            ax.axvline(bound, color=line.get_edgecolor(), ls=":", lw=1)
+        ax.plot([], [], "k:", lw=1, label="(|Π₀| + mg|χ| t)², §6.3 bound")
+        ax.set_xscale("log")
         ax.set_xlabel("|Π|²")
         ax.set_ylabel("density")
         ax.set_title(f"{case.name}: law of |Π|² against time")

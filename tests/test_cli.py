@@ -105,3 +105,23 @@ def test_spectrum_and_sample(tmp_path, capsys):
     z = np.load(out / "samples.npz")
     assert z["points"].shape == (5000, 3) and int(z["seed"]) == 4 and float(z["time"]) == pytest.approx(1.0)
     assert np.allclose(np.linalg.norm(z["points"], axis=1), 1.0, atol=1e-13)
+
+
+def test_interrupted_solve_keeps_written_snapshots(tmp_path, monkeypatch, capsys):
+    """A Ctrl-C during the run: status 130, and the snapshots and rows already written are intact."""
+    import fokker_planck.cli as cli
+
+    def interrupt_late(self, done, total):
+        if done >= 1.0:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli._Progress, "__call__", interrupt_late)
+    case = _write(tmp_path, "[time]\nt_end = 2.0\nsnapshots = [0.5, 1.0]\noutputs = 4\n[solver]\nlmax = 12\n")
+    out = tmp_path / "run"
+    assert main(["solve", case, "--out", str(out), "--no-plot"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    z = np.load(out / "snapshots" / "t=0.5.npz")
+    assert float(z["time"]) == 0.5 and np.isfinite(z["coefficients"]).all()
+    assert not list(out.glob(".*.tmp")) and not list((out / "snapshots").glob(".*.tmp"))
+    rows = (out / "observables.csv").read_text().strip().splitlines()
+    assert len(rows) >= 3  # header, t = 0, t = 0.5 at least

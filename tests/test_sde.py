@@ -229,3 +229,16 @@ def test_bad_input_is_refused():
         fp.sample(m, particles=2, dt=0.1, t_end=1.0, seed=1, scheme="euler-maruyama")
     with pytest.raises(fp.InvalidParameterError, match="seed"):
         fp.sample(m, particles=2, dt=0.1, t_end=1.0, seed=-1)
+
+
+def test_interrupted_run_keeps_finished_streams():
+    """Ctrl-C after the first batch: the finished stream is returned, identical to a full run's."""
+    m = _paper()
+    full = fp.sample(m, particles=3 * STREAM_SIZE, dt=0.1, t_end=0.5, seed=9, block=1)
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    part = fp.sample(m, particles=3 * STREAM_SIZE, dt=0.1, t_end=0.5, seed=9, block=1, progress=stop)
+    assert part.interrupted and part.particles_done == STREAM_SIZE
+    assert np.array_equal(part.final, full.final[:STREAM_SIZE])
