@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from .evolution import EvolutionResult, evolve
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, InvalidTypeError
 from .measures import (
     GibbsDensity,
     check_density_coefficients,
@@ -37,7 +37,7 @@ class FokkerPlanckProblem:
 
     def __init__(self, model: Model, *, lmax: int) -> None:
         if not isinstance(model, Model):
-            raise InvalidParameterError(f"model must be a fokker_planck.Model, got {model!r}")
+            raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
         self.model = model
         self.operator = FokkerPlanckOperator(model, lmax=lmax)
         self.basis = self.operator.basis

@@ -86,24 +86,26 @@ def _imex_euler(s: Stepper, x):
     return s._solver("D", 1.0, s.dt).solve(x + s.dt * Ax)
 
 
-def _sbdf2(s: Stepper, x):
-    if s._prev is None:
-        return _imex_euler(s, x)
+def _imex_history(s: Stepper, x):
+    """(x_{n-1}, A x_{n-1}, A x_n), remembering x_n for the next step."""
     xm, Axm = s._prev
     Ax = s._A(x)
     s._prev = (x, Ax)
-    rhs = 2.0 * x - 0.5 * xm + s.dt * (2.0 * Ax - Axm)
-    return s._solver("D", 1.5, s.dt).solve(rhs)
+    return xm, Axm, Ax
+
+
+def _sbdf2(s: Stepper, x):
+    if s._prev is None:
+        return _imex_euler(s, x)
+    xm, Axm, Ax = _imex_history(s, x)
+    return s._solver("D", 1.5, s.dt).solve(2.0 * x - 0.5 * xm + s.dt * (2.0 * Ax - Axm))
 
 
 def _cnab2(s: Stepper, x):
     if s._prev is None:
         return _imex_euler(s, x)
-    xm, Axm = s._prev
-    Ax = s._A(x)
-    s._prev = (x, Ax)
-    rhs = x + 0.5 * s.dt * (s.D @ x) + s.dt * (1.5 * Ax - 0.5 * Axm)
-    return s._solver("D", 1.0, 0.5 * s.dt).solve(rhs)
+    xm, Axm, Ax = _imex_history(s, x)
+    return s._solver("D", 1.0, 0.5 * s.dt).solve(x + 0.5 * s.dt * (s.D @ x) + s.dt * (1.5 * Ax - 0.5 * Axm))
 
 
 def _implicit_euler(s: Stepper, x):

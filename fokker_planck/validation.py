@@ -330,6 +330,25 @@ def _energy_law_checks(model: Model, energies: np.ndarray, seed: int) -> list[Ch
     return checks
 
 
+def _log_fibre_gibbs(G: np.ndarray, ht: HeavyTop, beta: float, *, casimir: float) -> np.ndarray:
+    """log ∫ exp(-β h(Π, Γ)) d²p over the fibre Π = cΓ + p, p ⊥ Γ (|Γ| = 1), up to a constant.
+
+    With A = I⁻¹ and an orthonormal basis (e₁, e₂) of Γ⊥: Q = [eᵢ·Aeⱼ], g = [eᵢ·AΓ] c, and
+    ∫ exp(-β/2 (c²Γ·AΓ + 2p·g + p·Qp)) d²p = (2π/β) det(Q)^{-1/2} exp(-β/2 (c²Γ·AΓ - g·Q⁻¹g)).
+    """
+    A = ht.inverse_inertia
+    a = np.where(np.abs(G[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    e1 = np.cross(G, a)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(G, e1)
+    E = np.stack([e1, e2], axis=1)  # (n, 2, 3)
+    Q = np.einsum("nia,ab,njb->nij", E, A, E)
+    g = casimir * np.einsum("nia,ab,nb->ni", E, A, G)
+    sol = np.linalg.solve(Q, g[..., None])[..., 0]
+    quad = casimir**2 * np.einsum("na,ab,nb->n", G, A, G) - np.einsum("ni,ni->n", g, sol)
+    return -0.5 * beta * quad - 0.5 * np.log(np.linalg.det(Q)) - beta * ht.mg * G @ ht.chi
+
+
 def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
     ht: HeavyTop = case.system
     mc, v = case["monte-carlo"], case["validation"]
@@ -379,6 +398,12 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
         checks.append(wald_chi2(f"paper §3 claim: Γ-marginal ∝ exp(-2θ mg Γ·χ/σ²) (κ = {kappa:.3g}); time-averaged <Y_lm(Γ)>", mom.mean - ref, mom.cov, kind="claim",
                                 detail=f"{mom.particles} particles from t = {case.burn_in:g}; σ² taken as tr(S)/3; time-averaged <Γ> = {mean_gamma}, "
                                        f"claimed {np.round((w * dens) @ pts, 4).tolist()}"))
+        # the Γ-marginal the joint Gibbs law exp(-βh) on the orbit would have (β = 2θ/σ²): the
+        # fibre Π = (Π·Γ)Γ + p, p ⊥ Γ, integrated in closed form (a 2-D Gaussian integral)
+        beta = 2 * ht.theta / s2
+        gdens = np.exp(_log_fibre_gibbs(pts, ht, beta, casimir=1.0) - np.log(np.sum(w * np.exp(_log_fibre_gibbs(pts, ht, beta, casimir=1.0)))))
+        checks.append(wald_chi2(f"Γ-marginal of the joint Gibbs law exp(-2θh/σ²) on the orbit; time-averaged <Y_lm(Γ)>", mom.mean - (w * gdens) @ feats(pts), mom.cov, kind="claim",
+                                detail=f"is the joint law Gibbs?  that law's <Γ> = {np.round((w * gdens) @ pts, 4).tolist()}"))
     info = {"particles": r.particles_done, "dt": r.dt, "t_end": r.t_end, "scheme": r.scheme, "seed": mc["seed"], "burn_in": case.burn_in,
             "mean_abs_Pi_at": {f"{t:g}": float(np.mean(np.linalg.norm(Xt[:, :3], axis=1))) for t, Xt in r.snapshots.items()}}
     if out is not None:
