@@ -194,6 +194,8 @@ class Case:
     system: Model | HeavyTop
     sections: dict
     raw: dict
+    #: (section, key) -> value given on the command line; they win over [validation.quick/full]
+    overrides: tuple = ()
 
     @property
     def is_heavy_top(self) -> bool:
@@ -220,7 +222,7 @@ class Case:
             if sec not in SCHEMA or sec == "validation" or not isinstance(table, dict):
                 raise CaseError(f"{self.source}: [validation.{mode}] {sec!r} must be a table of one of {', '.join(s for s in SCHEMA if s != 'validation')}")
             raw.setdefault(sec, {}).update(table)
-        return parse_case(raw, source=self.source, name=self.name)
+        return apply_overrides(parse_case(raw, source=self.source, name=self.name), dict(self.overrides))
 
 
 def _build_system(s: dict, noise: dict, diss: dict, source: str) -> Model | HeavyTop:
@@ -282,4 +284,7 @@ def apply_overrides(case: Case, overrides: dict[tuple[str, str], Any]) -> Case:
         if sec == "noise" and key == "sigma":
             raw.setdefault("noise", {}).pop("vectors", None)
         raw.setdefault(sec, {})[key] = val
-    return parse_case(raw, source=case.source, name=case.name)
+    parsed = parse_case(raw, source=case.source, name=case.name)
+    merged = dict(case.overrides)
+    merged.update(overrides)
+    return Case(name=parsed.name, source=parsed.source, system=parsed.system, sections=parsed.sections, raw=parsed.raw, overrides=tuple(merged.items()))

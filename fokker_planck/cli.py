@@ -303,7 +303,8 @@ EXAMPLES = {
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Noise and dissipation on coadjoint orbits: spectral Fokker-Planck solves, Monte Carlo, validation.",
-                epilog="case-file keys (section, key, expected, default):\n" + schema_text(), formatter_class=argparse.RawDescriptionHelpFormatter)
+                epilog="\n\n".join(EXAMPLES.values()) + "\n\ncase-file keys (section, key, expected, default):\n" + schema_text(),
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     common = _Parser(add_help=False)
     common.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")

@@ -120,10 +120,10 @@ def von_mises_fisher_sample(rng: np.random.Generator, n: int, *, mean, kappa: fl
 class TimeAverage:
     """Per-particle time averages of features f(state) (n, F) over t ∈ [t_start, t_end].
 
-    After the run: ``mean`` (F,) over particles of the time averages, ``cov`` (F, F) the
-    covariance of the mean (spread across independent particles / N), and
-    ``effective_sample_size`` (F,) = Var_instantaneous / (N · Var(mean)) × N... i.e. how many
-    independent draws the time-averaged estimate is worth.
+    After the run: ``mean`` (F,) over particles of the time averages; ``cov`` (F, F) the
+    covariance of that mean (the spread of the independent particles' averages / N, so the
+    autocorrelation along each path is accounted for); ``effective_sample_size`` (F,) the
+    number of independent draws the estimate is worth, Var(one draw) / Var(mean).
     """
 
     def __init__(self, features: Callable[[np.ndarray], np.ndarray], *, t_start: float = 0.0, name: str = "time-average") -> None:

@@ -125,3 +125,12 @@ def test_interrupted_solve_keeps_written_snapshots(tmp_path, monkeypatch, capsys
     assert not list(out.glob(".*.tmp")) and not list((out / "snapshots").glob(".*.tmp"))
     rows = (out / "observables.csv").read_text().strip().splitlines()
     assert len(rows) >= 3  # header, t = 0, t = 0.5 at least
+
+
+def test_command_line_overrides_win_over_the_mode_tables():
+    from fokker_planck.cases import apply_overrides, load_case
+
+    case = apply_overrides(load_case(PAPER), {("monte-carlo", "particles"): 5000})
+    assert case.with_mode("quick")["monte-carlo"]["particles"] == 5000
+    assert case.with_mode("quick")["monte-carlo"]["dt"] == 0.1  # the rest of the quick table still applies
+    assert load_case(PAPER).with_mode("full")["monte-carlo"]["particles"] == 400000

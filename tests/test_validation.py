@@ -151,3 +151,40 @@ def test_report_files(tmp_path):
     info = data["cases"][0]["info"]
     assert info["seed"] == 1 and info["particles"] > 0
     assert data["provenance"]["numpy"] == np.__version__
+
+
+class _ItoMisread(fp.Model):
+    """The model a user gets by reading the noise as Itô and projecting back on the sphere.
+
+    Itô noise Π × σ_i dW_i equals the Stratonovich noise plus the drift -½ Σ_i (Π × σ_i) × σ_i
+    = -½ (SΠ - tr(S) Π); on the sphere its tangential part -½ (SΠ)_⊥ = ω_extra × Π remains,
+    ω_extra = -Π × SΠ / (2c²).  It vanishes for isotropic noise, not for anisotropic noise.
+    """
+
+    def omega(self, Pi):
+        Pi = np.asarray(Pi, dtype=float)
+        return super().omega(Pi) - np.cross(Pi, Pi @ self.noise.covariance) / (2 * self.casimir**2)
+
+    def omega_polynomial(self):
+        w0, W1, W2 = super().omega_polynomial()
+        eps = fp.model.LEVI_CIVITA
+        return w0, W1, W2 - np.einsum("jab,bd->jad", eps, self.noise.covariance) / (2 * self.casimir**2)
+
+
+def test_validation_rejects_ito_noise_read_as_stratonovich():
+    vectors = fp.Noise(vectors=[[0.8, 0.0, 0.0], [0.0, 0.4, 0.3]])
+    right = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=vectors, dissipation=fp.Dissipation(1.0, "noise-matched"))
+    wrong = _ItoMisread(hamiltonian=right.hamiltonian, noise=vectors, dissipation=right.dissipation)
+    x = np.array([[0.3, -0.5, 0.8]]) / np.linalg.norm([0.3, -0.5, 0.8])
+    assert np.max(np.abs(np.cross(wrong.omega(x) - right.omega(x), x))) > 0.01  # the drifts differ on the sphere
+    feats = moment_features(4)
+    bins = BinGrid(24)
+    r = fp.sample(right, particles=32768, dt=0.1, t_end=70.0, seed=mc_seed(2), scheme="strang", record_every=10,
+                  accumulators=[lambda: TimeAverage(feats, t_start=50.0), lambda: TimeAverage(bins.one_hot, t_start=50.0)])
+    verdicts = {}
+    for name, model in (("right", right), ("ito", wrong)):
+        p = fp.FokkerPlanckProblem(model, lmax=32)
+        ref = Reference(name=name, x=p.steady_state().coefficients, lmax=32, radius=1.0, hamiltonian=right.hamiltonian, degree=4, bins=bins)
+        verdicts[name] = _verdict(ref, bins, r, right)
+    assert verdicts["right"][0], [(c.name, c.p_value) for c in verdicts["right"][1]]
+    assert not verdicts["ito"][0] and min(c.p_value for c in verdicts["ito"][1]) < 1e-6
