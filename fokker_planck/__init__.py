@@ -23,7 +23,7 @@ from .measures import GibbsDensity, exact_invariant_density, sphere_quadrature, 
 from .model import Dissipation, FunctionHamiltonian, Hamiltonian, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
 from .operators import FokkerPlanckOperator, coordinate_multipliers, rotation_generators
 from .problem import FokkerPlanckProblem
-from .sde import SDE_SCHEMES, SampleResult, TimeAverage, get_sde_scheme, sample, uniform_on_sphere, von_mises_fisher_sample
+from .sde import SDE_SCHEMES, SampleResult, TimeAverage, VonMisesFisherInitial, get_sde_scheme, sample, uniform_on_sphere, von_mises_fisher_sample
 from .steady import SpectrumResult, SteadyStateResult, relaxation_spectrum, steady_state
 from .timestepping import SCHEMES, get_scheme
 
@@ -49,6 +49,7 @@ __all__ = [
     "SDE_SCHEMES",
     "SampleResult",
     "TimeAverage",
+    "VonMisesFisherInitial",
     "get_sde_scheme",
     "sample",
     "uniform_on_sphere",

@@ -224,7 +224,9 @@ def _cmd_sample(args) -> dict:
     progress = _Progress("sample", None if not args.json else False)
     init: Any = "uniform"
     if not case.is_heavy_top and case["initial"]["kind"] == "von-mises-fisher":
-        init = _VmfInit(case["initial"]["mean"], case["initial"]["kappa"], case.system.casimir)
+        from .sde import VonMisesFisherInitial
+
+        init = VonMisesFisherInitial(mean=case["initial"]["mean"], kappa=case["initial"]["kappa"], radius=case.system.casimir)
     r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init, block=mc["block"], workers=mc["workers"], progress=progress)
     progress.close()
     write_npz(out / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme)
@@ -238,16 +240,6 @@ def _cmd_sample(args) -> dict:
     if r.interrupted:
         summary["_status"] = 130
     return summary
-
-
-class _VmfInit:
-    def __init__(self, mean, kappa, radius):
-        self.mean, self.kappa, self.radius = mean, kappa, radius
-
-    def __call__(self, rng, n):
-        from .sde import von_mises_fisher_sample
-
-        return von_mises_fisher_sample(rng, n, mean=self.mean, kappa=self.kappa, radius=self.radius)
 
 
 def _cmd_validate(args) -> dict:

@@ -41,6 +41,7 @@ __all__ = [
     "sample",
     "uniform_on_sphere",
     "von_mises_fisher_sample",
+    "VonMisesFisherInitial",
     "STREAM_SIZE",
 ]
 
@@ -114,6 +115,18 @@ def von_mises_fisher_sample(rng: np.random.Generator, n: int, *, mean, kappa: fl
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(mu, e1)
     return radius * (np.outer(s * np.cos(phi), e1) + np.outer(s * np.sin(phi), e2) + np.outer(w, mu))
+
+
+@dataclass(frozen=True)
+class VonMisesFisherInitial:
+    """A picklable initial law for :func:`sample`: von Mises–Fisher on S²_c (``f(rng, n) -> (n, 3)``)."""
+
+    mean: Sequence[float]
+    kappa: float
+    radius: float = 1.0
+
+    def __call__(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return von_mises_fisher_sample(rng, n, mean=self.mean, kappa=self.kappa, radius=self.radius)
 
 
 # -- accumulators -------------------------------------------------------------------------

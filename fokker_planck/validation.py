@@ -36,7 +36,7 @@ from .model import HeavyTop, Model
 from .problem import FokkerPlanckProblem
 from .files import write_json
 from .provenance import provenance
-from .sde import TimeAverage, sample, von_mises_fisher_sample
+from .sde import TimeAverage, VonMisesFisherInitial, sample
 from .statistics import (
     BinGrid,
     Check,
@@ -139,7 +139,7 @@ def rigid_body_uniform_energy_cdf(E: np.ndarray, inertia, radius: float, nodes: 
 
 
 # -- figures ---------------------------------------------------------------------------
-def _figures(out: Path, tag: str, *, problem, x, points, ref_exact, energies, moment_checks, convergence):
+def _figures(out: Path, tag: str, *, problem, x, law, points, ref_exact, energies, moment_checks, convergence):
     from .plotting import plot_density_pair, save
     import matplotlib.pyplot as plt
 
@@ -154,7 +154,6 @@ def _figures(out: Path, tag: str, *, problem, x, points, ref_exact, energies, mo
                                              titles=("solver density", f"sampler histogram ({len(points)} samples, 192 bins)"))
     if energies is not None and len(energies):
         fig, ax = plt.subplots(figsize=(6.5, 4))
-        law = EnergyLaw(problem.model.hamiltonian, x, problem.lmax, b.radius)
         ax.hist(energies, bins=law.hist_edges, density=True, alpha=0.45, label=f"sampler ({len(energies)})")
         ctr = 0.5 * (law.hist_edges[1:] + law.hist_edges[:-1])
         ax.plot(ctr, law.hist_density, "k-", lw=1.2, label="solver")
@@ -250,7 +249,7 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
             info.update(particles=r.particles_done, steps=r.steps, dt=r.dt, t_end=r.t_end, burn_in=case.burn_in, scheme=r.scheme, seed=seed,
                         effective_sample_size=float(np.min(mom.effective_sample_size)), lmax=problem.lmax, exact_law=None if problem.exact is None else problem.exact.describe())
             if out is not None:
-                figures = _figures(out, tag, problem=problem, x=x, points=r.final, ref_exact=ref_exact, energies=energies, moment_checks=zc, convergence=convergence)
+                figures = _figures(out, tag, problem=problem, x=x, law=ref.energy, points=r.final, ref_exact=ref_exact, energies=energies, moment_checks=zc, convergence=convergence)
         elif kind == "transient":
             init = case["initial"]
             if init["kind"] != "von-mises-fisher":
@@ -262,7 +261,7 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
             timings["solver_s"] = time.perf_counter() - ts
             ts = time.perf_counter()
             r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=times[-1], seed=seed, scheme=mc["scheme"], snapshot_times=times,
-                       initial=_Vmf(init["mean"], init["kappa"], model.casimir), block=mc["block"], workers=mc["workers"])
+                       initial=VonMisesFisherInitial(mean=init["mean"], kappa=init["kappa"], radius=model.casimir), block=mc["block"], workers=mc["workers"])
             timings["sampler_s"] = time.perf_counter() - ts
             for t, xt in zip(ev.times[1:], ev.snapshots[1:]):
                 pts = r.snapshots[min(r.snapshots, key=lambda s: abs(s - t))]
@@ -273,7 +272,7 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
             last_t = ev.times[-1]
             info.update(particles=r.particles_done, dt=r.dt, scheme=r.scheme, seed=seed, times=list(times), lmax=problem.lmax, initial=init)
             if out is not None:
-                figures = _figures(out, tag, problem=problem, x=ev.coefficients, points=r.snapshots[max(r.snapshots)], ref_exact=None,
+                figures = _figures(out, tag, problem=problem, x=ev.coefficients, law=ref.energy, points=r.snapshots[max(r.snapshots)], ref_exact=None,
                                    energies=model.hamiltonian.value(r.snapshots[max(r.snapshots)]), moment_checks=checks[-3:], convergence=None)
                 info["figure_time"] = last_t
         else:
@@ -295,14 +294,6 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
         "timings_s": {**timings, "total": time.perf_counter() - t0},
         "figures": figures,
     }
-
-
-class _Vmf:
-    def __init__(self, mean, kappa, radius):
-        self.mean, self.kappa, self.radius = mean, kappa, radius
-
-    def __call__(self, rng, n):
-        return von_mises_fisher_sample(rng, n, mean=self.mean, kappa=self.kappa, radius=self.radius)
 
 
 def _energy_law_checks(model: Model, energies: np.ndarray, seed: int) -> list[Check]:
