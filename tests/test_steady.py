@@ -97,7 +97,7 @@ def test_spectrum_is_independent_of_truncation(paper_model):
 
 
 def test_tiny_relaxation_rate_is_accurate():
-    """A uniaxial magnet with a high barrier, h = -½K Π₃²: λ₁ ≈ 1e-9 of the fastest rates.
+    """A uniaxial magnet with a high barrier, h = -½K Π₃²: λ₁ ≈ 2e-10 of the fastest rates.
 
     The axially symmetric problem keeps the m = 0, odd-l block to itself; its eigenvalues,
     computed in 40-digit arithmetic (mpmath), are the reference for the double-precision
