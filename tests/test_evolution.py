@@ -101,3 +101,25 @@ def test_evolution_to_steady_state(paper_model):
     assert r.error_vs_exact < 1e-8
     assert np.all(np.diff(r.history["mean_energy"][-10:]) <= 1e-15)  # relaxes monotonically at the end
     assert r.history["min_density"][-1] > 0
+
+
+@pytest.mark.parametrize("name", ["sbdf2", "cnab2", "bdf2"])
+def test_steppers_are_stable_for_stiff_diffusion_at_large_lmax(name, paper_model):
+    """lmax 64: the diffusion eigenvalues reach -½σ²·64·65 = -520, so an explicit treatment
+    would need dt < 2/520 ≈ 0.004; at dt = 0.05 (13× that) the schemes stay accurate."""
+    p = fp.FokkerPlanckProblem(paper_model, lmax=64)
+    x0 = p.initial("von-mises-fisher", mean=[1, 0, 1], kappa=20.0)
+    ref = p.evolve(x0, t_end=2.0, output_times=[2.0]).coefficients
+    r = p.evolve(x0, t_end=2.0, output_times=[2.0], method=name, dt=0.05)
+    assert r.steps == 40
+    assert np.linalg.norm(r.coefficients - ref) < 1e-2 * np.linalg.norm(ref - p.initial("uniform"))
+    assert abs(r.history["mass"][-1] - 1) < 1e-13
+
+
+def test_blow_up_is_reported_not_returned(paper_model):
+    """Explicit drift at a step far beyond its stability limit: a clear error, not garbage."""
+    m = fp.Model(hamiltonian=fp.rigid_body([0.1, 0.2, 0.3]), noise=fp.Noise.isotropic(0.1), dissipation=fp.Dissipation(2.0))
+    p = fp.FokkerPlanckProblem(m, lmax=48)
+    x0 = p.initial("von-mises-fisher", mean=[1, 1, 1], kappa=10.0)
+    with pytest.raises(fp.InvalidParameterError, match="blew up"):
+        p.evolve(x0, t_end=200.0, method="imex-euler", dt=1.0)
