@@ -12,6 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .arguments import integer, real
 from .conventions import MIN_NLAT, SHTNS_GRID_FLAGS, SHTNS_NORM, shtns
 from .errors import InvalidParameterError, InvalidTypeError
 
@@ -36,11 +37,7 @@ def fft_size(n: int) -> int:
 
 
 def _check_lmax(lmax) -> int:
-    if isinstance(lmax, bool) or not isinstance(lmax, (int, np.integer)):
-        raise InvalidTypeError(f"lmax must be an integer, got {lmax!r}")
-    if lmax < MIN_LMAX:
-        raise InvalidParameterError(f"lmax must be >= {MIN_LMAX} to resolve quadratic Hamiltonians, got {lmax}")
-    return int(lmax)
+    return integer("lmax", lmax, minimum=MIN_LMAX)  # degree 2 is the least that resolves a quadratic h
 
 
 class SphereBasis:
@@ -60,12 +57,8 @@ class SphereBasis:
 
     def __init__(self, *, lmax: int, radius: float = 1.0, extra_degree: int = 2) -> None:
         self.lmax = _check_lmax(lmax)
-        if not (isinstance(radius, (int, float, np.floating)) and math.isfinite(radius) and radius > 0):
-            raise InvalidParameterError(f"radius must be a finite number > 0, got {radius!r}")
-        if isinstance(extra_degree, bool) or not isinstance(extra_degree, (int, np.integer)) or extra_degree < 0:
-            raise InvalidParameterError(f"extra_degree must be a non-negative integer, got {extra_degree!r}")
-        self.radius = float(radius)
-        self.extra_degree = int(extra_degree)
+        self.radius = real("radius", radius, minimum=0.0, strict=True)
+        self.extra_degree = integer("extra_degree", extra_degree, minimum=0)
         L = self.lmax
         self._sh = shtns.sht(L, L, 1, SHTNS_NORM)
         # exact quadrature of degree 2L + d in cos(theta): nlat >= (2L + d + 1) / 2

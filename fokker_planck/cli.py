@@ -15,7 +15,6 @@ import argparse
 import csv
 import json
 import math
-import os
 import shutil
 import sys
 import time

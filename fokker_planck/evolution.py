@@ -23,6 +23,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from .arguments import real
 from .errors import InvalidParameterError
 from .operators import FokkerPlanckOperator
 from .timestepping import get_scheme
@@ -81,12 +82,6 @@ class EvolutionResult:
     message: str
 
 
-def _check_time(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
-        raise InvalidParameterError(f"{name} must be a finite number, got {value!r}")
-    return float(value)
-
-
 def evolve(
     operator: FokkerPlanckOperator,
     x0: np.ndarray,
@@ -111,13 +106,9 @@ def evolve(
     x = operator.basis.check_coefficients(x0).copy()
     if not np.all(np.isfinite(x)):
         raise InvalidParameterError("initial coefficients must be finite")
-    t_end = _check_time("t_end", t_end)
-    if t_end <= 0:
-        raise InvalidParameterError(f"t_end must be > 0, got {t_end!r}")
+    t_end = real("t_end", t_end, minimum=0.0, strict=True)
     if steady_tol is not None:
-        steady_tol = _check_time("steady_tol", steady_tol)
-        if steady_tol <= 0:
-            raise InvalidParameterError(f"steady_tol must be > 0, got {steady_tol!r}")
+        steady_tol = real("steady_tol", steady_tol, minimum=0.0, strict=True)
     if output_times is None:
         out = np.linspace(0.0, t_end, 51)[1:]
     else:

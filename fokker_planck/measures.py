@@ -16,6 +16,7 @@ from typing import Callable
 
 import numpy as np
 
+from .arguments import real
 from .basis import SphereBasis
 from .errors import InvalidParameterError, InvalidTypeError
 from .model import Hamiltonian, Model
@@ -134,9 +135,7 @@ def _unit_vector(name: str, v) -> np.ndarray:
 def von_mises_fisher(*, mean, kappa: float, radius: float) -> Callable[[np.ndarray], np.ndarray]:
     """The von Mises–Fisher density on S²_c as a callable of points (..., 3)."""
     mu = _unit_vector("mean", mean)
-    if isinstance(kappa, bool) or not isinstance(kappa, (int, float, np.floating)) or not math.isfinite(kappa) or kappa < 0:
-        raise InvalidParameterError(f"kappa must be a finite number >= 0, got {kappa!r}")
-    k = float(kappa)
+    k = real("kappa", kappa, minimum=0.0)
     c = float(radius)
 
     def density(Pi: np.ndarray) -> np.ndarray:

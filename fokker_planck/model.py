@@ -25,6 +25,8 @@ from typing import Callable, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from .arguments import finite_array as _finite_array
+from .arguments import integer, real
 from .errors import InvalidParameterError, InvalidTypeError
 
 __all__ = [
@@ -48,27 +50,6 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     LEVI_CIVITA[_i, _k, _j] = -1.0
 
 DISSIPATION_FORMS = ("casimir", "noise-matched")
-
-
-def _finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidTypeError(f"{name} must be an array of real numbers, got {value!r}") from exc
-    if shape is not None and arr.shape != shape:
-        raise InvalidTypeError(f"{name} must have shape {shape}, got shape {arr.shape}: {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
-    return arr
-
-
-def _finite_scalar(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidTypeError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 @runtime_checkable
@@ -153,8 +134,7 @@ class FunctionHamiltonian:
     def __post_init__(self) -> None:
         if not callable(self.value_fn) or not callable(self.gradient_fn):
             raise InvalidTypeError("value_fn and gradient_fn must be callables of Pi (..., 3)")
-        if isinstance(self.degree, bool) or not isinstance(self.degree, (int, np.integer)) or self.degree < 0:
-            raise InvalidParameterError(f"degree must be a non-negative integer, got {self.degree!r}")
+        integer("degree", self.degree, minimum=0)
 
     def value(self, Pi: np.ndarray) -> np.ndarray:
         return np.asarray(self.value_fn(np.asarray(Pi, dtype=float)), dtype=float)
@@ -195,10 +175,7 @@ class Noise:
     @classmethod
     def isotropic(cls, sigma: float) -> "Noise":
         """σ_i = σ e_i, i = 1, 2, 3 (σ > 0)."""
-        s = _finite_scalar("sigma", sigma)
-        if s <= 0:
-            raise InvalidParameterError(f"sigma must be > 0, got {sigma!r}")
-        return cls(vectors=s * np.eye(3))
+        return cls(vectors=real("sigma", sigma, minimum=0.0, strict=True) * np.eye(3))
 
     @property
     def covariance(self) -> np.ndarray:
@@ -231,9 +208,7 @@ class Dissipation:
     form: Literal["casimir", "noise-matched"] = "casimir"
 
     def __post_init__(self) -> None:
-        t = _finite_scalar("theta", self.theta)
-        if t < 0:
-            raise InvalidParameterError(f"theta must be >= 0, got {self.theta!r}")
+        t = real("theta", self.theta, minimum=0.0)
         if self.form not in DISSIPATION_FORMS:
             raise InvalidParameterError(
                 f"dissipation form must be one of {', '.join(DISSIPATION_FORMS)}, got {self.form!r}"
@@ -254,10 +229,7 @@ class Model:
     casimir: float = 1.0
 
     def __post_init__(self) -> None:
-        c = _finite_scalar("casimir (radius c)", self.casimir)
-        if c <= 0:
-            raise InvalidParameterError(f"casimir (radius c = |Pi|) must be > 0, got {self.casimir!r}")
-        object.__setattr__(self, "casimir", c)
+        object.__setattr__(self, "casimir", real("casimir (radius c = |Pi|)", self.casimir, minimum=0.0, strict=True))
         if not isinstance(self.hamiltonian, Hamiltonian):
             raise InvalidTypeError(
                 f"hamiltonian must provide value, gradient, degree and quadratic_form, got {self.hamiltonian!r}"
@@ -400,7 +372,7 @@ class HeavyTop:
         if np.any(I <= 0):
             raise InvalidParameterError(f"inertia must be three positive moments, got {I.tolist()}")
         chi = _finite_array("chi", self.chi, (3,))
-        mg = _finite_scalar("mg", self.mg)
+        mg = real("mg", self.mg)
         sig = _finite_array("sigma", self.sigma)
         if sig.ndim == 1 and sig.shape == (3,):
             sig = sig[None, :]
@@ -411,9 +383,7 @@ class HeavyTop:
             eta = eta[None, :]
         if eta.shape != sig.shape:
             raise InvalidTypeError(f"eta must have the shape of sigma {sig.shape}, got {eta.shape}")
-        theta = _finite_scalar("theta", self.theta)
-        if theta < 0:
-            raise InvalidParameterError(f"theta must be >= 0, got {self.theta!r}")
+        theta = real("theta", self.theta, minimum=0.0)
         if self.casimir not in HEAVY_TOP_CASIMIRS:
             raise InvalidParameterError(f"heavy-top casimir must be one of {', '.join(HEAVY_TOP_CASIMIRS)}, got {self.casimir!r}")
         for name, v in (("inertia", I), ("chi", chi), ("sigma", sig), ("eta", eta)):

@@ -29,6 +29,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from . import sde_kernels as K
+from .arguments import integer, real
 from .errors import InvalidParameterError, InvalidTypeError
 from .model import HeavyTop, Model
 
@@ -235,20 +236,6 @@ class SampleResult:
     message: str
 
 
-def _check_positive_int(name, v) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise InvalidTypeError(f"{name} must be an integer, got {v!r}")
-    if v <= 0:
-        raise InvalidParameterError(f"{name} must be > 0, got {v}")
-    return int(v)
-
-
-def _check_positive_float(name, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v) or v <= 0:
-        raise InvalidParameterError(f"{name} must be a finite number > 0, got {v!r}")
-    return float(v)
-
-
 def _kernel_args(system):
     if isinstance(system, Model):
         coeffs = system.omega_coefficients()
@@ -374,14 +361,13 @@ def sample(
     per batch and ``workers`` processes share the streams; the numbers do not depend on
     either.  Ctrl-C returns what finished (``interrupted=True``).
     """
-    particles = _check_positive_int("particles", particles)
-    dt = _check_positive_float("dt", dt)
-    t_end = _check_positive_float("t_end", t_end)
-    record_every = _check_positive_int("record_every", record_every)
-    block = _check_positive_int("block", block)
-    workers = _check_positive_int("workers", workers)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidParameterError(f"seed must be a non-negative integer, got {seed!r}")
+    particles = integer("particles", particles, minimum=1)
+    dt = real("dt", dt, minimum=0.0, strict=True)
+    t_end = real("t_end", t_end, minimum=0.0, strict=True)
+    record_every = integer("record_every", record_every, minimum=1)
+    block = integer("block", block, minimum=1)
+    workers = integer("workers", workers, minimum=1)
+    seed = integer("seed", seed, minimum=0)
     get_sde_scheme(scheme)
     d, _ = _kernel_args(system)
     nsteps = max(1, int(round(t_end / dt)))

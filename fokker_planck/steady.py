@@ -24,6 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .arguments import integer
 from .errors import InvalidParameterError
 from .operators import FokkerPlanckOperator
 
@@ -100,8 +101,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
 
 def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12) -> SpectrumResult:
     """The ``k`` slowest nonzero eigenvalues by shift-invert Arnoldi on the deflated 𝓛'."""
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise InvalidParameterError(f"k (number of eigenvalues) must be a positive integer, got {k!r}")
+    k = integer("k (number of eigenvalues)", k, minimum=1)
     n = operator.size - 1
     if k > n - 2:
         raise InvalidParameterError(f"k must be <= {n - 2} for lmax={operator.lmax}, got {k}")

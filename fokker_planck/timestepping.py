@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .arguments import real
 from .errors import InvalidParameterError
 
 __all__ = ["Scheme", "SCHEMES", "get_scheme", "Stepper"]
@@ -48,10 +49,8 @@ class Stepper:
     """Advance x by steps of fixed size dt with one scheme; counts matrix applications."""
 
     def __init__(self, scheme: "Scheme", *, drift: sp.spmatrix, diffusion: sp.spmatrix, dt: float) -> None:
-        if not (isinstance(dt, (int, float, np.floating)) and np.isfinite(dt) and dt > 0):
-            raise InvalidParameterError(f"dt must be a finite number > 0, got {dt!r}")
         self.scheme = scheme
-        self.dt = float(dt)
+        self.dt = real("dt", dt, minimum=0.0, strict=True)
         self.A = sp.csr_matrix(drift)
         self.D = sp.csr_matrix(diffusion)
         self.G = (self.A + self.D).tocsr()

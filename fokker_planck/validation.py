@@ -393,7 +393,7 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
         # fibre Π = (Π·Γ)Γ + p, p ⊥ Γ, integrated in closed form (a 2-D Gaussian integral)
         beta = 2 * ht.theta / s2
         gdens = np.exp(_log_fibre_gibbs(pts, ht, beta, casimir=1.0) - np.log(np.sum(w * np.exp(_log_fibre_gibbs(pts, ht, beta, casimir=1.0)))))
-        checks.append(wald_chi2(f"Γ-marginal of the joint Gibbs law exp(-2θh/σ²) on the orbit; time-averaged <Y_lm(Γ)>", mom.mean - (w * gdens) @ feats(pts), mom.cov, kind="claim",
+        checks.append(wald_chi2("Γ-marginal of the joint Gibbs law exp(-2θh/σ²) on the orbit; time-averaged <Y_lm(Γ)>", mom.mean - (w * gdens) @ feats(pts), mom.cov, kind="claim",
                                 detail=f"is the joint law Gibbs?  that law's <Γ> = {np.round((w * gdens) @ pts, 4).tolist()}"))
     info = {"particles": r.particles_done, "dt": r.dt, "t_end": r.t_end, "scheme": r.scheme, "seed": mc["seed"], "burn_in": case.burn_in,
             "mean_abs_Pi_at": {f"{t:g}": float(np.mean(np.linalg.norm(Xt[:, :3], axis=1))) for t, Xt in r.snapshots.items()}}
