@@ -17,7 +17,7 @@ Typical use::
 from __future__ import annotations
 
 from .basis import SphereBasis, real_harmonics
-from .errors import FokkerPlanckError, InvalidParameterError, InvalidTypeError, NotConvergedError
+from .errors import FokkerPlanckError, InvalidParameterError, InvalidTypeError
 from .evolution import EvolutionResult, evolve
 from .measures import GibbsDensity, exact_invariant_density, sphere_quadrature, von_mises_fisher
 from .model import Dissipation, FunctionHamiltonian, Hamiltonian, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
@@ -43,7 +43,6 @@ __all__ = [
     "InvalidTypeError",
     "Model",
     "Noise",
-    "NotConvergedError",
     "QuadraticHamiltonian",
     "SCHEMES",
     "SDE_SCHEMES",

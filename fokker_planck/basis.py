@@ -78,8 +78,6 @@ class SphereBasis:
         self.m = np.concatenate([sh_m, sh_m[self._pos]])
         self.part = np.concatenate([np.zeros(self._nlm, int), np.ones(int(self._pos.sum()), int)])
         self._scale = np.where(self._pos, SQRT2, 1.0)
-        self._z = self._sh.spec_array()
-        self._f = self._sh.spat_array()
 
     # -- layout ---------------------------------------------------------------
     def index(self, l: int, m: int, part: int = 0) -> int:
@@ -120,21 +118,6 @@ class SphereBasis:
         if f.shape != (self.nlat, self.nphi):
             raise InvalidTypeError(f"grid values must have shape {(self.nlat, self.nphi)}, got {f.shape}")
         return self.from_complex(self._sh.analys(f))
-
-    def synthesis_into(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """SHTns complex coefficients → grid, written into ``out`` (from :meth:`spat_array`)."""
-        self._sh.SH_to_spat(z, out)
-        return out
-
-    def analysis_into(self, f: np.ndarray, out: np.ndarray) -> np.ndarray:
-        self._sh.spat_to_SH(f, out)
-        return out
-
-    def spat_array(self) -> np.ndarray:
-        return self._sh.spat_array()
-
-    def spec_array(self) -> np.ndarray:
-        return self._sh.spec_array()
 
     # -- grid -----------------------------------------------------------------
     @cached_property

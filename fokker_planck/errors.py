@@ -7,7 +7,7 @@ do not know this package can still catch them.
 
 from __future__ import annotations
 
-__all__ = ["FokkerPlanckError", "InvalidParameterError", "InvalidTypeError", "NotConvergedError"]
+__all__ = ["FokkerPlanckError", "InvalidParameterError", "InvalidTypeError"]
 
 
 class FokkerPlanckError(Exception):
@@ -20,7 +20,3 @@ class InvalidParameterError(FokkerPlanckError, ValueError):
 
 class InvalidTypeError(FokkerPlanckError, TypeError):
     """A parameter has the wrong type or shape."""
-
-
-class NotConvergedError(FokkerPlanckError, RuntimeError):
-    """An iterative computation did not reach its tolerance (only raised on request)."""

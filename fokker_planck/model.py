@@ -239,10 +239,6 @@ class Model:
         if not isinstance(self.dissipation, Dissipation):
             raise InvalidTypeError(f"dissipation must be a Dissipation, got {self.dissipation!r}")
 
-    @property
-    def radius(self) -> float:
-        return self.casimir
-
     # -- the rotation rate ω(Π) of the drift --------------------------------------
     def omega(self, Pi: np.ndarray) -> np.ndarray:
         """ω(Π) with deterministic drift ω × Π (see module docstring); shape (..., 3)."""

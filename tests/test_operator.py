@@ -108,3 +108,19 @@ def test_isotropic_and_equivalent_anisotropic_diffusion_agree():
     l = iso.basis.l
     assert np.allclose(iso.diffusion_matrix.diagonal(), -0.125 * l * (l + 1), rtol=0, atol=ROUND_OFF)
     assert abs(iso.diffusion_matrix - vec.diffusion_matrix).max() < ROUND_OFF * 100
+
+
+def test_rotation_rate_reproduces_the_stated_drift(rng):
+    """ω × Π equals MATH.md §2's Π × ∇h + θ Π × (Π × ∇h) (Casimir) and Π × ∇h - θ D∇h (noise-matched)."""
+    h = fp.QuadraticHamiltonian(matrix=[[1.0, 0.3, 0.0], [0.3, -0.5, 0.2], [0.0, 0.2, 0.8]], field=[0.1, -0.2, 0.3])
+    noise = fp.Noise(vectors=[[0.8, 0.0, 0.1], [0.0, 0.5, 0.0]])
+    P = rng.standard_normal((10, 3))
+    g = h.gradient(P)
+    cas = fp.Model(hamiltonian=h, noise=noise, dissipation=fp.Dissipation(0.7))
+    assert np.max(np.abs(cas.drift(P) - (np.cross(P, g) + 0.7 * np.cross(P, np.cross(P, g))))) < ROUND_OFF
+    nm = fp.Model(hamiltonian=h, noise=noise, dissipation=fp.Dissipation(0.7, "noise-matched"))
+    a = np.cross(P[:, None, :], noise.vectors[None, :, :])  # a_i = Π × σ_i, (10, k, 3)
+    D_grad = np.einsum("nia,nib,nb->na", a, a, g)
+    assert np.max(np.abs(nm.drift(P) - (np.cross(P, g) - 0.7 * D_grad))) < ROUND_OFF
+    # the energy decays along the Casimir drift: dh/dt = -θ|Π × ∇h|²
+    assert np.max(np.abs(np.einsum("na,na->n", g, cas.drift(P)) + 0.7 * np.sum(np.cross(P, g) ** 2, axis=1))) < ROUND_OFF * 10
