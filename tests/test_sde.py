@@ -242,3 +242,42 @@ def test_interrupted_run_keeps_finished_streams():
     part = fp.sample(m, particles=3 * STREAM_SIZE, dt=0.1, t_end=0.5, seed=9, block=1, progress=stop)
     assert part.interrupted and part.particles_done == STREAM_SIZE
     assert np.array_equal(part.final, full.final[:STREAM_SIZE])
+
+
+@pytest.mark.parametrize("scheme", sorted(fp.SDE_SCHEMES))
+def test_stochastic_lagrange_top_keeps_h_and_pi_chi_up_to_the_scheme_error(scheme):
+    """Paper §6.2: I = (I₁, I₁, I₃), χ ∥ e₃ and the single noise σ = χ keep h and Π·χ on every path.
+
+    The noise rotations keep them exactly, so what is left is the drift integrator's
+    error: it must fall as dt^order (pathwise, no Monte Carlo noise in the comparison).
+    """
+    ht = fp.HeavyTop(inertia=[1.0, 1.0, 2.5], chi=[0, 0, 0.8], mg=1.0, sigma=[[0, 0, 0.8]])
+    rng = np.random.default_rng(1)
+    X0 = np.concatenate([rng.standard_normal((200, 3)), fp.uniform_on_sphere(rng, 200)], axis=1)
+    errs = []
+    for dt in (0.02, 0.01):
+        X = fp.sample(ht, particles=200, dt=dt, t_end=5.0, seed=3, scheme=scheme, initial=X0).final
+        errs.append([np.max(np.abs(ht.energy(X) - ht.energy(X0))), np.max(np.abs((X[:, :3] - X0[:, :3]) @ ht.chi))])
+    ratio = np.array(errs[0]) / np.array(errs[1])
+    order = fp.get_sde_scheme(scheme).weak_order
+    assert np.all(np.log2(ratio) > order - 0.3), (errs, ratio)
+    if order == 2:
+        assert errs[1][0] < 1e-3
+
+
+def test_weak_order_heavy_top_lie_trotter():
+    """Richardson: with E_dt = E + C dt^p, (E_dt - E_dt/2)/(E_dt/2 - E_dt/4) = 2^p; p from ⟨Γ₃⟩(1) and ⟨h⟩(1)."""
+    ht = fp.HeavyTop(inertia=[1, 2, 3], chi=[0, 0, 1], mg=1.0, sigma=0.5 * np.eye(3), theta=0.2)
+    n = 2 * 10**6
+    means, ses = [], []
+    for dt in (0.2, 0.1, 0.05):
+        X = fp.sample(ht, particles=n, dt=dt, t_end=1.0, seed=mc_seed(5), scheme="lie-trotter").final
+        f = np.column_stack([X[:, 5], ht.energy(X)])
+        means.append(f.mean(0))
+        ses.append(f.std(0) / math.sqrt(n))
+    d1, d2 = means[0] - means[1], means[1] - means[2]
+    se_d = math.sqrt(2) * np.array(ses[2])
+    assert np.all(np.abs(d2) > 8 * se_d), (d2, se_d)  # the differences are resolved
+    p = np.log2(d1 / d2)
+    spread = (se_d / np.abs(d2) + se_d / np.abs(d1)) / math.log(2)
+    assert np.all(np.abs(p - fp.get_sde_scheme("lie-trotter").weak_order) < 0.15 + 3 * spread), (p, spread)
