@@ -69,6 +69,7 @@ def plot_density_pair(points, left, right, path: Path, *, titles=("solver", "sam
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, vals, t in zip(axes, (left, right), titles):
         im = _map(ax, points, vals, t, vmin, vmax)
+    axes[1].set_ylabel("")
     fig.colorbar(im, ax=axes, fraction=0.03, label="P (per unit area)")
     return save(fig, path)
 
