@@ -60,13 +60,13 @@ class Check:
         return asdict(self)
 
 
-def holm(checks: list[Check], *, alpha: float) -> None:
-    """Holm's step-down procedure over the statistical checks (and claims): sets ``passed``.
+def holm(checks: list[Check], *, alpha: float, kinds: tuple[str, ...] = ("statistical",)) -> None:
+    """Holm's step-down procedure over the checks of the given kinds: sets ``passed``.
 
     A check passes when its null hypothesis (agreement) is not rejected at family-wise
-    level ``alpha``.  Deterministic checks are left as they are.
+    level ``alpha``.  Checks of other kinds are left as they are.
     """
-    stat = [c for c in checks if c.kind in ("statistical", "claim")]
+    stat = [c for c in checks if c.kind in kinds]
     order = sorted(range(len(stat)), key=lambda i: stat[i].p_value)
     m = len(stat)
     rejecting = True

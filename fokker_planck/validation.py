@@ -1,10 +1,11 @@
 """Invariant-measure validation: the spectral solver against the sampler against the exact law.
 
 :func:`validate_case` runs one case (a :class:`~fokker_planck.cases.Case`) in a mode
-("quick" for the test suite, "full" for paper-size runs) and returns its checks;
-:func:`validate_cases` runs several, controls the family-wise error of each case with
-Holm's procedure, and writes ``report.json``, a self-contained ``report.html`` and the
-PNG figures.  Statistics are those of :mod:`fokker_planck.statistics`.
+("quick" for the test suite, "full" for paper-size runs) and returns its checks, Holm-
+controlled within the case; :func:`validate_cases` runs several and makes all statistical
+checks of the report one Holm family (the exit status is one decision, so its false-alarm
+rate is held at :data:`FAMILY_ALPHA`), then writes ``report.json``, a self-contained
+``report.html`` and the PNG figures.  Statistics are those of :mod:`fokker_planck.statistics`.
 
 Kinds of case ([validation] kind):
   invariant   steady state: solver vs exact (deterministic), time-averaged sampler
@@ -278,6 +279,7 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
         else:
             raise InvalidParameterError(f"{case.source}: [validation] kind = {kind!r} needs [system] kind = \"heavy-top\"")
     holm(checks, alpha=FAMILY_ALPHA)
+    holm(checks, alpha=FAMILY_ALPHA, kinds=("claim",))  # the paper's claims: a family of their own
     validation_checks = [c for c in checks if c.kind != "claim"]
     return {
         "case": case.name,
@@ -427,13 +429,30 @@ def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", pro
         if progress:
             print(f"[{i + 1}/{len(cases)}] {case.name} ({mode})", flush=True, file=sys.stderr)
         results.append(validate_case(case, mode=mode, out=out))
+        _report_wide_holm(results)
         _write_reports(out, results, mode)  # after every case: finished work is never lost
     return _write_reports(out, results, mode)
 
 
+def _report_wide_holm(results: list[dict]) -> None:
+    """One family for the whole report: the exit status is one decision, so its false-alarm
+    rate is held at FAMILY_ALPHA over all statistical checks of all cases (claims apart)."""
+    for kinds in (("statistical",), ("claim",)):
+        pairs = [(d, Check(**d)) for r in results for d in r["checks"] if d["kind"] in kinds]
+        holm([c for _, c in pairs], alpha=FAMILY_ALPHA, kinds=kinds)
+        for d, c in pairs:
+            d["passed"] = c.passed
+            d["extra"]["holm_threshold"] = c.extra["holm_threshold"]
+    n_stat = sum(d["kind"] == "statistical" for r in results for d in r["checks"])
+    for r in results:
+        r["passed"] = all(d["passed"] for d in r["checks"] if d["kind"] != "claim")
+        r["multiple_testing"] = f"Holm over the {n_stat} statistical checks of the report"
+
+
 def _write_reports(out: Path, results: list, mode: str) -> dict:
     report = {"passed": all(r["passed"] for r in results), "mode": mode, "cases": results, "provenance": provenance(),
-              "family_alpha": FAMILY_ALPHA, "multiple_testing": "Holm step-down within each case"}
+              "family_alpha": FAMILY_ALPHA,
+              "multiple_testing": "Holm step-down over all statistical checks of the report (the paper's claims are a separate family)"}
     write_json(out / "report.json", report)
     tmp = out / ".report.html.tmp"
     tmp.write_text(_html(report, out))
@@ -460,7 +479,8 @@ def _html(report: dict, out: Path) -> str:
         ".claim{color:#a60;font-weight:bold}img{max-width:100%}pre{background:#f6f6f6;padding:6px;font-size:12px;overflow-x:auto}</style></head><body>",
         "<h1>fokker_planck: invariant-measure validation</h1>",
         f"<p>Overall: <span class='{'pass' if report['passed'] else 'fail'}'>{'PASS' if report['passed'] else 'FAIL'}</span> — mode <b>{report['mode']}</b>; "
-        f"statistical checks of each case are Holm-controlled at family-wise α = {report['family_alpha']}.</p>",
+        f"the statistical checks of the whole report are one Holm family at family-wise α = {report['family_alpha']} "
+        "(the paper's claims are a family of their own).</p>",
         "<h2>Provenance</h2><table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in prov.items()) + "</table>",
     ]
     for r in report["cases"]:

@@ -188,3 +188,26 @@ def test_validation_rejects_ito_noise_read_as_stratonovich():
         verdicts[name] = _verdict(ref, bins, r, right)
     assert verdicts["right"][0], [(c.name, c.p_value) for c in verdicts["right"][1]]
     assert not verdicts["ito"][0] and min(c.p_value for c in verdicts["ito"][1]) < 1e-6
+
+
+def test_report_wide_holm_makes_one_family():
+    """All statistical checks of a report form one family; claims are a family of their own."""
+    from fokker_planck.validation import _report_wide_holm
+
+    def case(ps, claims=()):
+        checks = [Check(name=f"s{i}", kind="statistical", statistic=0.0, dof=1, p_value=p).as_dict() for i, p in enumerate(ps)]
+        checks += [Check(name=f"c{i}", kind="claim", statistic=0.0, dof=1, p_value=p).as_dict() for i, p in enumerate(claims)]
+        checks.append(Check(name="d", kind="deterministic", statistic=0.0, dof=None, p_value=None, passed=True).as_dict())
+        return {"checks": checks, "passed": None}
+
+    results = [case([0.5] * 9 + [0.0015]), case([0.3] * 10, claims=[1e-30])]
+    _report_wide_holm(results)
+    # 20 statistical checks: the smallest p is compared with 0.01/20 = 5e-4 and survives;
+    # within its own case (10 checks, 0.01/10 = 1e-3) it would have failed
+    assert results[0]["passed"] and results[1]["passed"]
+    assert results[0]["checks"][9]["extra"]["holm_threshold"] == pytest.approx(0.01 / 20)
+    claim = results[1]["checks"][10]
+    assert claim["kind"] == "claim" and not claim["passed"] and claim["extra"]["holm_threshold"] == pytest.approx(0.01)
+    results = [case([0.5] * 9 + [1e-5]), case([0.3] * 10)]
+    _report_wide_holm(results)
+    assert not results[0]["passed"] and results[1]["passed"]
