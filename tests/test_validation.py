@@ -200,7 +200,7 @@ def test_report_wide_holm_makes_one_family():
         checks.append(Check(name="d", kind="deterministic", statistic=0.0, dof=None, p_value=None, passed=True).as_dict())
         return {"checks": checks, "passed": None}
 
-    results = [case([0.5] * 9 + [0.0015]), case([0.3] * 10, claims=[1e-30])]
+    results = [case([0.5] * 9 + [7e-4]), case([0.3] * 10, claims=[1e-30])]
     _report_wide_holm(results)
     # 20 statistical checks: the smallest p is compared with 0.01/20 = 5e-4 and survives;
     # within its own case (10 checks, 0.01/10 = 1e-3) it would have failed
@@ -211,3 +211,6 @@ def test_report_wide_holm_makes_one_family():
     results = [case([0.5] * 9 + [1e-5]), case([0.3] * 10)]
     _report_wide_holm(results)
     assert not results[0]["passed"] and results[1]["passed"]
+    per_case = [Check(**d) for d in case([0.5] * 9 + [7e-4])["checks"]]
+    holm(per_case, alpha=0.01)
+    assert not per_case[9].passed  # the same p-value in a family of ten is rejected
