@@ -30,6 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .basis import SphereBasis
 from .cases import Case
 from .errors import InvalidParameterError
 from .measures import exact_invariant_density, sphere_quadrature
@@ -77,8 +78,8 @@ def exact_reference(model: Model, *, degree: int, bins: BinGrid, lmax: int = 64)
     exact = exact_invariant_density(model)
     if exact is None:
         return None
-    problem = FokkerPlanckProblem(model, lmax=lmax)
-    x = problem.basis.analysis(exact(problem.basis.points))
+    basis = SphereBasis(lmax=lmax, radius=model.casimir, extra_degree=0)
+    x = basis.analysis(exact(basis.points))
     return Reference(name="exact", x=x, lmax=lmax, radius=model.casimir, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
 
 
@@ -223,9 +224,8 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
             ref_exact = exact_reference(model, degree=degree, bins=bins)
             convergence = []
             if problem.exact is not None:
-                for L in sorted({4, 8, 12, 16, 24, problem.lmax}):
-                    if L <= problem.lmax:
-                        convergence.append((L, FokkerPlanckProblem(model, lmax=L).steady_state().error_vs_exact))
+                convergence = [(L, FokkerPlanckProblem(model, lmax=L).steady_state().error_vs_exact) for L in (4, 8, 12, 16, 24) if L < problem.lmax]
+                convergence.append((problem.lmax, st.error_vs_exact))
                 checks.append(Check(name="solver steady state vs exact law (max relative error)", kind="deterministic", statistic=st.error_vs_exact, dof=None, p_value=None,
                                     tolerance=SOLVER_TOL, passed=bool(st.error_vs_exact < SOLVER_TOL), detail=f"lmax {problem.lmax}, residual {st.residual:.2e}"))
             tau = problem.spectrum(k=2).relaxation_time
