@@ -429,6 +429,10 @@ class HeavyTop:
             rate = rate + np.sum(w2 * w2, axis=-1)
         return -self.theta * rate
 
+    def momentum_bound(self, t, *, pi0: float = 1.0, gamma: float = 1.0):
+        """|Π₀| + mg|χ||Γ| t, the bound on |Π(t)| of paper §6.3 (θ = 0, η = 0: only gravity changes |Π|)."""
+        return pi0 + abs(self.mg) * float(np.linalg.norm(self.chi)) * gamma * np.asarray(t, dtype=float)
+
     def describe(self) -> dict:
         return {
             "kind": "heavy-top",

@@ -366,7 +366,7 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
         if np.all(ht.eta == 0):
             worst = 0.0
             for t, Xt in r.snapshots.items():
-                bound = 1.0 + ht.mg * np.linalg.norm(ht.chi) * t
+                bound = ht.momentum_bound(t)  # the uniform start has |Π₀| = |Γ| = 1
                 worst = max(worst, float(np.max(np.linalg.norm(Xt[:, :3], axis=1)) - bound))
             checks.append(Check(name="|Π(t)| ≤ |Π₀| + mg|χ||Γ| t on every path (paper §6.3)", kind="deterministic", statistic=worst, dof=None, p_value=None, tolerance=1e-9,
                                 passed=bool(worst <= 1e-9), detail="largest excess of |Π| over the bound at the snapshot times"))
@@ -407,7 +407,7 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
         fig, ax = plt.subplots(figsize=(6.5, 4))
         for t, Xt in sorted(r.snapshots.items()):
             line = ax.hist(np.sum(Xt[:, :3] ** 2, axis=1), bins=80, density=True, histtype="step", label=f"t = {t:g}")[2][0]
-            bound = (1.0 + ht.mg * np.linalg.norm(ht.chi) * t) ** 2  # |Π₀| = 1 for the uniform start
+            bound = ht.momentum_bound(t) ** 2  # |Π₀| = 1 for the uniform start
             ax.axvline(bound, color=line.get_edgecolor(), ls=":", lw=1)
         ax.plot([], [], "k:", lw=1, label="(|Π₀| + mg|χ| t)², §6.3 bound")
         ax.set_xscale("log")

@@ -199,7 +199,8 @@ def test_heavy_top_momentum_bound():
     r = fp.sample(ht, particles=20_000, dt=0.005, t_end=4.0, seed=mc_seed(23), snapshot_times=times)
     for t in times:
         X = r.snapshots[t]
-        assert np.all(np.linalg.norm(X[:, :3], axis=1) <= 1.0 + 1.0 * 1.0 * t + 1e-9)
+        assert ht.momentum_bound(t) == pytest.approx(1.0 + t)
+        assert np.all(np.linalg.norm(X[:, :3], axis=1) <= ht.momentum_bound(t) + 1e-9)
     assert np.max(np.linalg.norm(r.snapshots[4.0][:, :3], axis=1)) > 1.5  # the bound is not vacuous
 
 
