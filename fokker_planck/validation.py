@@ -424,14 +424,15 @@ def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", pro
     """Validate each case, then write ``report.json`` and ``report.html`` (with figures) to ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    made_by = provenance()  # at the start: the revision of the code that runs, not of the tree at the end
     results = []
     for i, case in enumerate(cases):
         if progress:
             print(f"[{i + 1}/{len(cases)}] {case.name} ({mode})", flush=True, file=sys.stderr)
         results.append(validate_case(case, mode=mode, out=out))
         _report_wide_holm(results)
-        _write_reports(out, results, mode)  # after every case: finished work is never lost
-    return _write_reports(out, results, mode)
+        _write_reports(out, results, mode, made_by)  # after every case: finished work is never lost
+    return _write_reports(out, results, mode, made_by)
 
 
 def _report_wide_holm(results: list[dict]) -> None:
@@ -449,8 +450,8 @@ def _report_wide_holm(results: list[dict]) -> None:
         r["multiple_testing"] = f"Holm over the {n_stat} statistical checks of the report"
 
 
-def _write_reports(out: Path, results: list, mode: str) -> dict:
-    report = {"passed": all(r["passed"] for r in results), "mode": mode, "cases": results, "provenance": provenance(),
+def _write_reports(out: Path, results: list, mode: str, made_by: dict) -> dict:
+    report = {"passed": all(r["passed"] for r in results), "mode": mode, "cases": results, "provenance": made_by,
               "family_alpha": FAMILY_ALPHA,
               "multiple_testing": "Holm step-down over all statistical checks of the report (the paper's claims are a separate family)"}
     write_json(out / "report.json", report)
