@@ -430,13 +430,10 @@ def sample(
     if progress is True:
         print(file=sys.stderr)
     wall = time.perf_counter() - t0
-    order = sorted(done_streams)
-    # only a prefix of whole streams counts, so that an interrupted result is a clean subset
-    prefix = 0
-    while prefix < len(order) and order[prefix] == prefix:
-        prefix += 1
-    keep = list(range(prefix))
-    n_done = min(particles, prefix * STREAM_SIZE)
+    # batches are absorbed in order, so the finished streams are always a prefix 0, 1, …, k-1:
+    # an interrupted result is the first k streams of the full run
+    keep = done_streams
+    n_done = min(particles, len(keep) * STREAM_SIZE)
     final = np.concatenate([finals[s] for s in keep]) if keep_final and keep else (None if not keep_final else np.zeros((0, d)))
     snapshots = {seg_times[k]: np.concatenate([snaps[k][s] for s in keep]) if keep else np.zeros((0, d)) for k in snapshot_idx}
     ps = n_done * nsteps / wall if wall > 0 else math.inf

@@ -88,8 +88,11 @@ def compare_samples(points: np.ndarray, ref: Reference, *, hamiltonian, degree: 
     n = len(points)
     F = moment_features(degree)(points)
     d = F.mean(0) - ref.moments
+    cov = np.cov(F.T) / n
+    moments = wald_chi2(f"{label}: <Y_lm> (l <= {degree}) vs {ref.name}", d, cov, detail=f"{n} independent samples")
+    moments.extra["z_scores"] = (d / np.sqrt(np.diag(cov))).tolist()
     checks = [
-        wald_chi2(f"{label}: <Y_lm> (l <= {degree}) vs {ref.name}", d, np.cov(F.T) / n, detail=f"{n} independent samples"),
+        moments,
         pearson_chi2(f"{label}: bins vs {ref.name}", np.bincount(bins.index(points), minlength=bins.nbins).astype(float), ref.bin_probs),
     ]
     if ref.energy is not None:
@@ -107,6 +110,7 @@ def compare_time_averages(moments: TimeAverage, occupancy: TimeAverage, ref: Ref
     cb = wald_chi2(f"{label}: time-averaged bins vs {ref.name}", (occupancy.mean - ref.bin_probs)[:-1], occupancy.cov[:-1, :-1],
                    detail=f"{occupancy.particles} particles; effective sample size >= {ess_b:.0f}")
     cm.extra["effective_sample_size"] = ess_m
+    cm.extra["z_scores"] = ((moments.mean - ref.moments) / np.sqrt(np.diag(moments.cov))).tolist()
     cb.extra["effective_sample_size"] = ess_b
     return [cm, cb]
 
@@ -187,13 +191,6 @@ def _figures(out: Path, tag: str, *, problem, x, law, points, ref_exact, energie
     return {k: str(v.name) for k, v in figs.items()}
 
 
-def _z_scores(points_or_acc, ref: Reference, degree: int) -> np.ndarray:
-    if isinstance(points_or_acc, TimeAverage):
-        return (points_or_acc.mean - ref.moments) / np.sqrt(np.diag(points_or_acc.cov))
-    F = moment_features(degree)(points_or_acc)
-    return (F.mean(0) - ref.moments) / (F.std(0) / math.sqrt(len(F)))
-
-
 # -- one case ------------------------------------------------------------------------
 def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -> dict:
     """Run the checks of one case; returns a JSON-ready dict (checks, parameters, timings)."""
@@ -245,12 +242,10 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
             checks.append(ks_energy("sampler final states: law of h vs solver (KS)", energies, ref.energy, seed=seed))
             if kind == "energy-law":
                 checks += _energy_law_checks(model, energies, seed)
-            zc = [c for c in checks if "time-averaged <Y_lm>" in c.name]
-            zc[0].extra["z_scores"] = _z_scores(mom, ref, degree).tolist()
             info.update(particles=r.particles_done, steps=r.steps, dt=r.dt, t_end=r.t_end, burn_in=case.burn_in, scheme=r.scheme, seed=seed,
                         effective_sample_size=float(np.min(mom.effective_sample_size)), lmax=problem.lmax, exact_law=None if problem.exact is None else problem.exact.describe())
             if out is not None:
-                figures = _figures(out, tag, problem=problem, x=x, law=ref.energy, points=r.final, ref_exact=ref_exact, energies=energies, moment_checks=zc, convergence=convergence)
+                figures = _figures(out, tag, problem=problem, x=x, law=ref.energy, points=r.final, ref_exact=ref_exact, energies=energies, moment_checks=checks, convergence=convergence)
         elif kind == "transient":
             init = case["initial"]
             if init["kind"] != "von-mises-fisher":
@@ -267,9 +262,7 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
             for t, xt in zip(ev.times[1:], ev.snapshots[1:]):
                 pts = r.snapshots[min(r.snapshots, key=lambda s: abs(s - t))]
                 ref = Reference(name=f"solver at t = {t:g}", x=xt, lmax=problem.lmax, radius=model.casimir, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
-                cs = compare_samples(pts, ref, hamiltonian=model.hamiltonian, degree=degree, bins=bins, label=f"t = {t:g}", seed=seed)
-                cs[0].extra["z_scores"] = _z_scores(pts, ref, degree).tolist()
-                checks += cs
+                checks += compare_samples(pts, ref, hamiltonian=model.hamiltonian, degree=degree, bins=bins, label=f"t = {t:g}", seed=seed)
             last_t = ev.times[-1]
             info.update(particles=r.particles_done, dt=r.dt, scheme=r.scheme, seed=seed, times=list(times), lmax=problem.lmax, initial=init)
             if out is not None:
