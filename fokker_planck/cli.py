@@ -128,19 +128,10 @@ def _cmd_solve(args) -> dict:
     exact = problem.exact
     summary["exact_law"] = None if exact is None else exact.describe()
 
-    def solution(x, t):
-        write_npz(
-            out / "solution.npz",
-            points=b.points.reshape(-1, 3),
-            weights=b.weights.ravel(),
-            density=problem.density(x).ravel(),
-            coefficients=x,
-            lmax=problem.lmax,
-            time=t,
-            nlat=b.nlat,
-            nphi=b.nphi,
-            radius=b.radius,
-        )
+    def solution(path, x, t):
+        """One density file: the grid, its area weights and the density, with the coefficients."""
+        write_npz(path, points=b.points.reshape(-1, 3), weights=b.weights.ravel(), density=problem.density(x).ravel(), coefficients=x,
+                  lmax=problem.lmax, time=t, nlat=b.nlat, nphi=b.nphi, radius=b.radius)
 
     if args.direct:
         r = problem.steady_state()
@@ -163,7 +154,7 @@ def _cmd_solve(args) -> dict:
             with csv_path.open("a", newline="") as fh:
                 csv.writer(fh).writerow([row[k] for k in OBSERVABLE_NAMES])
             if any(abs(t - s) <= 1e-9 * max(1.0, s) for s in snaps):
-                write_npz(out / "snapshots" / f"t={t:.6g}.npz", coefficients=x, time=t, density=problem.density(x).ravel(), points=b.points.reshape(-1, 3), weights=b.weights.ravel(), lmax=problem.lmax, nlat=b.nlat, nphi=b.nphi, radius=b.radius)
+                solution(out / "snapshots" / f"t={t:.6g}.npz", x, t)
             progress(t, t_end)
 
         kw = {"method": solver["method"]}
@@ -179,7 +170,7 @@ def _cmd_solve(args) -> dict:
             time=r.time, mass=float(history["mass"][-1]), converged=r.converged, reached_steady_state=r.reached_steady_state,
             residual=r.residual, error_vs_exact=r.error_vs_exact, message=r.message, method=r.method, steps=r.steps, min_density=float(history["min_density"][-1]),
         )
-    solution(x, t_final)
+    solution(out / "solution.npz", x, t_final)
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["parameters"] = case.sections
     summary["provenance"] = provenance()
