@@ -8,6 +8,7 @@ described in :mod:`fokker_planck.conventions`:  P(Π) = Σ_k x_k B_k(Π/c), with
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -16,7 +17,7 @@ from .arguments import integer, real
 from .conventions import MIN_NLAT, SHTNS_GRID_FLAGS, SHTNS_NORM, shtns
 from .errors import InvalidParameterError, InvalidTypeError
 
-__all__ = ["SphereBasis", "real_harmonics", "fft_size"]
+__all__ = ["SpectralLayout", "SphereBasis", "real_harmonics", "fft_size"]
 
 SQRT2 = math.sqrt(2.0)
 MIN_LMAX = 2
@@ -38,6 +39,44 @@ def fft_size(n: int) -> int:
 
 def _check_lmax(lmax) -> int:
     return integer("lmax", lmax, minimum=MIN_LMAX)  # degree 2 is the least that resolves a quadratic h
+
+
+@dataclass(frozen=True)
+class SpectralLayout:
+    """Index arithmetic of the real basis of degree ≤ lmax (no SHTns object needed)."""
+
+    lmax: int
+
+    @cached_property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(l, m, part) of every real index, shape (size,) each."""
+        L = self.lmax
+        lm = [(l, m) for m in range(L + 1) for l in range(m, L + 1)]
+        l0 = np.array([p[0] for p in lm])
+        m0 = np.array([p[1] for p in lm])
+        pos = m0 > 0
+        return (
+            np.concatenate([l0, l0[pos]]),
+            np.concatenate([m0, m0[pos]]),
+            np.concatenate([np.zeros(l0.size, int), np.ones(int(pos.sum()), int)]),
+        )
+
+    @property
+    def size(self) -> int:
+        return (self.lmax + 1) ** 2
+
+    def index(self, l, m, part) -> np.ndarray:
+        """Positions of (l, m, part) in this layout (vectorised; m-major, cosine then sine)."""
+        l, m, part = (np.asarray(a, dtype=np.int64) for a in (l, m, part))
+        L = self.lmax
+        n_cos = (L + 1) * (L + 2) // 2
+        cos_off = m * (L + 1) - m * (m - 1) // 2  # Σ_{m' < m} (L + 1 - m')
+        sin_off = n_cos + cos_off - (L + 1)  # the sine block starts at m = 1
+        return np.where(part == 0, cos_off + (l - m), sin_off + (l - m))
+
+    def restriction(self, lmax: int) -> np.ndarray:
+        """Indices (into this layout) of the basis functions of degree ≤ lmax, in that layout's order."""
+        return self.index(*SpectralLayout(lmax).arrays)
 
 
 class SphereBasis:
@@ -84,10 +123,7 @@ class SphereBasis:
         """Position of (l, m, part) in ``x``; part 1 (sine) needs m > 0."""
         if not (0 <= m <= l <= self.lmax) or part not in (0, 1) or (part == 1 and m == 0):
             raise InvalidParameterError(f"no basis function (l={l}, m={m}, part={part}) for lmax={self.lmax}")
-        i = self._sh.idx(int(l), int(m))
-        if part == 0:
-            return int(i)
-        return int(self._nlm + np.count_nonzero(self._pos[:i]))
+        return int(SpectralLayout(self.lmax).index(l, m, part))
 
     def to_complex(self, x: np.ndarray) -> np.ndarray:
         """Real coefficients (size,) → SHTns complex coefficients (nlm,)."""

@@ -26,54 +26,15 @@ space of degree lmax + d and truncated once, which makes the Galerkin matrix exa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 
-from .basis import SphereBasis
+from .basis import SpectralLayout, SphereBasis
 from .model import Model
 
-__all__ = ["SpectralLayout", "rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator"]
-
-
-@dataclass(frozen=True)
-class SpectralLayout:
-    """Index arithmetic of the real basis of degree ≤ lmax (no SHTns object needed)."""
-
-    lmax: int
-
-    @cached_property
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(l, m, part) of every real index, shape (size,) each."""
-        L = self.lmax
-        lm = [(l, m) for m in range(L + 1) for l in range(m, L + 1)]
-        l0 = np.array([p[0] for p in lm])
-        m0 = np.array([p[1] for p in lm])
-        pos = m0 > 0
-        return (
-            np.concatenate([l0, l0[pos]]),
-            np.concatenate([m0, m0[pos]]),
-            np.concatenate([np.zeros(l0.size, int), np.ones(int(pos.sum()), int)]),
-        )
-
-    @property
-    def size(self) -> int:
-        return (self.lmax + 1) ** 2
-
-    def index(self, l, m, part) -> np.ndarray:
-        """Positions of (l, m, part) in this layout (vectorised; m-major, cosine then sine)."""
-        l, m, part = (np.asarray(a, dtype=np.int64) for a in (l, m, part))
-        L = self.lmax
-        n_cos = (L + 1) * (L + 2) // 2
-        cos_off = m * (L + 1) - m * (m - 1) // 2  # Σ_{m' < m} (L + 1 - m')
-        sin_off = n_cos + cos_off - (L + 1)  # the sine block starts at m = 1
-        return np.where(part == 0, cos_off + (l - m), sin_off + (l - m))
-
-    def restriction(self, lmax: int) -> np.ndarray:
-        """Indices (into this layout) of the basis functions of degree ≤ lmax, in that layout's order."""
-        return self.index(*SpectralLayout(lmax).arrays)
+__all__ = ["rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator"]
 
 
 def _full_index(l: np.ndarray, m: np.ndarray) -> np.ndarray:

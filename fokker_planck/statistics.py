@@ -23,8 +23,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy import special, stats
 
-from .basis import SphereBasis, real_harmonics
-from .operators import SpectralLayout
+from .basis import SpectralLayout, SphereBasis, real_harmonics
 
 __all__ = [
     "Check",
@@ -99,11 +98,7 @@ def moment_features(degree: int):
 
 def moment_reference(x: np.ndarray, lmax: int, degree: int, radius: float) -> np.ndarray:
     """⟨B_k⟩ = c² x_k for 1 ≤ l ≤ degree, in the order of :func:`moment_features`."""
-    idx = SpectralLayout(lmax).restriction(degree) if degree <= lmax else None
-    if idx is None:
-        y = embed_coefficients(x, lmax, degree)
-    else:
-        y = x[idx]
+    y = x[SpectralLayout(lmax).restriction(degree)] if degree <= lmax else embed_coefficients(x, lmax, degree)
     return radius**2 * y[1:]
 
 
@@ -162,10 +157,9 @@ class BinGrid:
                 sin_int = (np.cos(m * a) - np.cos(m * b)) / np.maximum(m, 1)
             Phi[s] = np.where(part == 0, cos_int, sin_int)
         # the value at φ = 0 of a sine basis function is 0: use its cosine partner's z-profile
-        key = {(int(a), int(b), int(c)): i for i, (a, b, c) in enumerate(zip(l, m, part))}
+        sine = part == 1
         zprof = Z.copy()
-        for i in np.flatnonzero(part == 1):
-            zprof[:, i] = Z[:, key[(int(l[i]), int(m[i]), 0)]]
+        zprof[:, sine] = Z[:, SpectralLayout(lmax).index(l[sine], m[sine], 0)]
         P = np.einsum("bk,sk,k->bs", zprof, Phi, x) * radius**2
         return P.ravel()
 
