@@ -17,14 +17,15 @@ Typical use::
 from __future__ import annotations
 
 from .basis import SphereBasis, real_harmonics
-from .errors import FokkerPlanckError, InvalidParameterError, InvalidTypeError
+from .errors import FokkerPlanckError, InvalidParameterError, InvalidTypeError, SolverError
 from .evolution import EvolutionResult, evolve
 from .measures import GibbsDensity, exact_invariant_density, sphere_quadrature, von_mises_fisher
 from .model import Dissipation, FunctionHamiltonian, Hamiltonian, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
 from .operators import FokkerPlanckOperator, coordinate_multipliers, rotation_generators
 from .problem import FokkerPlanckProblem
 from .sde import SDE_SCHEMES, SampleResult, TimeAverage, VonMisesFisherInitial, get_sde_scheme, sample, uniform_on_sphere, von_mises_fisher_sample
-from .steady import SpectrumResult, SteadyStateResult, relaxation_spectrum, steady_state
+from .spectrum import SpectrumResult, relaxation_spectrum
+from .steady import SteadyStateResult, steady_state
 from .timestepping import SCHEMES, get_scheme
 
 __version__ = "0.1.0"
@@ -41,6 +42,7 @@ __all__ = [
     "HeavyTop",
     "InvalidParameterError",
     "InvalidTypeError",
+    "SolverError",
     "Model",
     "Noise",
     "QuadraticHamiltonian",

@@ -25,7 +25,8 @@ from .measures import (
 )
 from .model import Model
 from .operators import FokkerPlanckOperator
-from .steady import SpectrumResult, SteadyStateResult, relaxation_spectrum, steady_state
+from .spectrum import SpectrumResult, relaxation_spectrum
+from .steady import SteadyStateResult, steady_state
 
 __all__ = ["FokkerPlanckProblem", "INITIAL_KINDS"]
 

@@ -1,4 +1,4 @@
-"""Direct steady state and relaxation spectrum of the discretised generator 𝓛.
+"""Direct steady state of the discretised generator 𝓛.
 
 Because every term of 𝓛 is a rotation generator applied to something, the row of the
 l = 0 coefficient of the matrix is identically zero (mass is conserved), so the matrix
@@ -8,10 +8,8 @@ has the block form
 
 * Steady state:  𝓛P = 0 with ∫P dA = 1.  Replacing the zero row by the mass functional
   gives a non-singular sparse system, solved by one sparse LU.
-* Spectrum:  spec(𝓛) = {0} ∪ spec(𝓛').  The zero eigenvalue is removed exactly, not by
-  a shift, so shift-invert at σ = 0 on 𝓛' finds the slowest relaxation rates λ₁, λ₂, …
-  even when |λ₁| is 10⁻⁷ of the fast rates (high energy barriers), where a shift near 0
-  of the full 𝓛 cannot separate λ₁ from the null eigenvalue.
+
+The relaxation spectrum, which uses the same block form, is in :mod:`fokker_planck.spectrum`.
 """
 
 from __future__ import annotations
@@ -24,11 +22,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .arguments import integer
-from .errors import InvalidParameterError
 from .operators import FokkerPlanckOperator
 
-__all__ = ["SteadyStateResult", "SpectrumResult", "steady_state", "relaxation_spectrum"]
+__all__ = ["SteadyStateResult", "steady_state"]
 
 
 @dataclass(frozen=True)
@@ -46,19 +42,6 @@ class SteadyStateResult:
     mass: float
     min_density: float
     error_vs_exact: float | None
-    wall_time_s: float
-    counters: dict
-    message: str
-
-
-@dataclass(frozen=True)
-class SpectrumResult:
-    """The slowest nonzero eigenvalues of 𝓛 (sorted by decreasing real part, i.e. slowest first)."""
-
-    eigenvalues: np.ndarray
-    relaxation_time: float
-    residuals: np.ndarray  # backward errors ‖𝓛'v - λv‖ / (‖𝓛'‖₁‖v‖)
-    converged: bool
     wall_time_s: float
     counters: dict
     message: str
@@ -96,46 +79,4 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         wall_time_s=wall,
         counters={"unknowns": operator.size, "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz)},
         message="sparse LU of the generator with the mass constraint" + ("" if converged else f"; residual {res:.3g} above rtol {rtol:g}"),
-    )
-
-
-def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12) -> SpectrumResult:
-    """The ``k`` slowest nonzero eigenvalues by shift-invert Arnoldi on the deflated 𝓛'."""
-    k = integer("k (number of eigenvalues)", k, minimum=1)
-    n = operator.size - 1
-    if k > n - 2:
-        raise InvalidParameterError(f"k must be <= {n - 2} for lmax={operator.lmax}, got {k}")
-    t0 = time.perf_counter()
-    Gp = operator.matrix[1:, 1:].tocsc()
-    lu = spla.splu(Gp, permc_spec="COLAMD")
-    counter = {"solves": 0}
-
-    def inv(v):
-        counter["solves"] += 1
-        if np.iscomplexobj(v):
-            return lu.solve(np.ascontiguousarray(v.real)) + 1j * lu.solve(np.ascontiguousarray(v.imag))
-        return lu.solve(v)
-
-    op = spla.LinearOperator((n, n), matvec=inv, dtype=float)
-    ncv = min(n - 1, max(2 * k + 1, 40))
-    mu, vecs = spla.eigs(op, k=k, which="LM", ncv=ncv, tol=tol)
-    lam = 1.0 / mu
-    order = np.argsort(-lam.real, kind="stable")
-    lam = lam[order]
-    vecs = vecs[:, order]
-    # backward error of each pair: ‖𝓛'v - λv‖ / (‖𝓛'‖₁ ‖v‖)
-    gnorm = float(spla.onenormest(Gp))
-    resid = np.array([np.linalg.norm(Gp @ vecs[:, i] - lam[i] * vecs[:, i]) / (gnorm * np.linalg.norm(vecs[:, i])) for i in range(k)])
-    wall = time.perf_counter() - t0
-    rate = -float(lam[0].real)
-    converged = bool(np.all(resid < 1e-12) and rate > 0)
-    return SpectrumResult(
-        eigenvalues=lam,
-        relaxation_time=1.0 / rate if rate > 0 else math.inf,
-        residuals=resid,
-        converged=converged,
-        wall_time_s=wall,
-        counters={"unknowns": n, "solves": counter["solves"]},
-        message="shift-invert Arnoldi at 0 on the mass-deflated generator"
-        + ("" if converged else "; backward errors above 1e-12 or a non-decaying mode"),
     )
