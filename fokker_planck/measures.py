@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Callable
 
 import numpy as np
+from scipy import special
 
 from .arguments import real
 from .basis import SphereBasis
-from .errors import InvalidParameterError, InvalidTypeError
+from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import Hamiltonian, Model
 
 __all__ = [
@@ -28,9 +29,12 @@ __all__ = [
     "uniform_coefficients",
     "von_mises_fisher",
     "von_mises_fisher_coefficients",
+    "von_mises_fisher_degree_norms",
+    "von_mises_fisher_lmax",
     "function_coefficients",
     "check_density_coefficients",
     "MASS_TOLERANCE",
+    "adaptive_sphere_cubature",
 ]
 
 #: How far from 1 the mass of a user density may be before it is refused.
@@ -58,35 +62,137 @@ def sphere_quadrature(*, n: int, radius: float = 1.0) -> tuple[np.ndarray, np.nd
     return radius * pts, radius**2 * wts
 
 
+#: Gauss–Legendre order per side of a cubature square
+_CUBE_ORDER = 16
+#: a square is final when the Legendre coefficients of its integrand of degree ≥ q - 2 are
+#: below this fraction of Z: they decay geometrically, so the q-point Gauss rule (exact to
+#: degree 2q - 1) errs by about the square of that, far below round-off
+_CUBE_TAIL = 1e-9
+#: squares whose contribution is below this fraction of Z are not refined
+_CUBE_NEGLIGIBLE = 1e-18
+_GL = np.polynomial.legendre.leggauss(_CUBE_ORDER)
+#: orthonormal Legendre polynomials at the Gauss nodes times the weights, (q, q): row n is
+#: the functional giving the degree-n coefficient on [-1, 1]
+_LEG = (np.polynomial.legendre.legvander(_GL[0], _CUBE_ORDER - 1) * np.sqrt(np.arange(_CUBE_ORDER) + 0.5)).T * _GL[1]
+#: cube faces as frames (normal, tangent 1, tangent 2), shape (6, 3, 3)
+_FRAMES = np.array([[np.eye(3)[a] * s, np.eye(3)[(a + 1) % 3], np.eye(3)[(a + 2) % 3]] for a in range(3) for s in (1.0, -1.0)])
+
+
+def _cube_nodes(face: np.ndarray, u0: np.ndarray, v0: np.ndarray, hs: np.ndarray, radius: float):
+    """Gauss nodes of squares [u0 ± hs] × [v0 ± hs] of equiangular coordinates on cube faces, on S²_c.
+
+    A face point with angles (u, v) ∈ [-π/4, π/4]² is n ∝ N + tan u T₁ + tan v T₂, with the
+    area element dA = c² (1 + tan²u)(1 + tan²v) / (1 + tan²u + tan²v)^{3/2} du dv.
+    Returns points (k, q², 3) and area weights (k, q²).
+    """
+    g, w = _GL
+    tu = np.tan(u0[:, None] + hs[:, None] * g[None, :])  # (k, q)
+    tv = np.tan(v0[:, None] + hs[:, None] * g[None, :])
+    F = _FRAMES[face]  # (k, 3, 3)
+    q = g.size
+    p = (F[:, None, None, 0, :] + tu[:, :, None, None] * F[:, None, None, 1, :] + tv[:, None, :, None] * F[:, None, None, 2, :])
+    r2 = 1.0 + tu[:, :, None] ** 2 + tv[:, None, :] ** 2
+    p *= (radius / np.sqrt(r2))[..., None]
+    jac = (1.0 + tu[:, :, None] ** 2) * (1.0 + tv[:, None, :] ** 2) / r2**1.5
+    wt = (hs * hs)[:, None, None] * (w[:, None] * w[None, :])[None] * jac * radius**2
+    k = face.size
+    return p.reshape(k, q * q, 3), wt.reshape(k, q * q)
+
+
+def adaptive_sphere_cubature(f: Callable[[np.ndarray], np.ndarray], *, radius: float, max_levels: int = 30):
+    """Nodes and area weights on which ∫ f dA of a positive, possibly sharply peaked f is exact to round-off.
+
+    The sphere is the six faces of a cube (equiangular map); each face starts as one square
+    with a 16 × 16 Gauss rule.  A square is final when the 2-D Legendre coefficients of its
+    integrand (f times the area element, in the square's coordinates) of degree ≥ 14 are
+    below 1e-9 of the running integral (its Gauss rule then errs by about their square);
+    else it is split into four.  Returns points (M, 3), weights (M,), values f (M,) and the
+    number of levels; raises SolverError if the refinement does not settle in ``max_levels``.
+    """
+    q = _CUBE_ORDER
+    face = np.arange(6)
+    u0 = np.zeros(6)
+    v0 = np.zeros(6)
+    hs = np.full(6, math.pi / 4)
+    kept_p, kept_w, kept_f = [], [], []
+    total_kept = 0.0
+    for level in range(max_levels):
+        p, w = _cube_nodes(face, u0, v0, hs, radius)
+        fv = f(p)
+        part = np.sum(w * fv, axis=1)
+        z = total_kept + float(np.sum(part))
+        # Legendre coefficients of (f · area element) on each square, scaled as integrals
+        g = (w * fv).reshape(-1, q, q) / np.outer(_GL[1], _GL[1])[None]
+        coef = _LEG @ g @ _LEG.T
+        high = np.maximum(np.abs(coef[:, q - 2 :, :]).max(axis=(1, 2)), np.abs(coef[:, :, q - 2 :]).max(axis=(1, 2)))
+        done = (high <= _CUBE_TAIL * z) | (np.abs(part) <= _CUBE_NEGLIGIBLE * z)
+        kept_p.append(p[done].reshape(-1, 3))
+        kept_w.append(w[done].ravel())
+        kept_f.append(fv[done].ravel())
+        total_kept += float(np.sum(part[done]))
+        if np.all(done):
+            return np.concatenate(kept_p), np.concatenate(kept_w), np.concatenate(kept_f), level + 1
+        go = ~done
+        h2 = np.repeat(hs[go] / 2, 4)
+        face = np.repeat(face[go], 4)
+        u0 = np.repeat(u0[go], 4) + np.tile([-1.0, 1.0, -1.0, 1.0], int(go.sum())) * h2
+        v0 = np.repeat(v0[go], 4) + np.tile([-1.0, -1.0, 1.0, 1.0], int(go.sum())) * h2
+        hs = h2
+    raise SolverError(f"the adaptive cubature did not settle in {max_levels} levels ({face.size} squares still refining)")
+
+
 @dataclass(frozen=True)
 class GibbsDensity:
-    """P(Π) = exp(-β h(Π))/Z on S²_c, with Z from a quadrature refined to round-off."""
+    """P(Π) = exp(-β h(Π))/Z on S²_c,  Z = ∫ exp(-βh) dA, normalised against the area element.
+
+    Z is computed when first needed (:attr:`log_z`), by :func:`adaptive_sphere_cubature` of
+    exp(-β(h - h₀)) (h₀ the least h seen on a first grid, so nothing overflows): exact to
+    round-off for peaked laws too (β up to 1000 and beyond), in milliseconds.
+    """
 
     hamiltonian: Hamiltonian
     beta: float
     radius: float
-    log_z: float
-    h_shift: float
-    quadrature_nodes: int
+
+    def __post_init__(self) -> None:
+        if isinstance(self.beta, bool) or not isinstance(self.beta, (int, float, np.floating)) or not (math.isfinite(self.beta) and self.beta >= 0):
+            raise InvalidParameterError(f"beta must be finite and >= 0, got {self.beta!r}")
+        object.__setattr__(self, "beta", float(self.beta))
+        object.__setattr__(self, "radius", real("radius", self.radius, minimum=0.0, strict=True))
 
     @classmethod
-    def build(cls, *, hamiltonian: Hamiltonian, beta: float, radius: float, rtol: float = 1e-15) -> "GibbsDensity":
-        if not (math.isfinite(beta) and beta >= 0):
-            raise InvalidParameterError(f"beta must be finite and >= 0, got {beta!r}")
-        n = 32
-        pts, _ = sphere_quadrature(n=256, radius=radius)
-        shift = float(np.min(hamiltonian.value(pts)))  # exp(-β(h - h_min)) ≤ 1: no overflow
-        prev = None
-        while True:
-            pts, w = sphere_quadrature(n=n, radius=radius)
-            z = float(np.sum(w * np.exp(-beta * (hamiltonian.value(pts) - shift))))
-            if prev is not None and abs(z - prev) <= rtol * z * 4:
-                break
-            if n >= 2048:
-                break
-            prev = z
-            n *= 2
-        return cls(hamiltonian=hamiltonian, beta=float(beta), radius=float(radius), log_z=math.log(z), h_shift=shift, quadrature_nodes=n)
+    def build(cls, *, hamiltonian: Hamiltonian, beta: float, radius: float) -> "GibbsDensity":
+        """The Gibbs density (kept for callers of earlier versions; the normaliser is lazy)."""
+        return cls(hamiltonian=hamiltonian, beta=beta, radius=radius)
+
+    @cached_property
+    def _cubature(self):
+        # the least h on the first 6 × 16² nodes: exp(-β(h - h₀)) stays O(1) at the peak
+        face = np.arange(6)
+        pts, _ = _cube_nodes(face, np.zeros(6), np.zeros(6), np.full(6, math.pi / 4), self.radius)
+        h0 = float(np.min(self.hamiltonian.value(pts)))
+        beta = self.beta
+
+        def integrand(p):
+            return np.exp(-beta * (self.hamiltonian.value(p) - h0))
+
+        p, w, fv, levels = adaptive_sphere_cubature(integrand, radius=self.radius)
+        z = float(np.sum(w * fv))
+        return h0, math.log(z), p, w, levels
+
+    @property
+    def h_shift(self) -> float:
+        return self._cubature[0]
+
+    @property
+    def log_z(self) -> float:
+        """log ∫ exp(-β(h - h_shift)) dA."""
+        return self._cubature[1]
+
+    @property
+    def quadrature_nodes(self) -> int:
+        """Number of cubature nodes the normaliser used."""
+        return int(self._cubature[3].size)
 
     def __call__(self, Pi: np.ndarray) -> np.ndarray:
         """Density values at points Π (..., 3) on the orbit."""
@@ -96,14 +202,14 @@ class GibbsDensity:
     def is_uniform(self) -> bool:
         return self.beta == 0.0
 
-    def expectation(self, f: Callable[[np.ndarray], np.ndarray], *, n: int | None = None) -> np.ndarray:
-        """∫ f P dA by the same refined quadrature (f maps (M, 3) → (M, ...))."""
-        pts, w = sphere_quadrature(n=n or self.quadrature_nodes, radius=self.radius)
+    def expectation(self, f: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """∫ f P dA on the cubature nodes of the normaliser (f smooth, maps (M, 3) → (M, ...))."""
+        _, _, pts, w, _ = self._cubature
         vals = np.asarray(f(pts))
         return np.tensordot(w * self(pts), vals, axes=(0, 0))
 
     def describe(self) -> dict:
-        return {"law": "uniform" if self.is_uniform else "gibbs", "beta": self.beta, "log_Z": self.log_z + 0.0}
+        return {"law": "uniform" if self.is_uniform else "gibbs", "beta": self.beta, "log_Z": self.log_z - self.beta * self.h_shift, "normaliser": f"adaptive cubature, {self.quadrature_nodes} nodes, round-off"}
 
 
 def exact_invariant_density(model: Model) -> GibbsDensity | None:
@@ -148,13 +254,52 @@ def von_mises_fisher(*, mean, kappa: float, radius: float) -> Callable[[np.ndarr
     return density
 
 
-def von_mises_fisher_coefficients(basis: SphereBasis, *, mean, kappa: float) -> np.ndarray:
+def von_mises_fisher_degree_norms(kappa: float, lmax: int) -> np.ndarray:
+    """‖x_l‖ / ‖x‖ of the von Mises–Fisher bump, l = 0 … lmax, shape (lmax + 1,) (rotation invariant).
+
+    About its mean the bump is zonal: κe^{κw}/(4π sinh κ) = Σ_l a_l Y_l0 with
+    a_l ∝ √(2l+1) I_{l+½}(κ) (modified Bessel); ‖x‖² = Σ a_l² = κ coth κ / (4π) on the
+    unit sphere.  Computed with exponentially scaled Bessel functions (no overflow).
+    """
+    k = float(kappa)
+    l = np.arange(lmax + 1)
+    if k == 0:
+        return (l == 0).astype(float)
+    # a_l = √(4π(2l+1)) i_l(κ) κ/(4π sinh κ),  i_l(κ) = √(π/(2κ)) I_{l+½}(κ)
+    a = np.sqrt(4 * math.pi * (2 * l + 1)) * math.sqrt(math.pi / (2 * k)) * special.ive(l + 0.5, k) * k / (2 * math.pi * -math.expm1(-2 * k))
+    total = math.sqrt(k / math.tanh(k) / (4 * math.pi)) if k < 350 else math.sqrt(k / (4 * math.pi))
+    return a / total
+
+
+def von_mises_fisher_lmax(kappa: float, *, tol: float) -> int:
+    """The least degree at which the bump's spectral tail (:mod:`fokker_planck.resolution`) is ≤ ``tol``."""
+    k = real("kappa", kappa, minimum=0.0)
+    n = int(min(10**6, 20 + 4 * math.sqrt(k * max(1.0, math.log(1.0 / tol))) + 1))
+    d = von_mises_fisher_degree_norms(k, n)
+    tails = np.sqrt(d[1:] ** 2 + d[:-1] ** 2)  # tails[L - 1] = tail at degree L (degrees L-1, L)
+    ok = np.flatnonzero(tails <= tol)
+    return int(ok[0] + 1) if ok.size else n
+
+
+def von_mises_fisher_coefficients(basis: SphereBasis, *, mean, kappa: float, tol: float | None = None) -> np.ndarray:
     """Projection of a von Mises–Fisher bump onto the basis (degree ≤ lmax), mass exactly 1.
 
-    The projection truncates the bump at degree lmax; its error decays like the
-    coefficients of exp(κ μ·n), i.e. faster than any power once lmax ≳ e κ / 2.
+    The projection truncates the bump at degree lmax; its error decays like the degree
+    norms of exp(κ μ·n) (:func:`von_mises_fisher_degree_norms`), once lmax ≳ √(2κ log(1/tol)).
+    With ``tol``, a bump whose spectral tail at this lmax exceeds ``tol`` is refused
+    (InvalidParameterError naming the lmax that would resolve it).
     """
-    f = von_mises_fisher(mean=mean, kappa=kappa, radius=basis.radius)
+    k = real("kappa", kappa, minimum=0.0)
+    if tol is not None:
+        d = von_mises_fisher_degree_norms(k, basis.lmax)
+        tail = float(np.sqrt(np.sum(d[-2:] ** 2)))
+        if not tail <= tol:
+            need = von_mises_fisher_lmax(k, tol=tol)
+            raise InvalidParameterError(
+                f"a von Mises-Fisher start with kappa = {kappa!r} is not resolved at lmax {basis.lmax} "
+                f"(spectral tail {tail:.2g} > tol {tol:g}); expected a smaller kappa or lmax >= {need}"
+            )
+    f = von_mises_fisher(mean=mean, kappa=k, radius=basis.radius)
     x = basis.analysis(f(basis.points))
     x[0] = 1.0 / (basis.radius**2 * math.sqrt(4 * math.pi))  # the exact l = 0 coefficient
     return x

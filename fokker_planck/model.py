@@ -41,6 +41,7 @@ __all__ = [
     "DISSIPATION_FORMS",
     "HeavyTop",
     "HEAVY_TOP_CASIMIRS",
+    "RADIUS_RANGE",
 ]
 
 #: ε_ijk as a (3, 3, 3) array.
@@ -50,6 +51,8 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     LEVI_CIVITA[_i, _k, _j] = -1.0
 
 DISSIPATION_FORMS = ("casimir", "noise-matched")
+#: admissible radii c = |Π| of the orbit: c⁴ and c⁻⁴ stay finite normal floats
+RADIUS_RANGE = (1e-75, 1e75)
 
 
 @runtime_checkable
@@ -123,8 +126,11 @@ def rigid_body(inertia) -> QuadraticHamiltonian:
 class FunctionHamiltonian:
     """A user Hamiltonian given by two vectorised callables.
 
-    ``degree`` is the spherical-harmonic bandwidth the solver assumes for ∇h when it
-    chooses its dealiasing grid (exact for polynomials of that degree, aliased beyond).
+    ``degree`` means what it means for every :class:`Hamiltonian`: the polynomial degree of
+    h in Π (quartic anisotropy: 4).  For an h that is not a polynomial, the degree of the
+    polynomial that equals it to round-off on the orbit.  The solver's dealiasing grid is
+    exact for ω of degree ``degree - 1`` (+ 1 with dissipation), and the operator checks that
+    ω has no spectral content beyond that degree (an InvalidParameterError names it).
     """
 
     value_fn: Callable[[np.ndarray], np.ndarray]
@@ -229,7 +235,13 @@ class Model:
     casimir: float = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "casimir", real("casimir (radius c = |Pi|)", self.casimir, minimum=0.0, strict=True))
+        c = real("casimir (radius c = |Pi|)", self.casimir, minimum=0.0, strict=True)
+        if not RADIUS_RANGE[0] <= c <= RADIUS_RANGE[1]:
+            raise InvalidParameterError(
+                f"casimir (radius c = |Pi|) = {self.casimir!r} is outside [{RADIUS_RANGE[0]:g}, {RADIUS_RANGE[1]:g}]: "
+                "densities scale as 1/c² and moments as powers of c, which must stay finite, normal floats"
+            )
+        object.__setattr__(self, "casimir", c)
         if not isinstance(self.hamiltonian, Hamiltonian):
             raise InvalidTypeError(
                 f"hamiltonian must provide value, gradient, degree and quadratic_form, got {self.hamiltonian!r}"

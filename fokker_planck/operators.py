@@ -31,10 +31,13 @@ from functools import cached_property, lru_cache
 import numpy as np
 import scipy.sparse as sp
 
+from .arguments import integer
 from .basis import SpectralLayout, SphereBasis
+from .errors import InvalidParameterError, InvalidTypeError
 from .model import Model
+from .resources import available_memory_bytes, require_memory
 
-__all__ = ["rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator"]
+__all__ = ["rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator", "operator_memory_bytes", "max_lmax_for_memory"]
 
 
 def _full_index(l: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -125,6 +128,57 @@ def _restriction_matrix(lmax_big: int, lmax: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)), shape=(idx.size, n_big))
 
 
+#: spectral content of ω above its declared degree (relative) that counts as aliasing
+ALIASING_TOL = 1e-12
+
+
+def check_omega_degree(model: Model) -> None:
+    """Refuse a Hamiltonian whose ``degree`` understates the degree of ω(Π) (the grid would alias).
+
+    ω is analysed on a grid six degrees finer than its declared degree d; a relative share
+    above :data:`ALIASING_TOL` of its coefficients beyond degree d is an InvalidParameterError.
+    """
+    d = max(model.omega_degree, 0)
+    probe = SphereBasis(lmax=d + 6, radius=model.casimir, extra_degree=0)
+    w = model.omega(probe.points)
+    total = tail = 0.0
+    for j in range(3):
+        x = probe.analysis(np.ascontiguousarray(w[..., j]))
+        total += float(np.sum(x**2))
+        tail += float(np.sum(x[probe.l > d] ** 2))
+    share = math.sqrt(tail / total) if total > 0 else 0.0
+    if not share <= ALIASING_TOL:
+        deg = model.hamiltonian.degree
+        raise InvalidParameterError(
+            f"the Hamiltonian's degree = {deg} understates it: the drift's rotation rate ω(Π) has a share {share:.2g} "
+            f"of its norm above degree {d}, which the dealiasing grid would alias; "
+            "expected degree = the polynomial degree of h (for a non-polynomial h, one at which it is a polynomial to round-off)"
+        )
+
+
+def operator_memory_bytes(lmax: int) -> float:
+    """Estimated peak memory of assembling 𝓛 at degree ``lmax`` and factoring it once (sparse LU).
+
+    Measured on this package's operators: the Galerkin matrix has about 15 nonzeros per
+    row (assembly holds about six such matrices at once) and the COLAMD-ordered LU fill grows
+    like (lmax + 1)³ (2.1·10⁶ nonzeros at lmax 128); 16 bytes per stored nonzero.
+    """
+    n = (lmax + 1) ** 2
+    lu_nnz = 2.1e6 * ((lmax + 1) / 129.0) ** 3
+    grid = 8.0 * 3 * 2 * (lmax + 2) * (4 * lmax + 8)  # points and ω on the dealiasing grid
+    return 16.0 * (6 * 15 * n + lu_nnz) + grid
+
+
+def max_lmax_for_memory() -> int:
+    """The largest lmax whose :func:`operator_memory_bytes` fits in the available memory."""
+    have = available_memory_bytes()
+    lo, hi = 2, 4096
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        lo, hi = (mid, hi) if operator_memory_bytes(mid) <= have else (lo, mid - 1)
+    return lo
+
+
 class FokkerPlanckOperator:
     """The Fokker–Planck generator 𝓛 of a model, discretised up to degree ``lmax``.
 
@@ -140,11 +194,18 @@ class FokkerPlanckOperator:
     """
 
     def __init__(self, model: Model, *, lmax: int) -> None:
+        if not isinstance(model, Model):
+            raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
+        lmax = integer("lmax", lmax, minimum=2)
+        require_memory(f"lmax = {lmax} ({(lmax + 1) ** 2} unknowns)", operator_memory_bytes(lmax),
+                       hint=f"expected an lmax whose operator fits, e.g. lmax <= {max_lmax_for_memory()}")
         self.model = model
         self.basis = SphereBasis(lmax=lmax, radius=model.casimir, extra_degree=max(model.omega_degree, 1))
         self.lmax = self.basis.lmax
         self.size = self.basis.size
         self._omega_grid = np.ascontiguousarray(np.moveaxis(model.omega(self.basis.points), -1, 0))
+        if model.omega_polynomial() is None:
+            check_omega_degree(model)
         self._gens = rotation_generators(self.lmax)
 
     @cached_property

@@ -2,19 +2,28 @@
 
 :class:`FokkerPlanckProblem` bundles the discretised generator of
 :mod:`fokker_planck.operators`, the exact invariant density of
-:mod:`fokker_planck.measures` (when MATH.md §4 gives one), initial densities, and the
-solvers: :meth:`steady_state`, :meth:`evolve`, :meth:`spectrum`.
+:mod:`fokker_planck.measures` (when the model has one), initial densities, and the
+solvers: :meth:`~FokkerPlanckProblem.steady_state`, :meth:`~FokkerPlanckProblem.evolve`,
+:meth:`~FokkerPlanckProblem.spectrum`.
+
+``lmax="auto"`` picks the truncation degree: the steady state is solved at
+:data:`AUTO_START`, and while its spectral tail is above ``tol`` the degree predicted by
+the geometric decay of its degree norms (:func:`fokker_planck.resolution.predict_lmax`,
+at least ×1.25 and at most ×2 per try) is tried next, up to :data:`AUTO_MAX`.  The
+chosen degree and the tries are in :attr:`FokkerPlanckProblem.lmax_choice`.
 """
 
 from __future__ import annotations
 
+import math
 from functools import cached_property
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
 
+from .arguments import real
+from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .evolution import EvolutionResult, evolve
-from .errors import InvalidParameterError, InvalidTypeError
 from .measures import (
     GibbsDensity,
     check_density_coefficients,
@@ -24,25 +33,67 @@ from .measures import (
     von_mises_fisher_coefficients,
 )
 from .model import Model
-from .operators import FokkerPlanckOperator
+from .operators import FokkerPlanckOperator, max_lmax_for_memory
+from .resolution import predict_lmax
 from .spectrum import SpectrumResult, relaxation_spectrum
 from .steady import SteadyStateResult, steady_state
 
-__all__ = ["FokkerPlanckProblem", "INITIAL_KINDS"]
+__all__ = ["FokkerPlanckProblem", "INITIAL_KINDS", "AUTO_START", "AUTO_MAX"]
 
 INITIAL_KINDS = ("uniform", "von-mises-fisher")
+#: the first degree tried by lmax = "auto"
+AUTO_START = 16
+#: the largest degree lmax = "auto" tries (less when the memory would not hold it)
+AUTO_MAX = 384
 
 
 class FokkerPlanckProblem:
-    """The Fokker–Planck equation of ``model`` truncated at degree ``lmax``."""
+    """The Fokker–Planck equation of ``model`` truncated at degree ``lmax``.
 
-    def __init__(self, model: Model, *, lmax: int) -> None:
+    Parameters (keyword-only after ``model``)
+    ----------
+    lmax:
+        The truncation degree (≥ 2), or ``"auto"``: the least degree tried (module
+        docstring) at which the steady state is resolved to ``tol``.
+    tol:
+        The tolerance of every result's ``converged``: residual, spectral tail, sign of
+        the density (:mod:`fokker_planck.resolution`).
+    """
+
+    def __init__(self, model: Model, *, lmax: int | Literal["auto"], tol: float = 1e-10) -> None:
         if not isinstance(model, Model):
             raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
         self.model = model
-        self.operator = FokkerPlanckOperator(model, lmax=lmax)
+        self.tol = real("tol", tol, minimum=0.0, strict=True)
+        if isinstance(lmax, str):
+            if lmax != "auto":
+                raise InvalidParameterError(f"lmax must be an integer >= 2 or 'auto', got {lmax!r}")
+            self.operator, tries = self._auto_operator()
+            self.lmax_choice = {"requested": "auto", "chosen": self.operator.lmax, "tol": self.tol, "tries": tries}
+        else:
+            self.operator = FokkerPlanckOperator(model, lmax=lmax)
+            self.lmax_choice = {"requested": self.operator.lmax, "chosen": self.operator.lmax, "tol": self.tol, "tries": []}
         self.basis = self.operator.basis
         self.lmax = self.operator.lmax
+
+    def _auto_operator(self):
+        cap = min(AUTO_MAX, max_lmax_for_memory())
+        L = AUTO_START
+        tries = []
+        while True:
+            op = FokkerPlanckOperator(self.model, lmax=L)
+            try:
+                r = steady_state(op, rtol=self.tol)
+            except SolverError as exc:
+                raise SolverError(f"lmax = 'auto' resolves the steady state, and {exc}; give lmax explicitly") from None
+            tries.append({"lmax": L, "tail": r.resolution.tail, "min_over_max": r.resolution.min_over_max})
+            if r.resolution.resolved:
+                return op, tries
+            if L >= cap:
+                raise SolverError(f"lmax = 'auto': no degree up to {cap} resolves the steady state to tol = {self.tol:g} "
+                                  f"(at lmax {L}: {r.resolution.message}); the law is too peaked for this tolerance")
+            guess = predict_lmax(r.coefficients, L, tol=self.tol)
+            L = min(cap, 2 * L, max(math.ceil(1.25 * L), guess if guess is not None else 2 * L))
 
     @cached_property
     def exact(self) -> GibbsDensity | None:
@@ -51,13 +102,17 @@ class FokkerPlanckProblem:
 
     # -- initial densities ------------------------------------------------------
     def initial(self, kind: str = "uniform", *, mean=None, kappa: float | None = None) -> np.ndarray:
-        """Coefficients of a named initial density: one of :data:`INITIAL_KINDS`."""
+        """Coefficients (size,) of a named initial density, one of :data:`INITIAL_KINDS`.
+
+        A von Mises–Fisher bump that this degree does not resolve to ``tol`` is refused,
+        with the degree that would.
+        """
         if kind == "uniform":
             return uniform_coefficients(self.basis)
         if kind == "von-mises-fisher":
             if mean is None or kappa is None:
                 raise InvalidParameterError("a von-mises-fisher initial density needs mean (3-vector) and kappa (>= 0)")
-            return von_mises_fisher_coefficients(self.basis, mean=mean, kappa=kappa)
+            return von_mises_fisher_coefficients(self.basis, mean=mean, kappa=kappa, tol=self.tol)
         raise InvalidParameterError(f"unknown initial density {kind!r}; valid kinds: {', '.join(INITIAL_KINDS)}")
 
     def from_function(self, f: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
@@ -69,16 +124,22 @@ class FokkerPlanckProblem:
         return check_density_coefficients(self.basis, x)
 
     # -- solvers ----------------------------------------------------------------
-    def steady_state(self, *, rtol: float = 1e-10) -> SteadyStateResult:
-        return steady_state(self.operator, exact=self.exact, rtol=rtol)
+    def steady_state(self) -> SteadyStateResult:
+        """The steady state P∞ (𝓛P∞ = 0, ∫P∞ dA = 1) by a direct sparse solve, compared with the
+        exact law when one is known; see :func:`fokker_planck.steady.steady_state`."""
+        return steady_state(self.operator, exact=self.exact, rtol=self.tol)
 
     def spectrum(self, *, k: int = 6) -> SpectrumResult:
+        """The ``k`` slowest relaxation rates; see :func:`fokker_planck.spectrum.relaxation_spectrum`."""
         return relaxation_spectrum(self.operator, k=k)
 
     def evolve(self, x0: np.ndarray, *, t_end: float, **kwargs) -> EvolutionResult:
-        """See :func:`fokker_planck.evolution.evolve`; the exact density is supplied when known."""
+        """Evolve a density (coefficients (size,), mass 1) to ``t_end``; see
+        :func:`fokker_planck.evolution.evolve` for the keywords.  The exact density is
+        supplied when known, and ``tol`` is the problem's."""
         x0 = check_density_coefficients(self.basis, x0)
         kwargs.setdefault("exact", self.exact)
+        kwargs.setdefault("tol", self.tol)
         return evolve(self.operator, x0, t_end=t_end, **kwargs)
 
     def density(self, x: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:

@@ -22,18 +22,26 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .arguments import real
+from .errors import SolverError
 from .operators import FokkerPlanckOperator
+from .resolution import Resolution, check_resolution
 
-__all__ = ["SteadyStateResult", "steady_state"]
+__all__ = ["SteadyStateResult", "steady_state", "factor_deflated"]
 
 
 @dataclass(frozen=True)
 class SteadyStateResult:
     """The outcome of :func:`steady_state`.
 
-    ``coefficients`` (size,) of P∞; ``residual`` = ‖𝓛P∞‖_{L²(dA)} relative to ‖P∞‖;
+    ``coefficients`` (size,) of P∞ in the real basis of degree ≤ ``lmax``;
+    ``residual`` = ‖𝓛P∞‖_{L²(dA)} / ‖P∞‖_{L²(dA)}; ``resolution`` the check of
+    :mod:`fokker_planck.resolution` (spectral tail of P∞ and its sign on the grid);
     ``error_vs_exact`` = max over the grid of |P - P_exact| / max P_exact (None when no
-    exact measure is known); ``min_density`` on the grid.
+    exact measure is known); ``min_density`` = min P on the grid.
+
+    ``converged`` is True only when the number is right to ``tolerance``: the residual is
+    below it and the result is resolved (tail ≤ tolerance, no negative density beyond it).
     """
 
     coefficients: np.ndarray = field(repr=False)
@@ -42,25 +50,54 @@ class SteadyStateResult:
     mass: float
     min_density: float
     error_vs_exact: float | None
+    resolution: Resolution
+    lmax: int
+    tolerance: float
     wall_time_s: float
     counters: dict
     message: str
 
 
+def _singular_message(operator: FokkerPlanckOperator) -> str:
+    noise = operator.model.noise
+    return (
+        f"the generator has more than one zero eigenvalue at lmax {operator.lmax}: the invariant law is not unique "
+        f"(noise of rank {noise.rank}"
+        + (", fewer than the 2 independent directions that make the process ergodic" if noise.rank < 2 else "")
+        + "; there are conserved quantities), so the steady state depends on the initial law: evolve from one instead"
+    )
+
+
+def factor_deflated(operator: FokkerPlanckOperator, matrix: sp.spmatrix):
+    """Sparse LU of a matrix built from 𝓛, with a singular factor reported as :class:`SolverError`."""
+    try:
+        return spla.splu(sp.csc_matrix(matrix), permc_spec="COLAMD")
+    except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+        if "singular" in str(exc).lower():
+            raise SolverError(_singular_message(operator)) from None
+        raise
+
+
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
-    """Solve 𝓛P = 0, ∫P dA = 1 by one sparse LU (module docstring).
+    """Solve 𝓛P = 0 with ∫P dA = 1 by one sparse LU of the bordered generator (module docstring).
 
     ``exact``: a callable density of points (…, 3) to compare with (optional).
-    ``converged`` means the relative residual is below ``rtol``.
+    ``rtol``: the tolerance of ``converged`` (residual and resolution, see
+    :class:`SteadyStateResult`).  Raises :class:`~fokker_planck.errors.SolverError` when the
+    zero eigenvalue is degenerate (no unique invariant law, e.g. a single noise vector
+    without mixing drift) or the solve gives non-finite numbers.
     """
+    rtol = real("rtol", rtol, minimum=0.0, strict=True)
     t0 = time.perf_counter()
     basis = operator.basis
     # row 0 of the generator is identically zero: adding e₀e₀ᵀ imposes the mass
-    A = (operator.matrix + sp.csr_matrix(([1.0], ([0], [0])), shape=operator.matrix.shape)).tocsc()
+    A = operator.matrix + sp.csr_matrix(([1.0], ([0], [0])), shape=operator.matrix.shape)
     rhs = np.zeros(operator.size)
     rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))
-    lu = spla.splu(A, permc_spec="COLAMD")
+    lu = factor_deflated(operator, A)
     x = lu.solve(rhs)
+    if not np.all(np.isfinite(x)):
+        raise SolverError(_singular_message(operator))
     wall = time.perf_counter() - t0
     res = operator.residual_norm(x) / basis.l2_norm(x)
     P = basis.synthesis(x)
@@ -68,7 +105,13 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     if exact is not None:
         Pe = exact(basis.points)
         err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
-    converged = bool(np.isfinite(res) and res < rtol)
+    resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
+    problems = []
+    if not (np.isfinite(res) and res < rtol):
+        problems.append(f"residual {res:.3g} above rtol {rtol:g}")
+    if not resolution.resolved:
+        problems.append(resolution.message)
+    converged = not problems
     return SteadyStateResult(
         coefficients=x,
         converged=converged,
@@ -76,7 +119,11 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         mass=basis.mass(x),
         min_density=float(P.min()),
         error_vs_exact=err,
+        resolution=resolution,
+        lmax=operator.lmax,
+        tolerance=rtol,
         wall_time_s=wall,
         counters={"unknowns": operator.size, "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz)},
-        message="sparse LU of the generator with the mass constraint" + ("" if converged else f"; residual {res:.3g} above rtol {rtol:g}"),
+        message="sparse LU of the generator with the mass constraint; "
+        + (f"residual {res:.2g} and spectral tail {resolution.tail:.2g} within {rtol:g}" if converged else "NOT CONVERGED: " + "; ".join(problems)),
     )

@@ -1,0 +1,38 @@
+"""What a run would need, checked before it starts: memory against what the machine has."""
+
+from __future__ import annotations
+
+import os
+
+from .errors import InvalidParameterError
+
+__all__ = ["available_memory_bytes", "require_memory", "format_bytes"]
+
+
+def available_memory_bytes() -> int:
+    """Memory the system can give a new allocation now (MemAvailable), else total physical memory."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62  # unknown: do not refuse
+
+
+def format_bytes(n: float) -> str:
+    for unit, size in (("TiB", 1 << 40), ("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{int(n)} B"
+
+
+def require_memory(what: str, need: float, *, hint: str) -> None:
+    """Refuse (InvalidParameterError) a run that needs more memory than is available."""
+    have = available_memory_bytes()
+    if need > have:
+        raise InvalidParameterError(f"{what} needs about {format_bytes(need)} of memory, more than the {format_bytes(have)} available; {hint}")
