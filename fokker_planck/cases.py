@@ -2,7 +2,10 @@
 
 Every key has a default (:data:`SCHEMA`, which is also the documentation printed by
 ``fokker-planck --help``) and unknown keys are errors.  Values are checked here, so a
-bad file fails with one line naming the key, the value and what was expected.
+bad file fails with one line naming the key, the value and what was expected; a value given
+on the command line is blamed on its option (``--theta -1: expected a number >= 0``).  A key
+that does not apply to the case (``matrix`` without ``kind = "quadratic"``, ``chi`` for a
+rigid body, ...) is an error, decided by whether the key was given, not by its value.
 
 Layout (all sections optional)::
 
@@ -10,7 +13,7 @@ Layout (all sections optional)::
     [noise]        sigma | vectors, eta
     [dissipation]  theta, form
     [initial]      kind, mean, kappa
-    [solver]       lmax, method, dt
+    [solver]       lmax, tol, method, dt
     [time]         t_end, steady, steady_tol, snapshots, outputs
     [monte-carlo]  particles, dt, seed, scheme, t_end, burn_in, block, workers
     [validation]   kind, degree, bins, times, quick = {...}, full = {...}
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,13 +31,13 @@ from typing import Any
 
 import numpy as np
 
-from .errors import FokkerPlanckError, InvalidParameterError
+from .errors import FokkerPlanckError, InvalidParameterError, SolverError
 from .model import DISSIPATION_FORMS, HEAVY_TOP_CASIMIRS, Dissipation, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
 from .problem import INITIAL_KINDS
 from .sde import SDE_SCHEMES
 from .timestepping import SCHEMES
 
-__all__ = ["CaseError", "Case", "load_case", "parse_case", "SCHEMA", "apply_overrides", "schema_text"]
+__all__ = ["CaseError", "Case", "Option", "load_case", "parse_case", "SCHEMA", "apply_overrides", "schema_text"]
 
 
 class CaseError(InvalidParameterError):
@@ -44,6 +48,7 @@ _NUM = "number"
 _POS = "positive number"
 _NONNEG = "non-negative number"
 _INT = "positive integer"
+_LMAX = "positive integer or \"auto\""
 _BOOL = "boolean"
 _VEC = "3-vector"
 _MAT = "3x3 matrix"
@@ -77,7 +82,8 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "kappa": (_NONNEG, 10.0, "von Mises–Fisher concentration κ"),
     },
     "solver": {
-        "lmax": (_INT, 32, "spherical-harmonic truncation degree"),
+        "lmax": (_LMAX, 32, "spherical-harmonic truncation degree; \"auto\": the smallest that meets tol"),
+        "tol": (_POS, 1e-10, "tolerance of lmax = \"auto\" and of the resolution checks"),
         "method": (tuple(["exponential"] + sorted(SCHEMES)), "exponential", "time integrator"),
         "dt": (_POS, 0.05, "step of a stepping scheme"),
     },
@@ -120,8 +126,17 @@ def schema_text() -> str:
     return "\n".join(lines)
 
 
+#: integers beyond this are refused before anything is sized by them
+_INT_LIMIT = 2**63
+
+
+class Option(str):
+    """Where a value came from when it was given on the command line: the option and its text
+    as typed (``"--theta -1"``); a message names it instead of ``file: [section] key = value``."""
+
+
 def _fail(where: str, value, expected: str):
-    raise CaseError(f"{where} = {value!r}: expected {expected}")
+    raise CaseError(f"{where}: expected {expected}" if isinstance(where, Option) else f"{where} = {value!r}: expected {expected}")
 
 
 def _check(where: str, value, expected):
@@ -148,7 +163,15 @@ def _check(where: str, value, expected):
     if expected == _INT:
         if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
             _fail(where, value, "a positive integer")
+        if value >= _INT_LIMIT:
+            _fail(where, value, "a positive integer below 2^63")
         return int(value)
+    if expected == _LMAX:
+        if value == "auto":
+            return value
+        if isinstance(value, str):
+            _fail(where, value, 'a positive integer or "auto"')
+        return _check(where, value, _INT)
     if expected == _VEC:
         if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
             _fail(where, value, "a list of 3 finite numbers")
@@ -171,7 +194,12 @@ def _check(where: str, value, expected):
     raise AssertionError(expected)
 
 
-def _section(raw: dict, sec: str, source: str) -> dict:
+def _where(source: str, options: dict, sec: str, key: str) -> str:
+    """The place a value is blamed on: its command-line option, else the file's key."""
+    return options.get((sec, key)) or f"{source}: [{sec}] {key}"
+
+
+def _section(raw: dict, sec: str, source: str, options: dict) -> dict:
     given = raw.get(sec, {})
     if not isinstance(given, dict):
         _fail(f"{source}: [{sec}]", given, "a table")
@@ -179,7 +207,7 @@ def _section(raw: dict, sec: str, source: str) -> dict:
     for key, val in given.items():
         if key not in SCHEMA[sec]:
             raise CaseError(f"{source}: unknown key [{sec}] {key!r}; valid keys: {', '.join(SCHEMA[sec])}")
-        out[key] = _check(f"{source}: [{sec}] {key}", val, SCHEMA[sec][key][0])
+        out[key] = _check(_where(source, options, sec, key), val, SCHEMA[sec][key][0])
     for key, (_, default, _) in SCHEMA[sec].items():
         out.setdefault(key, copy.deepcopy(default))
     return out
@@ -196,6 +224,8 @@ class Case:
     raw: dict
     #: (section, key) -> value given on the command line; they win over [validation.quick/full]
     overrides: tuple = ()
+    #: (section, key) -> the :class:`Option` it was given by (for messages)
+    options: tuple = ()
 
     @property
     def is_heavy_top(self) -> bool:
@@ -222,10 +252,80 @@ class Case:
             if sec not in SCHEMA or sec == "validation" or not isinstance(table, dict):
                 raise CaseError(f"{self.source}: [validation.{mode}] {sec!r} must be a table of one of {', '.join(s for s in SCHEMA if s != 'validation')}")
             raw.setdefault(sec, {}).update(table)
-        return apply_overrides(parse_case(raw, source=self.source, name=self.name), dict(self.overrides))
+        return apply_overrides(parse_case(raw, source=self.source, name=self.name, options=dict(self.options)), dict(self.overrides), options=dict(self.options))
+
+    def given(self, sec: str, key: str) -> bool:
+        """Whether [sec] key was given (in the file, a mode table or on the command line)."""
+        return _given(self.raw, sec, key)
+
+    def origin(self, sec: str, key: str) -> str:
+        """Where the value of [sec] key comes from, with the value: ``--lmax 2000``,
+        ``case.toml: [solver] lmax = 2000`` or ``case.toml: [solver] lmax = 32 (default)``."""
+        return _origin(self.source, dict(self.options), self.raw, self.sections, sec, key)
+
+    def blame(self, exc: Exception, *keys: tuple[str, str]) -> CaseError:
+        """``exc`` (raised by the model, problem or sampler built from ``keys``) as a
+        CaseError that names where the offending value came from (the keys the message names)."""
+        return _blame(exc, self.source, dict(self.options), self.raw, self.sections, keys)
 
 
-def _build_system(s: dict, noise: dict, diss: dict, source: str) -> Model | HeavyTop:
+def _given(raw: dict, sec: str, key: str) -> bool:
+    table = raw.get(sec)
+    return isinstance(table, dict) and key in table
+
+
+def _origin(source: str, options: dict, raw: dict, sections: dict, sec: str, key: str) -> str:
+    if (sec, key) in options:
+        return options[(sec, key)]
+    value = sections[sec][key]
+    return f"{source}: [{sec}] {key} = {value!r}" + ("" if _given(raw, sec, key) else " (default)")
+
+
+def _blame(exc: Exception, source: str, options: dict, raw: dict, sections: dict, keys) -> CaseError:
+    named = [k for k in keys if re.search(rf"(?<![A-Za-z_]){re.escape(k[1])}(?![A-Za-z_])", str(exc))]
+    chosen = named or [k for k in keys if (k in options or _given(raw, *k))] or list(keys)
+    return CaseError("; ".join(_origin(source, options, raw, sections, *k) for k in chosen) + f": {exc}")
+
+
+#: the keys that apply only to some systems: (section, key) -> the system kinds they apply to
+_APPLIES_TO = {
+    ("system", "inertia"): ("rigid-body", "heavy-top"),
+    ("system", "matrix"): ("quadratic",),
+    ("system", "field"): ("quadratic",),
+    ("system", "casimir"): ("rigid-body", "quadratic"),
+    ("system", "chi"): ("heavy-top",),
+    ("system", "mg"): ("heavy-top",),
+    ("system", "casimirs"): ("heavy-top",),
+    ("noise", "eta"): ("heavy-top",),
+}
+
+
+def _q(text: str) -> str:
+    return f'"{text}"'
+
+
+def _check_applicable(raw: dict, sections: dict, source: str, options: dict) -> None:
+    """Refuse a key that was given but does not apply to this case (decided by presence)."""
+    kind = sections["system"]["kind"]
+    for (sec, key), kinds in _APPLIES_TO.items():
+        if _given(raw, sec, key) and kind not in kinds:
+            where = _where(source, options, sec, key)
+            raise CaseError(f"{where}: applies only to [system] kind = {' or '.join(_q(k) for k in kinds)}, not to kind = {_q(kind)}; remove it")
+    init = sections["initial"]
+    if init["kind"] == "von-mises-fisher" and kind == "heavy-top":
+        raise CaseError(f"{_where(source, options, 'initial', 'kind')}: a von-mises-fisher start does not apply to kind = \"heavy-top\" "
+                        "(the heavy-top sampler starts uniform on its orbit); remove [initial]")
+    for key in ("mean", "kappa"):
+        if _given(raw, "initial", key) and init["kind"] != "von-mises-fisher":
+            raise CaseError(f"{_where(source, options, 'initial', key)}: applies only to [initial] kind = \"von-mises-fisher\", not to kind = {_q(init['kind'])}")
+
+
+_SYSTEM_KEYS = (("system", "inertia"), ("system", "matrix"), ("system", "field"), ("system", "casimir"), ("system", "chi"), ("system", "mg"),
+                ("system", "casimirs"), ("noise", "sigma"), ("noise", "vectors"), ("noise", "eta"), ("dissipation", "theta"), ("dissipation", "form"))
+
+
+def _build_system(raw: dict, sections: dict, source: str, options: dict) -> Model | HeavyTop:
+    s, noise, diss = sections["system"], sections["noise"], sections["dissipation"]
     vectors = noise["vectors"]
     sigma = noise["sigma"]
     if vectors is not None and sigma is not None:
@@ -237,8 +337,6 @@ def _build_system(s: dict, noise: dict, diss: dict, source: str) -> Model | Heav
             if diss["form"] != "casimir":
                 raise CaseError(f"{source}: [dissipation] form = {diss['form']!r}: the heavy top takes its Casimir from [system] casimirs")
             return HeavyTop(inertia=s["inertia"], chi=s["chi"], mg=s["mg"], sigma=vec, eta=eta, theta=diss["theta"], casimir=s["casimirs"])
-        if noise["eta"] is not None:
-            raise CaseError(f"{source}: [noise] eta is only for kind = \"heavy-top\"")
         if s["kind"] == "rigid-body":
             h = rigid_body(s["inertia"])
         else:
@@ -250,24 +348,32 @@ def _build_system(s: dict, noise: dict, diss: dict, source: str) -> Model | Heav
     except CaseError:
         raise
     except FokkerPlanckError as exc:
-        raise CaseError(f"{source}: {exc}") from None
+        if isinstance(exc, SolverError):
+            raise
+        raise _blame(exc, source, options, raw, sections, _SYSTEM_KEYS) from None
 
 
-def parse_case(raw: dict, *, source: str = "<case>", name: str | None = None) -> Case:
+def parse_case(raw: dict, *, source: str = "<case>", name: str | None = None, options: dict | None = None) -> Case:
+    """A Case from a parsed TOML table; ``options`` maps (section, key) to the :class:`Option`
+    that gave the value on the command line (for messages)."""
+    options = dict(options or {})
     for sec in raw:
         if sec not in SCHEMA:
             raise CaseError(f"{source}: unknown section [{sec}]; valid sections: {', '.join(SCHEMA)}")
-    sections = {sec: _section(raw, sec, source) for sec in SCHEMA}
-    system = _build_system(sections["system"], sections["noise"], sections["dissipation"], source)
-    return Case(name=name or Path(source).stem, source=source, system=system, sections=sections, raw=raw)
+    sections = {sec: _section(raw, sec, source, options) for sec in SCHEMA}
+    _check_applicable(raw, sections, source, options)
+    system = _build_system(raw, sections, source, options)
+    return Case(name=name or Path(source).stem, source=source, system=system, sections=sections, raw=raw, options=tuple(options.items()))
 
 
 def load_case(path: str | Path) -> Case:
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_bytes().decode("utf-8")
     except OSError as exc:
         raise CaseError(f"cannot read case file {str(p)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise CaseError(f"{p}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); save the case file as UTF-8") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -275,16 +381,22 @@ def load_case(path: str | Path) -> Case:
     return parse_case(raw, source=str(p))
 
 
-def apply_overrides(case: Case, overrides: dict[tuple[str, str], Any]) -> Case:
-    """A new case with (section, key) values replaced, checked like file values."""
+def apply_overrides(case: Case, overrides: dict[tuple[str, str], Any], *, options: dict[tuple[str, str], str] | None = None) -> Case:
+    """A new case with (section, key) values replaced, checked like file values.
+
+    ``options`` maps (section, key) to the command-line text that gave it (``"--theta -1"``):
+    a bad value is then blamed on that option, not on the case file."""
     if not overrides:
         return case
+    labels = dict(case.options)
+    labels.update({k: Option(v) for k, v in (options or {}).items()})
     raw = copy.deepcopy(case.raw)
     for (sec, key), val in overrides.items():
         if sec == "noise" and key == "sigma":
             raw.setdefault("noise", {}).pop("vectors", None)
         raw.setdefault(sec, {})[key] = val
-    parsed = parse_case(raw, source=case.source, name=case.name)
+    parsed = parse_case(raw, source=case.source, name=case.name, options=labels)
     merged = dict(case.overrides)
     merged.update(overrides)
-    return Case(name=parsed.name, source=parsed.source, system=parsed.system, sections=parsed.sections, raw=parsed.raw, overrides=tuple(merged.items()))
+    return Case(name=parsed.name, source=parsed.source, system=parsed.system, sections=parsed.sections, raw=parsed.raw, overrides=tuple(merged.items()),
+                options=parsed.options)

@@ -6,33 +6,57 @@
     fokker-planck validate CASE... --out DIR [--full]
     fokker-planck plot DIR
 
-User errors (bad file, key, value or option) exit with status 2 and one line on stderr.
+Every input (case file, options, values) is checked, and the problem built, before the
+output directory is touched; the directory is written aside and put in place at the end
+(:class:`~fokker_planck.files.OutputDirectory`), so a failed run leaves no partial
+directory and loses no earlier result.  Exit statuses: :data:`EXIT_TEXT`.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import inspect
 import json
 import math
-import shutil
+import os
 import sys
 import time
+import zipfile
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 from .cases import Case, CaseError, apply_overrides, load_case, schema_text
-from .errors import FokkerPlanckError
+from .errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
 from .evolution import OBSERVABLE_NAMES
+from .files import MARKER, OutputDirectory, record_files, write_json, write_npz
 from .files import jsonable as _jsonable
-from .files import write_json, write_npz
 from .provenance import provenance
 
 __all__ = ["main"]
 
 PROG = "fokker-planck"
+
+#: status of a run whose standard output was closed early (128 + SIGPIPE, as a shell reports it)
+EXIT_BROKEN_PIPE = 141
+
+EXIT_TEXT = f"""exit status:
+  {EXIT_OK}    done (every result converged; every validation check passed)
+  {EXIT_VALIDATION_FAILED}    a validation check failed (see the report)
+  {EXIT_BAD_INPUT}    bad input: a file, key, value or option, or an output that cannot be written;
+       one line on stderr names it (nothing is left behind)
+  {EXIT_NOT_TRUSTED}    numerical failure (nothing is written) or a result that is not converged
+       (written, with converged = false in summary.json); one line on stderr says
+       what and what to try
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C); what was finished is kept
+  {EXIT_BROKEN_PIPE}  standard output closed early (e.g. piped into head); nothing printed
+
+--out DIR is created for the run; an existing DIR is replaced only with --force and only
+if fokker-planck wrote it (it holds a {MARKER} marker listing its files), never a
+file, a directory of yours, or one holding a case file. It is replaced only after every
+input has been checked and the run has finished, so a failed run keeps the earlier result."""
 
 
 class UsageError(Exception):
@@ -42,20 +66,6 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, status 2, no usage dump
         raise UsageError(message)
-
-
-# -- files -------------------------------------------------------------------------
-def _prepare_out(path: str, force: bool) -> Path:
-    out = Path(path)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        if not force:
-            raise UsageError(f"output {str(out)!r} exists and is not empty; pass --force to overwrite it")
-        if out.is_dir():
-            shutil.rmtree(out)
-        else:
-            out.unlink()
-    out.mkdir(parents=True, exist_ok=True)
-    return out
 
 
 class _Progress:
@@ -78,51 +88,173 @@ class _Progress:
 
 
 # -- options ------------------------------------------------------------------------
+#: dest -> (section, key, kind of value); kinds: "int", "float", "str", "lmax" (an int or "auto")
 _OVERRIDES = {
-    "lmax": ("solver", "lmax", int),
-    "method": ("solver", "method", str),
-    "theta": ("dissipation", "theta", float),
-    "sigma": ("noise", "sigma", float),
-    "casimir": ("system", "casimir", float),
-    "t_end": ("time", "t_end", float),
-    "particles": ("monte-carlo", "particles", int),
-    "mc_dt": ("monte-carlo", "dt", float),
-    "mc_t_end": ("monte-carlo", "t_end", float),
-    "seed": ("monte-carlo", "seed", int),
-    "scheme": ("monte-carlo", "scheme", str),
+    "lmax": ("solver", "lmax", "lmax"),
+    "method": ("solver", "method", "str"),
+    "theta": ("dissipation", "theta", "float"),
+    "sigma": ("noise", "sigma", "float"),
+    "casimir": ("system", "casimir", "float"),
+    "t_end": ("time", "t_end", "float"),
+    "particles": ("monte-carlo", "particles", "int"),
+    "mc_dt": ("monte-carlo", "dt", "float"),
+    "mc_t_end": ("monte-carlo", "t_end", "float"),
+    "seed": ("monte-carlo", "seed", "int"),
+    "scheme": ("monte-carlo", "scheme", "str"),
 }
+_FLAGS = {"t_end": "--t-end", "mc_dt": "--dt", "mc_t_end": "--t-end"}
+_METAVAR = {"int": "N", "float": "X", "str": "NAME", "lmax": "N|auto"}
+
+
+def _flag(dest: str) -> str:
+    return _FLAGS.get(dest, "--" + dest)
+
+
+def _option_value(flag: str, text: str, kind: str):
+    """The value of an option as typed; a number that does not parse is blamed on the option."""
+    if kind == "str" or (kind == "lmax" and text == "auto"):
+        return text
+    try:
+        if kind == "float":
+            return float(text)
+        try:
+            return int(text)
+        except ValueError:
+            v = float(text)  # 1e5 particles
+            if v.is_integer():
+                return int(v)
+    except (ValueError, OverflowError):
+        pass
+    expected = {"float": "a number", "int": "an integer", "lmax": 'an integer or "auto"'}[kind]
+    raise UsageError(f"{flag} {text}: expected {expected}")
 
 
 def _add_overrides(p: argparse.ArgumentParser, keys: Sequence[str]) -> None:
     g = p.add_argument_group("overrides of the case file")
-    flags = {"t_end": "--t-end", "mc_dt": "--dt", "mc_t_end": "--t-end"}
     for k in keys:
-        sec, key, typ = _OVERRIDES[k]
-        g.add_argument(flags.get(k, "--" + k), dest=k, type=typ, default=None, metavar=typ.__name__.upper(), help=f"[{sec}] {key}")
+        sec, key, kind = _OVERRIDES[k]
+        g.add_argument(_flag(k), dest=k, default=None, metavar=_METAVAR[kind], help=f"[{sec}] {key}")
+
+
+def _given_options(args) -> dict[str, str]:
+    """dest -> the text typed, for the override options given."""
+    return {k: getattr(args, k) for k in _OVERRIDES if getattr(args, k, None) is not None}
 
 
 def _case(path: str, args) -> Case:
     case = load_case(path)
-    over = {}
-    for k, (sec, key, _) in _OVERRIDES.items():
-        v = getattr(args, k, None)
-        if v is not None:
-            over[(sec, key)] = v
-    return apply_overrides(case, over)
+    over, labels = {}, {}
+    for k, text in _given_options(args).items():
+        sec, key, kind = _OVERRIDES[k]
+        over[(sec, key)] = _option_value(_flag(k), text, kind)
+        labels[(sec, key)] = f"{_flag(k)} {text}"
+    return apply_overrides(case, over, options=labels)
+
+
+def _problem(case: Case):
+    """The spectral problem of an so(3) case, with a refusal blamed on [solver] lmax / tol."""
+    from .problem import FokkerPlanckProblem
+
+    solver = case["solver"]
+    kw = {"lmax": solver["lmax"]}
+    if "tol" in inspect.signature(FokkerPlanckProblem).parameters:  # FokkerPlanckProblem(tol=) lands with lmax = "auto"
+        kw["tol"] = solver["tol"]
+    try:
+        return FokkerPlanckProblem(case.system, **kw)
+    except SolverError:
+        raise
+    except FokkerPlanckError as exc:
+        raise case.blame(exc, ("solver", "lmax"), ("solver", "tol")) from None
+    except (MemoryError, OverflowError):
+        raise CaseError(f"{case.origin('solver', 'lmax')}: too large for this machine (out of memory); use a smaller lmax") from None
+
+
+def _output(args, inputs: Sequence[str]) -> OutputDirectory:
+    """The output directory of a run, checked now (nothing is created until the run writes)."""
+    return OutputDirectory(args.out, force=args.force, command=args.argv, inputs=inputs, label="--out")
+
+
+def _not_converged(summary: dict, what: str) -> None:
+    """Mark a summary whose result is not trusted: exit status 3 and one line on stderr."""
+    summary["_status"] = EXIT_NOT_TRUSTED
+    summary.setdefault("_warnings", []).append(f"NOT CONVERGED: {what}")
+
+
+def _with_resolution(summary: dict, result) -> None:
+    res = getattr(result, "resolution", None)
+    if res is not None:
+        summary["resolution"] = res.as_dict()
+
+
+def _whole_steps(t: float, dt: float) -> int | None:
+    """n when t = n·dt to round-off, else None."""
+    n = round(t / dt)
+    return int(n) if n >= 1 and abs(t - n * dt) <= 1e-9 * max(t, dt) else None
+
+
+def _step_that_fits(times: Sequence[float], dt: float) -> float | None:
+    """The largest step <= dt of which every time is a whole multiple (None if none is near)."""
+    t_end = max(times)
+    n0 = max(1, math.ceil(t_end / dt - 1e-9))
+    for n in range(n0, n0 + 100000):
+        h = t_end / n
+        if all(_whole_steps(t, h) is not None for t in times):
+            return h
+    return None
+
+
+def _record_times(case: Case) -> np.ndarray:
+    """Output times of an evolution: the [time] outputs records and the snapshots.
+
+    For a stepping method every output time must be a whole number of steps: the records
+    this tool picks are put on the step grid, a snapshot (or t_end) off it is refused."""
+    tsec, solver = case["time"], case["solver"]
+    t_end, snaps = tsec["t_end"], list(tsec["snapshots"])
+    records = np.linspace(0, t_end, tsec["outputs"] + 1)[1:]
+    if solver["method"] == "exponential":
+        return np.unique(np.concatenate([records, snaps]))
+    dt = solver["dt"]
+    for t, what in [(t_end, case.origin("time", "t_end"))] + [(s, f"{case.origin('time', 'snapshots')}: snapshot t = {s:g}") for s in snaps if s <= t_end]:
+        if _whole_steps(t, dt) is None:
+            h = _step_that_fits([t_end] + snaps, dt)
+            fix = f"use dt = {h:.12g} (it divides t_end and every snapshot)" if h is not None else "choose a dt that divides t_end and every snapshot"
+            raise CaseError(f"{what}: not a whole number of steps of {case.origin('solver', 'dt')} (method {solver['method']!r}); {fix}")
+    on_grid = np.unique(np.maximum(1, np.rint(records / dt))) * dt
+    return np.unique(np.concatenate([on_grid[on_grid <= t_end], snaps]))
 
 
 # -- commands -----------------------------------------------------------------------
 def _cmd_solve(args) -> dict:
-    from .plotting import plot_density, plot_observables
-    from .problem import FokkerPlanckProblem
-
     case = _case(args.case, args)
     if case.is_heavy_top:
         raise UsageError(f"{case.source}: the spectral solver is for the so(3) sphere; kind = \"heavy-top\" works with 'sample' and 'validate'")
-    out = _prepare_out(args.out, args.force)
+    if args.direct:
+        for dest in ("t_end", "method"):
+            if getattr(args, dest) is not None:
+                raise UsageError(f"{_flag(dest)} {getattr(args, dest)}: does not apply to --direct, which solves for the steady state without time stepping")
+    out = _output(args, [args.case])
+    problem = _problem(case)
     solver, tsec, init = case["solver"], case["time"], case["initial"]
+    steady = bool(args.steady or tsec["steady"])
+    if not args.direct:
+        outs = _record_times(case)
+        try:
+            x0 = problem.initial(init["kind"], mean=init["mean"], kappa=init["kappa"])
+        except (SolverError, UsageError):
+            raise
+        except FokkerPlanckError as exc:
+            raise case.blame(exc, ("initial", "kind"), ("initial", "mean"), ("initial", "kappa"), ("solver", "lmax")) from None
+    with out as d:
+        summary = _solve_into(d, args, case, problem, steady, None if args.direct else (x0, outs))
+    summary["_text"] = summary["_text"].replace(str(d), str(out.target))
+    return summary
+
+
+def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> dict:
+    from .plotting import plot_density, plot_observables
+
+    solver, tsec = case["solver"], case["time"]
     t0 = time.perf_counter()
-    problem = FokkerPlanckProblem(case.system, lmax=solver["lmax"])
     b = problem.basis
     summary: dict[str, Any] = {"case": case.name, "case_file": case.source, "lmax": problem.lmax, "grid": [b.nlat, b.nphi]}
     exact = problem.exact
@@ -133,19 +265,17 @@ def _cmd_solve(args) -> dict:
         write_npz(path, points=b.points.reshape(-1, 3), weights=b.weights.ravel(), density=problem.density(x).ravel(), coefficients=x,
                   lmax=problem.lmax, time=t, nlat=b.nlat, nphi=b.nphi, radius=b.radius)
 
-    if args.direct:
+    if evolution is None:
         r = problem.steady_state()
         x, t_final = r.coefficients, math.inf
         summary.update(mode="direct steady state", time=None, mass=r.mass, converged=r.converged, residual=r.residual, error_vs_exact=r.error_vs_exact, message=r.message, min_density=r.min_density)
         history = None
     else:
-        steady = bool(args.steady or tsec["steady"])
-        x0 = problem.initial(init["kind"], mean=init["mean"], kappa=init["kappa"])
+        x0, outs = evolution
         t_end = tsec["t_end"]
-        outs = np.unique(np.concatenate([np.linspace(0, t_end, tsec["outputs"] + 1)[1:], tsec["snapshots"]]))
         snaps = {float(s) for s in tsec["snapshots"]}
-        (out / "snapshots").mkdir(exist_ok=True)
-        csv_path = out / "observables.csv"
+        (d / "snapshots").mkdir()
+        csv_path = d / "observables.csv"
         with csv_path.open("w", newline="") as fh:
             csv.writer(fh).writerow(OBSERVABLE_NAMES)
         progress = _Progress("solve", None if not args.json else False)
@@ -154,7 +284,7 @@ def _cmd_solve(args) -> dict:
             with csv_path.open("a", newline="") as fh:
                 csv.writer(fh).writerow([row[k] for k in OBSERVABLE_NAMES])
             if any(abs(t - s) <= 1e-9 * max(1.0, s) for s in snaps):
-                solution(out / "snapshots" / f"t={t:.6g}.npz", x, t)
+                solution(d / "snapshots" / f"t={t:.6g}.npz", x, t)
             progress(t, t_end)
 
         kw = {"method": solver["method"]}
@@ -162,6 +292,10 @@ def _cmd_solve(args) -> dict:
             kw["dt"] = solver["dt"]
         try:
             r = problem.evolve(x0, t_end=t_end, output_times=outs, steady_tol=tsec["steady_tol"] if steady else None, callback=on_output, **kw)
+        except (SolverError, UsageError):
+            raise
+        except FokkerPlanckError as exc:
+            raise case.blame(exc, ("solver", "method"), ("solver", "dt"), ("time", "t_end"), ("time", "snapshots"), ("time", "steady_tol")) from None
         finally:
             progress.close()
         x, t_final, history = r.coefficients, r.time, r.history
@@ -170,74 +304,102 @@ def _cmd_solve(args) -> dict:
             time=r.time, mass=float(history["mass"][-1]), converged=r.converged, reached_steady_state=r.reached_steady_state,
             residual=r.residual, error_vs_exact=r.error_vs_exact, message=r.message, method=r.method, steps=r.steps, min_density=float(history["min_density"][-1]),
         )
-    solution(out / "solution.npz", x, t_final)
+    _with_resolution(summary, r)
+    solution(d / "solution.npz", x, t_final)
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["parameters"] = case.sections
     summary["provenance"] = provenance()
     if not args.no_plot:
-        plot_density(b.points, problem.density(x), out / "density.png", title=f"{case.name}, t = {t_final:g}")
+        plot_density(b.points, problem.density(x), d / "density.png", title=f"{case.name}, t = {t_final:g}")
         if history is not None:
-            plot_observables(history, out / "observables.png")
-    write_json(out / "summary.json", summary)
+            plot_observables(history, d / "observables.png")
+    write_json(d / "summary.json", summary)
+    if steady and evolution is not None and not summary["reached_steady_state"]:
+        _not_converged(summary, f"the t_end cap ({case.origin('time', 't_end')}) was reached before the steady-state criterion; raise --t-end: {r.message}")
+    elif not summary["converged"]:
+        _not_converged(summary, f"{summary['mode']}: {r.message}")
     summary["_text"] = (
         f"{case.name}: {summary['mode']} at t = {t_final:g}, lmax {problem.lmax}; mass {summary['mass']:.15g}; "
-        f"residual {summary['residual']:.3g}; converged {summary['converged']}; "
+        f"residual {summary['residual']:.3g}; " + ("converged" if summary["converged"] else f"NOT CONVERGED ({r.message})") + "; "
         + ("error vs exact invariant law: n/a (none known)" if summary["error_vs_exact"] is None else f"max relative error vs the {summary['exact_law']['law']} law: {summary['error_vs_exact']:.3e}")
-        + f"; wrote {out}"
+        + f"; wrote {d}"
     )
     return summary
 
 
 def _cmd_spectrum(args) -> dict:
-    from .problem import FokkerPlanckProblem
-
     case = _case(args.case, args)
     if case.is_heavy_top:
         raise UsageError(f"{case.source}: the relaxation spectrum needs the so(3) spectral solver, not kind = \"heavy-top\"")
-    problem = FokkerPlanckProblem(case.system, lmax=case["solver"]["lmax"])
-    s = problem.spectrum(k=args.k)
+    problem = _problem(case)
+    try:
+        s = problem.spectrum(k=args.k)
+    except SolverError:
+        raise
+    except FokkerPlanckError as exc:
+        raise UsageError(f"--k {args.k}: {exc}") from None
+    lmax = getattr(s, "lmax", problem.lmax)
     ev = [{"re": float(z.real), "im": float(z.imag)} for z in s.eigenvalues]
     text = "\n".join(f"  lambda_{i + 1} = {z.real:+.12e} {z.imag:+.6e}i" for i, z in enumerate(s.eigenvalues))
-    return {
-        "case": case.name, "lmax": problem.lmax, "eigenvalues": ev, "relaxation_time": s.relaxation_time, "backward_errors": s.residuals,
+    summary = {
+        "case": case.name, "lmax": lmax, "eigenvalues": ev, "relaxation_time": s.relaxation_time, "backward_errors": s.residuals,
         "converged": s.converged, "wall_time_s": s.wall_time_s, "message": s.message,
-        "_text": f"{case.name} (lmax {problem.lmax}): slowest eigenvalues of the generator\n{text}\nrelaxation time 1/|Re lambda_1| = {s.relaxation_time:.10g}",
+        "_text": f"{case.name} (lmax {lmax}): slowest eigenvalues of the generator\n{text}\nrelaxation time 1/|Re lambda_1| = {s.relaxation_time:.10g}"
+        + ("" if s.converged else f"\nNOT CONVERGED: {s.message}"),
     }
+    _with_resolution(summary, s)
+    if not s.converged:
+        _not_converged(summary, f"relaxation spectrum: {s.message}")
+    return summary
+
+
+_MC_KEYS = tuple(("monte-carlo", k) for k in ("particles", "dt", "t_end", "seed", "scheme", "block", "workers")) + (("time", "t_end"),)
 
 
 def _cmd_sample(args) -> dict:
-    from .sde import sample
+    from .sde import VonMisesFisherInitial, sample
 
     case = _case(args.case, args)
-    out = _prepare_out(args.out, args.force)
+    out = _output(args, [args.case])
     mc = case["monte-carlo"]
-    progress = _Progress("sample", None if not args.json else False)
     init: Any = "uniform"
-    if not case.is_heavy_top and case["initial"]["kind"] == "von-mises-fisher":
-        from .sde import VonMisesFisherInitial
-
-        init = VonMisesFisherInitial(mean=case["initial"]["mean"], kappa=case["initial"]["kappa"], radius=case.system.casimir)
-    r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init, block=mc["block"], workers=mc["workers"], progress=progress)
-    progress.close()
-    write_npz(out / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme)
+    try:
+        if case["initial"]["kind"] == "von-mises-fisher":
+            init = VonMisesFisherInitial(mean=case["initial"]["mean"], kappa=case["initial"]["kappa"], radius=case.system.casimir)
+    except FokkerPlanckError as exc:
+        raise case.blame(exc, ("initial", "mean"), ("initial", "kappa")) from None
+    progress = _Progress("sample", None if not args.json else False)
+    try:
+        r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init, block=mc["block"], workers=mc["workers"], progress=progress)
+    except SolverError:
+        raise
+    except FokkerPlanckError as exc:
+        raise case.blame(exc, *_MC_KEYS) from None
+    except MemoryError:
+        raise case.blame(MemoryError("out of memory; use fewer particles or a smaller block"), *_MC_KEYS) from None
+    finally:
+        progress.close()
     summary = {
         "case": case.name, "particles": r.particles_done, "steps": r.steps, "dt": r.dt, "time": r.t_end, "seed": r.seed, "scheme": r.scheme,
         "interrupted": r.interrupted, "wall_time_s": r.wall_time_s, "particle_steps_per_s": r.particle_steps_per_s, "message": r.message,
         "parameters": case.sections, "provenance": provenance(),
     }
-    write_json(out / "summary.json", summary)
-    summary["_text"] = f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out / 'samples.npz'}"
+    with out as d:
+        write_npz(d / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme)
+        write_json(d / "summary.json", summary)
+    summary["_text"] = f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out.target / 'samples.npz'}"
     if r.interrupted:
-        summary["_status"] = 130
+        summary["_status"] = EXIT_INTERRUPTED
     return summary
 
 
 def _cmd_validate(args) -> dict:
     from .validation import validate_cases
 
-    out = _prepare_out(args.out, args.force)
     cases = [_case(c, args) for c in args.cases]
-    report = validate_cases(cases, out=out, mode="full" if args.full else "quick", progress=not args.json and sys.stderr.isatty())
+    out = _output(args, args.cases)
+    with out as d:
+        report = validate_cases(cases, out=d, mode="full" if args.full else "quick", progress=not args.json and sys.stderr.isatty())
     lines = []
     for c in report["cases"]:
         own = [k for k in c["checks"] if k["kind"] != "claim"]
@@ -246,32 +408,59 @@ def _cmd_validate(args) -> dict:
         if claims:
             line += "; paper claims: " + ", ".join("holds" if k["passed"] else "REFUTED" for k in claims)
         lines.append(line)
-    report["_text"] = "\n".join(lines) + f"\nreport: {out / 'report.html'}"
-    report["_status"] = 0 if report["passed"] else 1
+    report["_text"] = "\n".join(lines) + f"\nreport: {out.target / 'report.html'}"
+    report["_status"] = EXIT_OK if report["passed"] else EXIT_VALIDATION_FAILED
     return report
 
 
+def _load_npz(path: Path, keys: Sequence[str]) -> dict:
+    """The arrays ``keys`` of a solution file, or a one-line error if it is corrupt or partial."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in keys if k not in z.files]
+            if missing:
+                raise UsageError(f"{path}: not a complete solution file (no {', '.join(missing)}); expected a file written by 'fokker-planck solve'")
+            return {k: z[k] for k in keys}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise UsageError(f"{path}: cannot read it as a solution file ({type(exc).__name__}: {exc}); expected a file written by 'fokker-planck solve'") from None
+
+
+def _load_observables(path: Path) -> dict[str, np.ndarray]:
+    """The columns of observables.csv, or a one-line error if it is not the file 'solve' writes."""
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows or tuple(rows[0]) != OBSERVABLE_NAMES:
+            raise ValueError(f"the header is not {','.join(OBSERVABLE_NAMES)}")
+        data = np.array([[float(v) for v in row] for row in rows[1:]], dtype=float).reshape(-1, len(OBSERVABLE_NAMES))
+    except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
+        raise UsageError(f"{path}: not an observables file written by 'fokker-planck solve' ({exc})") from None
+    return {k: data[:, i] for i, k in enumerate(OBSERVABLE_NAMES)}
+
+
 def _cmd_plot(args) -> dict:
-    from .evolution import OBSERVABLE_NAMES as names
     from .plotting import plot_density, plot_observables
 
     d = Path(args.dir)
     sol = d / "solution.npz"
     if not sol.is_file():
         raise UsageError(f"{str(d)!r} has no solution.npz; expected the output directory of 'fokker-planck solve'")
-    z = np.load(sol)
-    nlat, nphi = int(z["nlat"]), int(z["nphi"])
-    made = [plot_density(z["points"].reshape(nlat, nphi, 3), z["density"].reshape(nlat, nphi), d / "density.png", title=f"t = {float(z['time']):g}")]
+    z = _load_npz(sol, ("points", "density", "nlat", "nphi", "time"))
+    try:
+        nlat, nphi = int(z["nlat"]), int(z["nphi"])
+        grids = [(z["points"].reshape(nlat, nphi, 3), z["density"].reshape(nlat, nphi), d / "density.png", f"t = {float(z['time']):g}")]
+        for snap in sorted((d / "snapshots").glob("t=*.npz")) if (d / "snapshots").is_dir() else []:
+            s = _load_npz(snap, ("points", "density"))
+            grids.append((s["points"].reshape(nlat, nphi, 3), s["density"].reshape(nlat, nphi), snap.with_suffix(".png"), snap.stem))
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{d}: the solution files do not fit their grid ({exc}); expected the output of 'fokker-planck solve'") from None
     obs = d / "observables.csv"
-    if obs.is_file():
-        data = np.genfromtxt(obs, delimiter=",", names=True)
-        if data.size > 1:
-            made.append(plot_observables({k: data[k] for k in names}, d / "observables.png"))
-    for snap in sorted((d / "snapshots").glob("t=*.npz")) if (d / "snapshots").is_dir() else []:
-        s = np.load(snap)
-        made.append(plot_density(s["points"].reshape(nlat, nphi, 3), s["density"].reshape(nlat, nphi), snap.with_suffix(".png"), title=snap.stem))
+    history = _load_observables(obs) if obs.is_file() else None
+    made = [plot_density(points, density, path, title=title) for points, density, path, title in grids]
+    if history is not None and history["time"].size > 1:
+        made.append(plot_observables(history, d / "observables.png"))
+    record_files(d)
     return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
-
 
 # -- parser ------------------------------------------------------------------------
 EXAMPLES = {
@@ -283,18 +472,22 @@ EXAMPLES = {
 }
 
 
+_OUT_HELP = "output directory (created for the run)"
+_FORCE_HELP = f"replace DIR if it is an earlier output of fokker-planck ({MARKER} marker); never anything else"
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Noise and dissipation on coadjoint orbits: spectral Fokker-Planck solves, Monte Carlo, validation.",
-                epilog="\n\n".join(EXAMPLES.values()) + "\n\ncase-file keys (section, key, expected, default):\n" + schema_text(),
+                epilog="\n\n".join(EXAMPLES.values()) + "\n\n" + EXIT_TEXT + "\n\ncase-file keys (section, key, expected, default):\n" + schema_text(),
                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     common = _Parser(add_help=False)
     common.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
 
-    s = sub.add_parser("solve", parents=[common], help="evolve a density (or solve for the steady state)", epilog=EXAMPLES["solve"], formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = sub.add_parser("solve", parents=[common], help="evolve a density (or solve for the steady state)", epilog=EXAMPLES["solve"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
-    s.add_argument("--out", required=True, help="output directory")
-    s.add_argument("--force", action="store_true", help="overwrite a non-empty output directory")
+    s.add_argument("--out", required=True, help=_OUT_HELP)
+    s.add_argument("--force", action="store_true", help=_FORCE_HELP)
     mode = s.add_mutually_exclusive_group()
     mode.add_argument("--steady", action="store_true", help="evolve until the steady-state criterion of [time] holds")
     mode.add_argument("--direct", action="store_true", help="solve for the steady state directly (sparse LU)")
@@ -302,59 +495,97 @@ def _parser() -> argparse.ArgumentParser:
     _add_overrides(s, ["lmax", "method", "theta", "sigma", "casimir", "t_end"])
     s.set_defaults(func=_cmd_solve)
 
-    s = sub.add_parser("spectrum", parents=[common], help="slowest eigenvalues and the relaxation time", epilog=EXAMPLES["spectrum"], formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = sub.add_parser("spectrum", parents=[common], help="slowest eigenvalues and the relaxation time", epilog=EXAMPLES["spectrum"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
     s.add_argument("--k", type=int, default=6, help="number of eigenvalues (default 6)")
     _add_overrides(s, ["lmax", "theta", "sigma", "casimir"])
     s.set_defaults(func=_cmd_spectrum)
 
-    s = sub.add_parser("sample", parents=[common], help="Monte Carlo sampling of the SDE", epilog=EXAMPLES["sample"], formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = sub.add_parser("sample", parents=[common], help="Monte Carlo sampling of the SDE", epilog=EXAMPLES["sample"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
-    s.add_argument("--out", required=True)
-    s.add_argument("--force", action="store_true")
+    s.add_argument("--out", required=True, help=_OUT_HELP)
+    s.add_argument("--force", action="store_true", help=_FORCE_HELP)
     _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "theta", "sigma", "casimir", "mc_t_end"])
     s.set_defaults(func=_cmd_sample)
 
-    s = sub.add_parser("validate", parents=[common], help="solver vs sampler vs exact law, with a report", epilog=EXAMPLES["validate"], formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = sub.add_parser("validate", parents=[common], help="solver vs sampler vs exact law, with a report", epilog=EXAMPLES["validate"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("cases", nargs="+", metavar="CASE")
-    s.add_argument("--out", required=True)
-    s.add_argument("--force", action="store_true")
+    s.add_argument("--out", required=True, help=_OUT_HELP)
+    s.add_argument("--force", action="store_true", help=_FORCE_HELP)
     s.add_argument("--full", action="store_true", help="full mode (paper-size runs); default quick")
     _add_overrides(s, ["particles", "seed", "lmax"])
     s.set_defaults(func=_cmd_validate)
 
-    s = sub.add_parser("plot", parents=[common], help="figures of a solution directory", epilog=EXAMPLES["plot"], formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = sub.add_parser("plot", parents=[common], help="figures of a solution directory", epilog=EXAMPLES["plot"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("dir")
     s.set_defaults(func=_cmd_plot)
     return p
 
 
+def _error(message: str, status: int) -> int:
+    print(f"{PROG}: {message}", file=sys.stderr)
+    return status
+
+
+def _stdout_gone(exc: OSError) -> int:
+    """Standard output cannot be written: point it at /dev/null (so the interpreter's last
+    flush cannot fail again) and give the status: quiet for a closed pipe, one line otherwise."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+    if isinstance(exc, BrokenPipeError):
+        return EXIT_BROKEN_PIPE
+    return _error(f"error: cannot write to standard output: {exc.strerror or exc}", EXIT_BAD_INPUT)
+
+
+def _os_message(exc: OSError) -> str:
+    where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+    return f"{where}: {exc.strerror}" if where and exc.strerror else str(exc)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0 ok, 1 failed validation, 2 user error, 130 interrupted)."""
+    """Run the command line; returns the exit status (:data:`EXIT_TEXT`)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     try:
-        args = parser.parse_args(argv)
-        if args.command is None:
-            parser.print_help()
-            return 2
-        result = args.func(args)
-    except UsageError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except (CaseError, FokkerPlanckError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; files already written are complete", file=sys.stderr)
-        return 130
-    except SystemExit as exc:  # argparse after --help
-        return int(exc.code or 0)
-    status = int(result.pop("_status", 0))
-    text = result.pop("_text", "")
-    if getattr(args, "json", False):
-        print(json.dumps(_jsonable(result), indent=2))
-    elif text:
-        print(text)
+        try:
+            args = parser.parse_args(argv)
+            if args.command is None:
+                parser.print_help()
+                return EXIT_BAD_INPUT
+            args.argv = [PROG, *argv]
+            result = args.func(args)
+        except (UsageError, CaseError) as exc:
+            return _error(f"error: {exc}", EXIT_BAD_INPUT)
+        except SolverError as exc:
+            return _error(f"numerical failure: {exc}", EXIT_NOT_TRUSTED)
+        except FokkerPlanckError as exc:
+            return _error(f"error: {exc}", EXIT_BAD_INPUT)
+        except KeyboardInterrupt:
+            return _error("interrupted; files already written are complete", EXIT_INTERRUPTED)
+        except MemoryError:
+            return _error("error: out of memory; use a smaller lmax, fewer particles or a smaller block", EXIT_BAD_INPUT)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            return _error(f"error: {_os_message(exc)}", EXIT_BAD_INPUT)
+        except SystemExit as exc:  # argparse after --help
+            return int(exc.code or 0)
+        status = int(result.pop("_status", EXIT_OK))
+        warnings = result.pop("_warnings", [])
+        text = result.pop("_text", "")
+        if getattr(args, "json", False):
+            print(json.dumps(_jsonable(result), indent=2))
+        elif text:
+            print(text)
+        sys.stdout.flush()
+    except OSError as exc:  # standard output closed or full (anything else was handled above)
+        return _stdout_gone(exc)
+    for w in warnings:
+        print(f"{PROG}: {w}", file=sys.stderr)
     return status
 
 

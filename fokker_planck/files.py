@@ -1,23 +1,48 @@
-"""Result files, written atomically: a reader (or an interrupted run) never sees half a file."""
+"""Result files and output directories.
+
+Files are written atomically (a temporary sibling, then a rename): a reader, or an
+interrupted run, never sees half a file, and a failed write leaves no temporary behind.
+
+An output directory is built by :class:`OutputDirectory` in a hidden sibling and renamed
+into place when the run ends, so a run that fails leaves neither an empty nor a partial
+directory, and the previous result stays whole until the new one is complete.  Every
+directory it makes holds a marker file :data:`MARKER` (the command, the times, the files
+written); only a marked directory whose every file is listed in its marker is ever
+replaced, and only when asked (``force``).  Nothing this package did not write is deleted.
+"""
 
 from __future__ import annotations
 
+import datetime
 import io
 import json
 import math
 import os
+import shutil
 from pathlib import Path
+from typing import Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable"]
+from .errors import InvalidParameterError
+
+__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files"]
+
+#: the file that marks a directory as written by fokker-planck (JSON: command, times, files)
+MARKER = ".fokker-planck-output"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary sibling, removed again if anything fails."""
     path = Path(path)
     tmp = path.with_name("." + path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def jsonable(x):
@@ -48,3 +73,155 @@ def write_npz(path: Path, **arrays) -> None:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
+
+
+# -- output directories ---------------------------------------------------------------
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _files_under(d: Path) -> list[str]:
+    """Every entry under d (files, and directories as 'name/'), relative, the marker apart."""
+    out = []
+    for root, dirs, files in os.walk(d):
+        rel = Path(root).relative_to(d)
+        out += [f"{(rel / n).as_posix()}/" for n in dirs]
+        out += [(rel / n).as_posix() for n in files if not (root == str(d) and n == MARKER)]
+    return sorted(out)
+
+
+def _read_marker(d: Path) -> dict | None:
+    try:
+        marker = json.loads((d / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    return marker if isinstance(marker, dict) and marker.get("tool") == "fokker-planck" else None
+
+
+def _write_marker(d: Path, command: Sequence[str], started: str, *, complete: bool) -> None:
+    write_json(d / MARKER, {"tool": "fokker-planck", "command": list(command), "started": started, "finished": _now(),
+                            "complete": complete, "files": _files_under(d)})
+
+
+def record_files(d: Path) -> None:
+    """Add files written into an existing marked directory (e.g. by ``plot``) to its marker."""
+    d = Path(d)
+    marker = _read_marker(d)
+    if marker is not None:
+        marker["files"] = _files_under(d)
+        write_json(d / MARKER, marker)
+
+
+class OutputDirectory:
+    """The output directory of one run, built aside and put in place at the end.
+
+    ``OutputDirectory(target, force=..., command=argv, inputs=[case files], label="--out")``
+    checks the target at once (nothing is touched); ``with out as d:`` creates the hidden
+    sibling ``d`` to write into.  On success (or Ctrl-C, keeping what was finished) ``d``
+    is renamed to ``target``; on any other error ``d`` and the parent directories this run
+    created are removed and ``target`` is left as it was.
+
+    A target may be a new path, an empty directory, or, with ``force``, a directory this
+    tool wrote (marked, every entry listed in its marker, holding none of ``inputs``).
+    Anything else is refused with :class:`~fokker_planck.errors.InvalidParameterError`.
+    """
+
+    def __init__(self, target: str | Path, *, force: bool, command: Sequence[str] = (), inputs: Iterable[str | Path] = (), label: str = "output") -> None:
+        if str(target).strip() == "":
+            raise InvalidParameterError(f"{label} {str(target)!r}: expected the path of a directory to create")
+        self.target = Path(target)
+        self._abs = Path(os.path.abspath(target))
+        self.force = bool(force)
+        self.command = list(command)
+        self.inputs = [Path(p) for p in inputs]
+        self.label = label
+        self.path: Path | None = None
+        self._created: list[Path] = []
+        self.check()
+
+    def _refuse(self, why: str) -> None:
+        raise InvalidParameterError(f"{self.label} {str(self.target)!r}: {why}")
+
+    def check(self) -> None:
+        """Refuse a target this run may not write (read-only: nothing is created or removed)."""
+        t = self._abs
+        for parent in t.parents:
+            if parent.exists() or parent.is_symlink():
+                if not parent.is_dir():
+                    self._refuse(f"{str(parent)!r} is a file, not a directory")
+                break
+        if t.is_symlink():
+            self._refuse("is a symbolic link; give the directory itself")
+        if not t.exists():
+            return
+        if not t.is_dir():
+            self._refuse("is a file, not a directory; it is not replaced, even with --force")
+        entries = list(t.iterdir())
+        if not entries:
+            return
+        marker = _read_marker(t)
+        if marker is None:
+            self._refuse(f"exists and was not written by fokker-planck (no {MARKER} marker); it is not replaced, even with --force: choose a new directory")
+        if not self.force:
+            self._refuse("holds an earlier result; pass --force to replace it")
+        real = t.resolve()
+        for p in self.inputs:
+            if real == p.resolve() or real in p.resolve().parents:
+                self._refuse(f"holds the input {str(p)!r}; it is not replaced")
+        foreign = sorted(set(_files_under(t)) - set(marker.get("files", [])))
+        if foreign:
+            self._refuse(f"holds {foreign[0]!r}, which fokker-planck did not write; it is not replaced, even with --force")
+
+    def __enter__(self) -> Path:
+        self.started = _now()
+        parent = self._abs.parent
+        missing = [p for p in [parent, *parent.parents] if not p.exists()]
+        for p in reversed(missing):
+            p.mkdir()
+            self._created.append(p)
+        try:
+            self.path = parent / f".{self._abs.name}.fokker-planck-new-{os.getpid()}"
+            self.path.mkdir()
+            _write_marker(self.path, self.command, self.started, complete=False)
+        except BaseException:
+            self._discard()
+            raise
+        return self.path
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None or (issubclass(exc_type, KeyboardInterrupt) and _files_under(self.path)):
+            try:
+                self._commit(complete=exc_type is None)
+            except BaseException:
+                self._discard()
+                raise
+        else:
+            self._discard()
+        return False
+
+    def _commit(self, *, complete: bool) -> None:
+        _write_marker(self.path, self.command, self.started, complete=complete)
+        t = self._abs
+        if t.is_dir() and any(t.iterdir()):
+            self.check()  # the target may have changed during the run
+            old = t.parent / f".{t.name}.fokker-planck-old-{os.getpid()}"
+            os.rename(t, old)
+            try:
+                os.rename(self.path, t)
+            except BaseException:
+                os.rename(old, t)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(self.path, t)  # a new path, or an empty directory
+        self.path = self.target
+
+    def _discard(self) -> None:
+        if self.path is not None and self.path != self.target:
+            shutil.rmtree(self.path, ignore_errors=True)
+        for p in reversed(self._created):
+            try:
+                p.rmdir()
+            except OSError:
+                pass
+        self._created = []

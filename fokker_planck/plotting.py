@@ -14,12 +14,17 @@ __all__ = ["plot_density", "plot_observables", "plot_density_pair", "save"]
 
 
 def save(fig, path: Path) -> Path:
-    """Write a figure atomically (a reader never sees half a PNG)."""
+    """Write a figure atomically (a reader never sees half a PNG; a failed write leaves no temporary)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
+    tmp = path.with_name("." + path.name + ".tmp.png")
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -50,14 +50,18 @@ def test_solve_evolution_writes_snapshots_and_observables(tmp_path, capsys):
 
 
 def test_existing_output_needs_force(tmp_path, capsys):
+    """An earlier output of the tool is replaced only with --force (a directory the tool did
+    not write is never replaced: tests/test_cli_trust.py)."""
     out = tmp_path / "run"
-    out.mkdir()
-    (out / "keep.txt").write_text("x")
-    assert main(["solve", PAPER, "--direct", "--lmax", "8", "--out", str(out), "--no-plot"]) == 2
+    argv = ["solve", PAPER, "--direct", "--lmax", "8", "--out", str(out), "--no-plot"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    first = (out / "summary.json").read_text()
+    assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--force" in err[0]
-    assert (out / "keep.txt").exists()
-    assert main(["solve", PAPER, "--direct", "--lmax", "8", "--out", str(out), "--no-plot", "--force"]) == 0
+    assert (out / "summary.json").read_text() == first
+    assert main(argv + ["--force"]) == 0
 
 
 @pytest.mark.parametrize(
