@@ -63,6 +63,14 @@ class UsageError(Exception):
     """A command-line mistake: exit status 2."""
 
 
+class _StdoutGone(Exception):
+    """Standard output could not be written (a closed pipe, a full device)."""
+
+    def __init__(self, error: OSError) -> None:
+        super().__init__(str(error))
+        self.error = error
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, status 2, no usage dump
         raise UsageError(message)
@@ -568,8 +576,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _error("interrupted; files already written are complete", EXIT_INTERRUPTED)
         except MemoryError:
             return _error("error: out of memory; use a smaller lmax, fewer particles or a smaller block", EXIT_BAD_INPUT)
-        except BrokenPipeError:
-            raise
         except OSError as exc:
             return _error(f"error: {_os_message(exc)}", EXIT_BAD_INPUT)
         except SystemExit as exc:  # argparse after --help
@@ -577,13 +583,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         status = int(result.pop("_status", EXIT_OK))
         warnings = result.pop("_warnings", [])
         text = result.pop("_text", "")
-        if getattr(args, "json", False):
-            print(json.dumps(_jsonable(result), indent=2))
-        elif text:
-            print(text)
-        sys.stdout.flush()
-    except OSError as exc:  # standard output closed or full (anything else was handled above)
-        return _stdout_gone(exc)
+        try:
+            if getattr(args, "json", False):
+                print(json.dumps(_jsonable(result), indent=2))
+            elif text:
+                print(text)
+            sys.stdout.flush()
+        except OSError as exc:
+            raise _StdoutGone(exc) from None
+    except _StdoutGone as gone:
+        return _stdout_gone(gone.error)
     for w in warnings:
         print(f"{PROG}: {w}", file=sys.stderr)
     return status

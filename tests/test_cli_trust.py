@@ -117,6 +117,15 @@ def test_force_replaces_an_earlier_output_and_the_marker_says_what_it_holds(earl
     assert sorted(p.name for p in out.parent.iterdir() if p.name.startswith(".")) == []  # no staging or old copy left
 
 
+def test_a_new_nested_or_empty_output_directory_is_used(tmp_path, capsys):
+    case = _write(tmp_path, SMALL)
+    (tmp_path / "empty").mkdir()
+    for out in (tmp_path / "empty", tmp_path / "x" / "y"):
+        assert main(_solve(case, out)) == 0
+        assert (out / "solution.npz").exists() and (out / MARKER).exists()
+    assert sorted(os.listdir(tmp_path)) == ["case.toml", "empty", "x"]
+
+
 def test_plot_keeps_the_marker_complete_so_force_still_works(tmp_path, capsys):
     case = _write(tmp_path, SMALL + "[time]\nt_end = 1.0\noutputs = 4\nsnapshots = [0.5]\n")
     out = tmp_path / "run"
@@ -249,12 +258,12 @@ def test_stdout_on_a_full_device_is_one_line():
     assert len(err) == 1 and "No space left on device" in err[0], r.stderr
 
 
-def test_a_closed_pipe_ends_quietly():
-    p = subprocess.Popen([sys.executable, "-m", "fokker_planck.cli", "spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], cwd=ROOT,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+@pytest.mark.parametrize("argv", [["spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], ["solve", "--help"]])
+def test_a_closed_pipe_ends_quietly(argv):
+    p = subprocess.Popen([sys.executable, "-m", "fokker_planck.cli", *argv], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     p.stdout.close()  # like `| head -c 0`: the reader is gone before anything is written
     err = p.stderr.read().decode()
-    assert p.wait(timeout=120) == 141
+    assert p.wait(timeout=120) == (141 if argv[0] != "solve" else 0)  # argparse itself ignores a failed write of --help
     assert err == ""
 
 
