@@ -582,6 +582,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(exc.code or 0)
         status = int(result.pop("_status", EXIT_OK))
         warnings = result.pop("_warnings", [])
+        if result.get("converged") is False and status == EXIT_OK:  # whatever command: a result not converged is not trusted
+            status = EXIT_NOT_TRUSTED
+            warnings.append(f"NOT CONVERGED: {result.get('message', 'the result is not converged')}")
         text = result.pop("_text", "")
         try:
             if getattr(args, "json", False):
