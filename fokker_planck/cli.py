@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import inspect
 import json
 import math
 import os
@@ -164,11 +163,8 @@ def _problem(case: Case):
     from .problem import FokkerPlanckProblem
 
     solver = case["solver"]
-    kw = {"lmax": solver["lmax"]}
-    if "tol" in inspect.signature(FokkerPlanckProblem).parameters:  # FokkerPlanckProblem(tol=) lands with lmax = "auto"
-        kw["tol"] = solver["tol"]
     try:
-        return FokkerPlanckProblem(case.system, **kw)
+        return FokkerPlanckProblem(case.system, lmax=solver["lmax"], tol=solver["tol"])
     except SolverError:
         raise
     except FokkerPlanckError as exc:

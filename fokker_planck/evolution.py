@@ -291,7 +291,7 @@ def evolve(
         msg = (f"within {steady_tol:g} of the direct steady state at t = {last['time']:g}" if reached else f"t_end = {t_end:g} reached") + (
             "" if stepper is None else f"; {method} (order {stepper.scheme.order}) at dt = {dt:g}, time error O(dt^{stepper.scheme.order}) not estimated")
     else:
-        msg = "NOT CONVERGED: " + "; ".join(problems)
+        msg = "; ".join(problems)
     return EvolutionResult(
         coefficients=x,
         time=last["time"],

@@ -125,5 +125,5 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         wall_time_s=wall,
         counters={"unknowns": operator.size, "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz)},
         message="sparse LU of the generator with the mass constraint; "
-        + (f"residual {res:.2g} and spectral tail {resolution.tail:.2g} within {rtol:g}" if converged else "NOT CONVERGED: " + "; ".join(problems)),
+        + (f"residual {res:.2g} and spectral tail {resolution.tail:.2g} within {rtol:g}" if converged else "; ".join(problems)),
     )

@@ -37,7 +37,7 @@ def test_solve_direct_json(tmp_path, capsys):
 
 
 def test_solve_evolution_writes_snapshots_and_observables(tmp_path, capsys):
-    case = _write(tmp_path, '[initial]\nkind = "von-mises-fisher"\nmean = [0, 0, 1]\nkappa = 5.0\n[time]\nt_end = 2.0\nsnapshots = [0.5, 1.0]\noutputs = 8\n[solver]\nlmax = 16\n')
+    case = _write(tmp_path, '[initial]\nkind = "von-mises-fisher"\nmean = [0, 0, 1]\nkappa = 5.0\n[time]\nt_end = 2.0\nsnapshots = [0.5, 1.0]\noutputs = 8\n[solver]\nlmax = 20\n')
     out = tmp_path / "run"
     assert main(["solve", case, "--out", str(out)]) == 0
     assert "error vs" in capsys.readouterr().out
@@ -53,7 +53,7 @@ def test_existing_output_needs_force(tmp_path, capsys):
     """An earlier output of the tool is replaced only with --force (a directory the tool did
     not write is never replaced: tests/test_cli_trust.py)."""
     out = tmp_path / "run"
-    argv = ["solve", PAPER, "--direct", "--lmax", "8", "--out", str(out), "--no-plot"]
+    argv = ["solve", PAPER, "--direct", "--lmax", "24", "--out", str(out), "--no-plot"]
     assert main(argv) == 0
     capsys.readouterr()
     first = (out / "summary.json").read_text()

@@ -294,12 +294,8 @@ def test_a_value_given_as_an_option_is_blamed_on_the_option(tmp_path, capsys, ar
 
 
 def test_a_model_refusal_of_an_option_is_blamed_on_the_option(tmp_path, capsys):
-    try:
+    with pytest.raises(InvalidParameterError, match="casimir"):
         fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), casimir=1e-200)
-    except InvalidParameterError:
-        pass
-    else:
-        pytest.skip("the model does not refuse casimir 1e-200 yet (its c² underflows): model-side change")
     case = _write(tmp_path, SMALL)
     assert main(_solve(case, tmp_path / "o", "--casimir", "1e-200")) == EXIT_BAD_INPUT
     assert _one_line(capsys).startswith("fokker-planck: error: --casimir 1e-200: ")
@@ -392,7 +388,7 @@ def test_a_spectrum_that_is_not_converged_exits_3(tmp_path, monkeypatch, capsys)
 
 
 def test_steady_evolution_that_hits_the_t_end_cap_exits_3(tmp_path, capsys):
-    case = _write(tmp_path, SMALL + "[initial]\nkind = \"von-mises-fisher\"\nkappa = 5.0\n[time]\nt_end = 0.5\noutputs = 2\n")
+    case = _write(tmp_path, SMALL + "[initial]\nkind = \"von-mises-fisher\"\nkappa = 0.1\n[time]\nt_end = 0.5\noutputs = 2\n")
     assert main(["solve", case, "--steady", "--no-plot", "--out", str(tmp_path / "o")]) == EXIT_NOT_TRUSTED
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "t_end cap" in err[0] and "raise --t-end" in err[0], err
