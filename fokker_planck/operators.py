@@ -257,15 +257,40 @@ class FokkerPlanckOperator:
         return out
 
     def _drift_matrix_by_columns(self) -> sp.csr_matrix:
-        cols = []
-        e = np.zeros(self.size)
-        for k in range(self.size):
-            e[k] = 1.0
-            col = self.apply_drift(e)
-            e[k] = 0.0
-            col[np.abs(col) < 1e-15] = 0.0
-            cols.append(sp.csc_matrix(col[:, None]))
-        return sp.hstack(cols).tocsr()
+        """-Σ_j L_j M_{ω_j} for a polynomial ω of any degree d (a non-quadratic h), assembled exactly.
+
+        ω_j(Π) restricted to the orbit is fitted, to round-off, by the monomials n^α, |α| ≤ d,
+        of the unit vector n = Π/c (least squares on a grid that resolves degree d); then
+        M_{ω_j} = Σ_α c_jα M₁^α₁ M₂^α₂ M₃^α₃ with the coordinate multipliers of degree lmax + d,
+        truncated once, as for the quadratic case.
+        """
+        d = max(self.model.omega_degree, 0)
+        alphas = [(a, b, k - a - b) for k in range(d + 1) for a in range(k + 1) for b in range(k - a + 1)]
+        probe = SphereBasis(lmax=d + 2, radius=self.model.casimir, extra_degree=0)
+        n = probe.unit_points.reshape(-1, 3)
+        V = np.stack([n[:, 0] ** a * n[:, 1] ** b * n[:, 2] ** c for a, b, c in alphas], axis=1)
+        W = self.model.omega(probe.points).reshape(-1, 3)
+        C, *_ = np.linalg.lstsq(V, W, rcond=None)
+        misfit = float(np.max(np.abs(V @ C - W))) / max(float(np.max(np.abs(W))), 1e-300)
+        if misfit > 1e3 * ALIASING_TOL:
+            raise InvalidParameterError(f"ω(Π) is not a polynomial of degree {d} on the orbit (misfit {misfit:.2g}); give the Hamiltonian's true degree")
+        K = self.lmax + d
+        R = _restriction_matrix(K, self.lmax)
+        E = R.T.tocsr()
+        M = coordinate_multipliers(K)
+        mono = {(0, 0, 0): sp.identity((K + 1) ** 2, format="csr")}
+        for alpha in alphas[1:]:
+            a = next(i for i in range(3) if alpha[i] > 0)
+            prev = tuple(alpha[i] - (i == a) for i in range(3))
+            mono[alpha] = (M[a] @ mono[prev]).tocsr()
+        out = sp.csr_matrix((self.size, self.size))
+        for j in range(3):
+            Mw = sum((C[i, j] * mono[alpha] for i, alpha in enumerate(alphas) if C[i, j] != 0), sp.csr_matrix(mono[(0, 0, 0)].shape))
+            out = out - self._gens[j] @ (R @ sp.csr_matrix(Mw) @ E)
+        out = out.tocsr()
+        out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
+        out.eliminate_zeros()
+        return out
 
     @cached_property
     def matrix(self) -> sp.csr_matrix:
