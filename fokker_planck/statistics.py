@@ -9,7 +9,8 @@ coefficients, so the only randomness is the Monte Carlo one:
   covariance of the sample means (iid, or per-particle time averages);
 * equal-area bins (bands uniform in cos ϑ × equal longitude sectors): bin probabilities
   c² Σ_k x_k ∫_band P̄_k dz ∫_sector trig_k dφ, the z-integral by Gauss–Legendre and the
-  φ-integral in closed form;  Pearson χ² for iid samples, Wald χ² for time averages;
+  φ-integral in closed form;  Pearson χ² for iid samples (cells expecting < 5 pooled by a
+  rule that looks at the expected counts only, :func:`merge_cells`), Wald χ² for time averages;
 * the law of the energy h: Kolmogorov–Smirnov of h + δZ (Z standard normal, a fixed seed)
   against F_h * N(0, δ²), the smoothed CDF being a smooth integral that quadrature gets
   right to round-off, whereas the raw CDF of h has a kink at every critical level.
@@ -36,6 +37,10 @@ __all__ = [
     "ks_energy",
     "embed_coefficients",
     "moment_reference",
+    "merge_cells",
+    "MIN_EXPECTED",
+    "paired_mean_z",
+    "LinearTrend",
 ]
 
 
@@ -164,13 +169,108 @@ class BinGrid:
         return P.ravel()
 
 
-def pearson_chi2(name: str, counts: np.ndarray, probs: np.ndarray, *, kind: str = "statistical") -> Check:
+#: smallest expected count of a cell of a Pearson χ² test (Cochran's rule)
+MIN_EXPECTED = 5.0
+
+
+def merge_cells(expected: np.ndarray, *, min_expected: float = MIN_EXPECTED) -> np.ndarray:
+    """Group labels (one per cell) pooling cells until every group expects ≥ ``min_expected``.
+
+    The rule depends on the expected counts only (never on the observed ones), so the
+    pooled statistic is still χ² under the null: cells are taken in increasing order of
+    expected count (ties by index) and pooled into the current group until it reaches
+    ``min_expected``; a last group short of it joins the one before.  Cells that already
+    expect ≥ ``min_expected`` stay on their own.
+    """
+    expected = np.asarray(expected, dtype=float)
+    order = np.argsort(expected, kind="stable")
+    labels = np.empty(expected.size, dtype=int)
+    group, acc = 0, 0.0
+    for i in order:
+        labels[i] = group
+        acc += expected[i]
+        if acc >= min_expected:
+            group, acc = group + 1, 0.0
+    if group > 0 and np.any(labels == group):  # an unfinished last group
+        labels[labels == group] = group - 1
+    return labels
+
+
+def pearson_chi2(name: str, counts: np.ndarray, probs: np.ndarray, *, kind: str = "statistical", cells: str = "equal-area bins") -> Check:
+    """Pearson χ² of counts against cell probabilities, cells pooled by :func:`merge_cells`.
+
+    χ² = Σ_g (O_g - E_g)² / E_g over the pooled groups g, with G - 1 degrees of freedom.
+    Fewer than two groups leave nothing to test (p = 1, said in the detail).
+    """
+    counts = np.asarray(counts, dtype=float)
+    probs = np.asarray(probs, dtype=float)
     n = counts.sum()
     expected = n * probs
-    chi2 = float(np.sum((counts - expected) ** 2 / expected))
-    dof = len(counts) - 1
-    return Check(name=name, kind=kind, statistic=chi2, dof=dof, p_value=float(stats.chi2.sf(chi2, dof)),
-                 detail=f"{int(n)} samples in {len(counts)} equal-area bins; min expected count {expected.min():.0f}")
+    labels = merge_cells(expected)
+    groups = int(labels.max()) + 1
+    O = np.bincount(labels, weights=counts, minlength=groups)
+    E = np.bincount(labels, weights=expected, minlength=groups)
+    sizes = np.bincount(labels)
+    merged = ""
+    if groups < len(counts):
+        merged = (f"; {int(np.count_nonzero(expected < MIN_EXPECTED))} cells expect < {MIN_EXPECTED:g}: {int(np.sum(sizes[sizes > 1]))} cells pooled into "
+                  f"{int(np.count_nonzero(sizes > 1))} groups (by increasing expected count), {groups} cells tested")
+    detail = f"{int(n)} samples in {len(counts)} {cells}; min expected count {expected.min():.3g}{merged}"
+    if groups < 2:
+        return Check(name=name, kind=kind, statistic=0.0, dof=0, p_value=1.0, detail=detail + "; fewer than two cells expect >= 5: nothing to test",
+                     extra={"groups": labels.tolist()})
+    chi2 = float(np.sum((O - E) ** 2 / E))
+    dof = groups - 1
+    return Check(name=name, kind=kind, statistic=chi2, dof=dof, p_value=float(stats.chi2.sf(chi2, dof)), detail=detail,
+                 extra={"groups": labels.tolist(), "min_pooled_expected": float(E.min())})
+
+
+def paired_mean_z(name: str, before: np.ndarray, after: np.ndarray, *, kind: str = "statistical", detail: str = "") -> Check:
+    """z = mean(d) / (sd(d)/√n) for per-particle differences d = after - before of the same particles.
+
+    The particles are independent, the two values of one particle are not: the variance of
+    the mean change is that of the differences, Var(a) + Var(b) - 2 Cov(a, b), over n.
+    """
+    d = np.asarray(after, dtype=float) - np.asarray(before, dtype=float)
+    n = d.size
+    se = float(d.std(ddof=1) / math.sqrt(n))
+    z = float(d.mean() / se) if se > 0 else 0.0
+    return Check(name=name, kind=kind, statistic=z, dof=None, p_value=float(2 * stats.norm.sf(abs(z))),
+                 detail=(detail + "; " if detail else "") + f"paired over {n} particles: mean change {d.mean():.4g} ± {se:.2g} (s.e.)",
+                 extra={"mean_change": float(d.mean()), "standard_error": se})
+
+
+@dataclass(frozen=True)
+class LinearTrend:
+    """Generalised least squares fit y(t_k) = a + b u_k with the covariance C of the y's.
+
+    (a, b) = (XᵀC⁻¹X)⁻¹ XᵀC⁻¹y with X = [1, u]; their covariance (XᵀC⁻¹X)⁻¹; the goodness
+    of fit rᵀC⁻¹r (r the residuals) is χ² with K - 2 degrees of freedom when the model holds.
+    ``a`` is the limit of y as u → 0.
+    """
+
+    a: float
+    a_se: float
+    b: float
+    b_se: float
+    gof_chi2: float
+    gof_dof: int
+    gof_p: float
+
+    @classmethod
+    def fit(cls, u: np.ndarray, y: np.ndarray, cov: np.ndarray) -> "LinearTrend":
+        u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
+        if u.size < 3:
+            raise ValueError(f"a linear trend with a goodness of fit needs >= 3 points, got {u.size}")
+        X = np.stack([np.ones_like(u), u], axis=1)
+        W = np.linalg.inv(0.5 * (cov + cov.T))
+        cb = np.linalg.inv(X.T @ W @ X)
+        ab = cb @ X.T @ W @ y
+        r = y - X @ ab
+        g = float(r @ W @ r)
+        dof = u.size - 2
+        return cls(a=float(ab[0]), a_se=float(math.sqrt(cb[0, 0])), b=float(ab[1]), b_se=float(math.sqrt(cb[1, 1])), gof_chi2=g, gof_dof=dof,
+                   gof_p=float(stats.chi2.sf(g, dof)))
 
 
 class EnergyLaw:
@@ -206,5 +306,5 @@ def ks_energy(name: str, energies: np.ndarray, law: EnergyLaw, *, seed: int, kin
     rng = np.random.default_rng(seed)
     e = energies + law.delta * rng.standard_normal(energies.shape)
     res = stats.kstest(e, law.cdf)
-    return Check(name=name, kind=kind, statistic=float(res.statistic), dof=float(len(e)), p_value=float(res.pvalue),
+    return Check(name=name, kind=kind, statistic=float(res.statistic), dof=None, p_value=float(res.pvalue),
                  detail=f"KS on h + δZ, δ = {law.delta:.3g} (2% of the range of h), smoothing seed {seed}; n = {len(e)}")
