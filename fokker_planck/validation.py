@@ -25,6 +25,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Sequence
 
@@ -43,10 +44,12 @@ from .statistics import (
     BinGrid,
     Check,
     EnergyLaw,
+    LinearTrend,
     holm,
     ks_energy,
     moment_features,
     moment_reference,
+    paired_mean_z,
     pearson_chi2,
     wald_chi2,
 )
@@ -123,15 +126,16 @@ def rigid_body_uniform_energy_cdf(E: np.ndarray, inertia, radius: float, nodes: 
     """
     I1, I2, I3 = (float(v) for v in inertia)
     c = float(radius)
-    g, w = np.polynomial.legendre.leggauss(nodes)
-    # split [-c, c] into many panels: the integrand has square-root kinks
-    panels = np.linspace(-c, c, 41)
+    # split [-c, c] into panels, each with a Gauss–Legendre rule: the integrand has square-root kinks
+    n_panels = 40
+    g, w = np.polynomial.legendre.leggauss(max(2, int(nodes) // n_panels))
+    panels = np.linspace(-c, c, n_panels + 1)
     E = np.atleast_1d(np.asarray(E, dtype=float))
     out = np.zeros_like(E)
     k = 1.0 / I1 - 1.0 / I2
     for a, b in zip(panels[:-1], panels[1:]):
-        s = 0.5 * (b - a) * g[:: max(1, nodes // 200)] + 0.5 * (a + b)
-        ws = 0.5 * (b - a) * w[:: max(1, nodes // 200)] * (nodes / len(g[:: max(1, nodes // 200)]))
+        s = 0.5 * (b - a) * g + 0.5 * (a + b)
+        ws = 0.5 * (b - a) * w
         rho2 = np.maximum(c * c - s * s, 1e-300)
         q = (2 * E[:, None] - s[None, :] ** 2 / I3) / rho2[None, :] - 1.0 / I2
         if k > 0:
@@ -192,8 +196,12 @@ def _figures(out: Path, tag: str, *, problem, x, law, points, ref_exact, energie
 
 
 # -- one case ------------------------------------------------------------------------
-def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -> dict:
-    """Run the checks of one case; returns a JSON-ready dict (checks, parameters, timings)."""
+def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None, tag: str | None = None) -> dict:
+    """Run the checks of one case; returns a JSON-ready dict (checks, parameters, timings).
+
+    Figures are written to ``out`` (none if None) as ``{tag}-*.png``; ``tag`` defaults to the
+    case name (:func:`validate_cases` makes it unique within a report).
+    """
     if mode not in ("quick", "full"):
         raise InvalidParameterError(f"mode must be 'quick' or 'full', got {mode!r}")
     case = case.with_mode(mode)
@@ -204,9 +212,9 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
     figures: dict = {}
     info: dict = {}
     seed = mc["seed"]
-    tag = case.name
+    tag = case.name if tag is None else tag
     if case.is_heavy_top:
-        checks, info = _heavy_top(case, out)
+        checks, info, figures = _heavy_top(case, out, tag)
     else:
         model: Model = case.system
         degree, bins = v["degree"], BinGrid(v["bins"])
@@ -276,6 +284,7 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
     validation_checks = [c for c in checks if c.kind != "claim"]
     return {
         "case": case.name,
+        "tag": tag,
         "case_file": case.source,
         "mode": mode,
         "passed": all(c.passed for c in validation_checks),
@@ -291,8 +300,21 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None) -
     }
 
 
+#: half-width of the windows around the saddle energy, as a fraction of the range of h
+SADDLE_WINDOW = 0.015
+
+
 def _energy_law_checks(model: Model, energies: np.ndarray, seed: int) -> list[Check]:
-    """The exact law of h under the uniform measure (rigid body), with its log singularity."""
+    """The exact law of h under the uniform measure (rigid body), with its log singularity.
+
+    Two tests of the iid final energies against the exact CDF F of
+    :func:`rigid_body_uniform_energy_cdf`: KS over the whole range, and — since KS has
+    little power against a local feature — a Pearson χ² of the counts in three adjacent
+    windows of width 2w at the saddle energy s = c²/(2I₂) (s - 3w … s - w, s ± w,
+    s + w … s + 3w) and the rest, with cell probabilities from F: the density of h
+    diverges like -log|E - s| there, so the middle window holds more mass than its
+    neighbours by the amount F gives.
+    """
     from scipy import stats
 
     A, b = model.hamiltonian.quadratic_form()
@@ -300,19 +322,24 @@ def _energy_law_checks(model: Model, energies: np.ndarray, seed: int) -> list[Ch
         return []
     inertia = 1.0 / np.diag(A)
     c = model.casimir
+    n = len(energies)
     grid = np.linspace(energies.min(), energies.max(), 4001)
     cdf = rigid_body_uniform_energy_cdf(grid, inertia, c)
     res = stats.kstest(energies, lambda e: np.interp(e, grid, cdf))
-    checks = [Check(name="sampler: law of h vs the exact uniform-measure law (KS, 1-D integral)", kind="statistical", statistic=float(res.statistic), dof=float(len(energies)),
-                    p_value=float(res.pvalue), detail="exact CDF A(E)/(4πc²) from the longitude fraction at each height")]
-    # the density of h peaks (log singularity) at the saddle energy c²/(2 I_mid)
-    I_mid = float(np.sort(inertia)[1])
-    saddle = c * c / (2 * I_mid)
-    hist, edges = np.histogram(energies, bins=60)
-    peak = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
-    width = edges[1] - edges[0]
-    checks.append(Check(name="energy histogram peaks at the saddle energy c²/(2I₂)", kind="deterministic", statistic=abs(peak - saddle), dof=None, p_value=None,
-                        tolerance=1.5 * width, passed=bool(abs(peak - saddle) <= 1.5 * width), detail=f"peak bin centre {peak:.4f}, saddle energy {saddle:.4f}, bin width {width:.4f}"))
+    checks = [Check(name="sampler: law of h vs the exact uniform-measure law (KS, 1-D integral)", kind="statistical", statistic=float(res.statistic), dof=None,
+                    p_value=float(res.pvalue), detail=f"exact CDF A(E)/(4πc²) from the longitude fraction at each height; n = {n}")]
+    inv = np.sort(1.0 / inertia)
+    saddle = c * c * inv[1] / 2
+    w = SADDLE_WINDOW * c * c * (inv[2] - inv[0]) / 2
+    edges = saddle + w * np.array([-3.0, -1.0, 1.0, 3.0])
+    F = rigid_body_uniform_energy_cdf(edges, inertia, c)
+    probs = np.append(np.diff(F), 1.0 - (F[-1] - F[0]))
+    counts = np.append(np.histogram(energies, bins=edges)[0], n - np.count_nonzero((energies >= edges[0]) & (energies < edges[-1]))).astype(float)
+    chk = pearson_chi2("sampler: mass of h in three windows at the saddle energy c²/(2I₂) vs the exact law (log singularity)", counts, probs,
+                       cells="cells (windows s - 3w…s - w, s ± w, s + w…s + 3w, rest)")
+    chk.detail += (f"; s = {saddle:.4f}, w = {w:.4g}; observed/exact window masses "
+                   + ", ".join(f"{o / n:.4f}/{q:.4f}" for o, q in zip(counts[:3], probs[:3])))
+    checks.append(chk)
     return checks
 
 
@@ -335,7 +362,47 @@ def _log_fibre_gibbs(G: np.ndarray, ht: HeavyTop, beta: float, *, casimir: float
     return -0.5 * beta * quad - 0.5 * np.log(np.linalg.det(Q)) - beta * ht.mg * G @ ht.chi
 
 
-def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
+def _uniform_limit_claim(snapshots: dict, *, t_start: float) -> tuple[Check, dict]:
+    """The claim "the Γ-marginal tends to the uniform law" at θ = 0, as a long-time limit.
+
+    There is no invariant probability law at θ = 0 (the invariant measure of the leaf,
+    uniform in Γ times area in the fibre Π ⊥ Γ, is infinite, and |Π| keeps growing), so a
+    time average over a finite window is no test of a limit.  Instead: m(t) = ⟨Γ₃⟩(t) at
+    the snapshot times t ≥ ``t_start``, with the covariance across times from the
+    per-particle values (the same particles at every time), is fitted by generalised least
+    squares as m = a + b u(t), u = 1/⟨|Π|²⟩(t).  The clock u: on a leaf of energy E ≫ mg
+    the fibre over Γ has area ∝ E - mgΓ·χ + O(1), so a law spread over the leaf has
+    ⟨Γ₃⟩ ≈ -mg⟨Γ₃²⟩/E, and E grows like |Π|²; u is measured to ≪ its effect (its relative
+    s.e. is 1/√N, neglected).  The limit a = lim ⟨Γ₃⟩ is 0 under the claim: z = a/s.e.(a);
+    the goodness of fit of the trend is reported (if the model is rejected the extrapolation
+    is not to be trusted), and the fits in u = 1/t and 1/√t for comparison.
+    """
+    times = sorted(t for t in snapshots if t >= t_start - 1e-9)
+    if len(times) < 3:
+        raise InvalidParameterError(f"the θ = 0 heavy-top claim needs >= 3 snapshot times from the burn-in {t_start:g}, got {times}")
+    G3 = np.stack([snapshots[t][:, 5] for t in times], axis=1)
+    P2 = np.stack([np.sum(snapshots[t][:, :3] ** 2, axis=1) for t in times], axis=1)
+    n = G3.shape[0]
+    m, cov = G3.mean(0), np.cov(G3.T) / n
+    t = np.array(times)
+    fits = {name: LinearTrend.fit(u, m, cov) for name, u in (("1/<|Pi|^2>", 1.0 / P2.mean(0)), ("1/t", 1.0 / t), ("1/sqrt(t)", 1.0 / np.sqrt(t)))}
+    f = fits["1/<|Pi|^2>"]
+    z = f.a / f.a_se
+    from scipy import stats
+
+    others = "; ".join(f"in u = {k}: a = {v.a:.4f} ± {v.a_se:.4f}, fit χ² p = {v.gof_p:.2g}" for k, v in fits.items() if k != "1/<|Pi|^2>")
+    trusted = "the trend model fits" if f.gof_p > 0.01 else "the trend model does NOT fit the data (extrapolation not trusted)"
+    claim = Check(name="paper claim (Thm 2.5, §6.3): Γ-marginal tends to the uniform law at θ = 0; limit of <Γ₃>(t) (GLS trend in 1/<|Π|²>, z of the limit)",
+                  kind="claim", statistic=float(z), dof=None, p_value=float(2 * stats.norm.sf(abs(z))),
+                  detail=(f"{n} particles at t = {', '.join(f'{x:g}' for x in times)}: <Γ₃> from {m[0]:.4f} ± {math.sqrt(cov[0, 0]):.4f} to {m[-1]:.4f} ± {math.sqrt(cov[-1, -1]):.4f}; "
+                          f"extrapolated limit a = {f.a:.4f} ± {f.a_se:.4f} (slope {f.b:.3g}); {trusted} (χ² = {f.gof_chi2:.3g}, {f.gof_dof} dof, p = {f.gof_p:.2g}); {others}"),
+                  extra={"limit": f.a, "limit_se": f.a_se, "gof_p": f.gof_p})
+    trend = {"times": times, "mean_gamma3": m.tolist(), "se_gamma3": np.sqrt(np.diag(cov)).tolist(), "mean_Pi2": P2.mean(0).tolist(),
+             "fits": {k: asdict(v) for k, v in fits.items()}}
+    return claim, trend
+
+
+def _heavy_top(case: Case, out: Path | None, tag: str) -> tuple[list[Check], dict, dict]:
     ht: HeavyTop = case.system
     mc, v = case["monte-carlo"], case["validation"]
     degree = v["degree"]
@@ -352,10 +419,13 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
                     dof=None, p_value=None, tolerance=1e-10, passed=bool(max(np.abs(g2 - 1).max(), np.abs(pg - 1).max()) < 1e-10))]
     mom, gmean = r.accumulators
     mean_gamma = np.round(gmean.mean, 4).tolist()
+    info: dict = {}
+    figures: dict = {}
     if ht.theta == 0:
-        ref = np.zeros(mom.mean.shape)
-        checks.append(wald_chi2(f"paper claim (Thm 2.5, §6.3): Γ-marginal uniform at θ = 0; time-averaged <Y_lm(Γ)> (l <= {degree})", mom.mean - ref, mom.cov, kind="claim",
-                                detail=f"{mom.particles} particles from t = {case.burn_in:g}; time-averaged <Γ> = {mean_gamma}"))
+        claim, trend = _uniform_limit_claim(r.snapshots, t_start=case.burn_in)
+        checks.append(claim)
+        info["gamma3_trend"] = trend
+        info["time_averaged_gamma"] = {"from": case.burn_in, "mean": mean_gamma}
         if np.all(ht.eta == 0):
             worst = 0.0
             for t, Xt in r.snapshots.items():
@@ -366,12 +436,9 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
     else:
         # stationarity of the sampled law between the end of the burn-in and t_end, so that
         # the claim below is tested against an invariant law and not a transient
-        from scipy import stats as _st
-
         h0, h1 = ht.energy(r.snapshots[min(r.snapshots, key=lambda t: abs(t - case.burn_in))]), ht.energy(X)
-        zst = float((h1.mean() - h0.mean()) / math.sqrt(h0.var() / len(h0) + h1.var() / len(h1)))
-        checks.append(Check(name=f"stationarity: <h> at t = {case.burn_in:g} vs t = {t_end:g} (two-sample z)", kind="statistical", statistic=zst, dof=None,
-                            p_value=float(2 * _st.norm.sf(abs(zst))), detail=f"<h> = {h0.mean():.5g} and {h1.mean():.5g}; the two snapshots are strongly correlated, so this is conservative"))
+        checks.append(paired_mean_z(f"stationarity: <h> at t = {case.burn_in:g} vs t = {t_end:g} (paired z of h(t_end) - h(burn-in) per particle)", h0, h1,
+                                    detail=f"<h> = {h0.mean():.5g} and {h1.mean():.5g}"))
         sig = ht.sigma
         S = sig.T @ sig
         s2 = np.trace(S) / 3
@@ -390,15 +457,18 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
         gdens = np.exp(_log_fibre_gibbs(pts, ht, beta, casimir=1.0) - np.log(np.sum(w * np.exp(_log_fibre_gibbs(pts, ht, beta, casimir=1.0)))))
         checks.append(wald_chi2("Γ-marginal of the joint Gibbs law exp(-2θh/σ²) on the orbit; time-averaged <Y_lm(Γ)>", mom.mean - (w * gdens) @ feats(pts), mom.cov, kind="claim",
                                 detail=f"is the joint law Gibbs?  that law's <Γ> = {np.round((w * gdens) @ pts, 4).tolist()}"))
-    info = {"particles": r.particles_done, "dt": r.dt, "t_end": r.t_end, "scheme": r.scheme, "seed": mc["seed"], "burn_in": case.burn_in,
-            "mean_abs_Pi_at": {f"{t:g}": float(np.mean(np.linalg.norm(Xt[:, :3], axis=1))) for t, Xt in r.snapshots.items()}}
+    info.update({"particles": r.particles_done, "dt": r.dt, "t_end": r.t_end, "scheme": r.scheme, "seed": mc["seed"], "burn_in": case.burn_in,
+                 "mean_abs_Pi_at": {f"{t:g}": float(np.mean(np.linalg.norm(Xt[:, :3], axis=1))) for t, Xt in r.snapshots.items()}})
     if out is not None:
         import matplotlib.pyplot as plt
 
         from .plotting import save
 
         fig, ax = plt.subplots(figsize=(6.5, 4))
-        for t, Xt in sorted(r.snapshots.items()):
+        shown = sorted(r.snapshots)
+        shown = [shown[i] for i in sorted({round(j * (len(shown) - 1) / 4) for j in range(5)})]  # at most five times
+        for t in shown:
+            Xt = r.snapshots[t]
             line = ax.hist(np.sum(Xt[:, :3] ** 2, axis=1), bins=80, density=True, histtype="step", label=f"t = {t:g}")[2][0]
             bound = ht.momentum_bound(t) ** 2  # |Π₀| = 1 for the uniform start
             ax.axvline(bound, color=line.get_edgecolor(), ls=":", lw=1)
@@ -408,21 +478,39 @@ def _heavy_top(case: Case, out: Path | None) -> tuple[list[Check], dict]:
         ax.set_ylabel("density")
         ax.set_title(f"{case.name}: law of |Π|² against time")
         ax.legend(fontsize=8)
-        save(fig, out / f"{case.name}-momentum.png")
-    return checks, info
+        figures["momentum"] = save(fig, out / f"{tag}-momentum.png").name
+    return checks, info, figures
 
 
 # -- several cases and the report --------------------------------------------------------
-def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", progress: bool = False) -> dict:
-    """Validate each case, then write ``report.json`` and ``report.html`` (with figures) to ``out``."""
+def figure_tags(names: Sequence[str]) -> list[str]:
+    """One tag per case, unique within a report: the name, then name-2, name-3, … in order
+    for repeated names (two case files a/x.toml and b/x.toml), skipping any tag in use."""
+    taken = set(names)
+    seen: set[str] = set()
+    tags = []
+    for name in names:
+        tag, k = name, 1
+        while tag in seen or (k > 1 and tag in taken):
+            k += 1
+            tag = f"{name}-{k}"
+        seen.add(tag)
+        tags.append(tag)
+    return tags
+
+
+def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", progress: bool = False, figures: bool = True) -> dict:
+    """Validate each case, then write ``report.json`` and ``report.html`` (with the figures,
+    unless ``figures`` is False) to ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     made_by = provenance()  # at the start: the revision of the code that runs, not of the tree at the end
     results = []
-    for i, case in enumerate(cases):
+    tags = figure_tags([c.name for c in cases])
+    for i, (case, tag) in enumerate(zip(cases, tags)):
         if progress:
             print(f"[{i + 1}/{len(cases)}] {case.name} ({mode})", flush=True, file=sys.stderr)
-        results.append(validate_case(case, mode=mode, out=out))
+        results.append(validate_case(case, mode=mode, out=out if figures else None, tag=tag))
         _report_wide_holm(results)
         _write_reports(out, results, mode, made_by)  # after every case: finished work is never lost
     return _write_reports(out, results, mode, made_by)
@@ -493,7 +581,7 @@ def _html(report: dict, out: Path) -> str:
         parts.append("</table>")
         if r["claims"]:
             parts.append("<p><i>Claims are tests of statements of the paper, reported as they come out; they do not decide the case's verdict.</i></p>")
-        for key, fname in list(r["figures"].items()) + ([("momentum", f"{r['case']}-momentum.png")] if (out / f"{r['case']}-momentum.png").exists() else []):
+        for key, fname in r["figures"].items():
             data = base64.b64encode((out / fname).read_bytes()).decode()
             parts.append(f"<h3>{html.escape(key)}</h3><img alt='{html.escape(key)}' src='data:image/png;base64,{data}'>")
         parts.append("<details><summary>parameters, sample sizes, seeds</summary><pre>" + html.escape(json.dumps({"info": r["info"], "parameters": r["parameters"], "system": r["system"]}, indent=1, default=str)) + "</pre></details>")

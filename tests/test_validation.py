@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.cases import load_case
+from fokker_planck.cases import apply_overrides, load_case
 from fokker_planck.sde import TimeAverage
 from fokker_planck.statistics import BinGrid, Check, holm, ks_energy, moment_features
 from fokker_planck.validation import Reference, compare_time_averages, rigid_body_uniform_energy_cdf, validate_case, validate_cases
@@ -129,13 +129,118 @@ def test_validation_rejects_wrong_models(paper_time_averages, wrong):
     assert min(c.p_value for c in checks) < 1e-6
 
 
-@pytest.mark.parametrize("path", CASES, ids=[p.stem for p in CASES])
-def test_every_case_passes_in_quick_mode(path):
-    result = validate_case(load_case(path), mode="quick")
-    own = [c for c in result["checks"] if c["kind"] != "claim"]
-    assert result["passed"], [(c["name"], c["statistic"], c["p_value"]) for c in own if not c["passed"]]
-    assert len(own) >= 2
-    assert all(c["p_value"] is None or 0 <= c["p_value"] <= 1 for c in result["checks"])
+def test_every_case_passes_in_quick_mode(tmp_path):
+    """All cases in quick mode as ONE report: one Holm family over all their statistical
+    checks, so the false-alarm rate of this test is FAMILY_ALPHA (not ~1 - (1 - α)^15).
+    Seeds: FOKKER_PLANCK_SEED (or each case's own seed) + the case's index."""
+    cases = []
+    for i, path in enumerate(CASES):
+        case = load_case(path)
+        cases.append(apply_overrides(case, {("monte-carlo", "seed"): mc_seed(case["monte-carlo"]["seed"]) + i}))
+    report = validate_cases(cases, out=tmp_path, mode="quick", figures=False)
+    failing = [(r["case"], c["name"], c["statistic"], c["p_value"], c["extra"].get("holm_threshold", c["tolerance"]))
+               for r in report["cases"] for c in r["checks"] if c["kind"] != "claim" and not c["passed"]]
+    assert report["passed"], failing
+    for r in report["cases"]:
+        own = [c for c in r["checks"] if c["kind"] != "claim"]
+        assert len(own) >= 2, r["case"]
+        assert all(c["p_value"] is None or 0 <= c["p_value"] <= 1 for c in r["checks"])
+        assert r["info"]["seed"] == r["parameters"]["monte-carlo"]["seed"]
+    n_stat = sum(c["kind"] == "statistical" for r in report["cases"] for c in r["checks"])
+    assert all(r["multiple_testing"] == f"Holm over the {n_stat} statistical checks of the report" for r in report["cases"])
+
+
+def _tiny_case(folder: Path, sigma: float):
+    folder.mkdir()
+    path = folder / "case.toml"
+    path.write_text(f"""[system]
+kind = "rigid-body"
+[noise]
+sigma = {sigma}
+[dissipation]
+theta = 0.5
+[solver]
+lmax = 12
+[monte-carlo]
+particles = 4096
+dt = 0.1
+t_end = 4.0
+burn_in = 2.0
+[validation]
+kind = "invariant"
+degree = 2
+""")
+    return load_case(path)
+
+
+def test_cases_of_the_same_file_name_keep_their_own_figures(tmp_path):
+    """a/case.toml and b/case.toml in one report: distinct figure files, each embedded in its own section."""
+    cases = [_tiny_case(tmp_path / "a", 0.5), _tiny_case(tmp_path / "b", 1.0)]
+    assert cases[0].name == cases[1].name == "case"
+    out = tmp_path / "report"
+    report = validate_cases(cases, out=out, mode="quick")
+    tags = [r["tag"] for r in report["cases"]]
+    assert tags == ["case", "case-2"]
+    text = (out / "report.html").read_text()
+    sections = text.split("<h2>case: ")[1:]
+    assert len(sections) == 2
+    for r, section in zip(report["cases"], sections):
+        assert r["figures"] and all(f.startswith(r["tag"] + "-") for f in r["figures"].values())
+        for fname in r["figures"].values():
+            data = __import__("base64").b64encode((out / fname).read_bytes()).decode()
+            assert data in section
+    assert (out / "case-density.png").read_bytes() != (out / "case-2-density.png").read_bytes()
+
+
+def test_figure_tags_are_unique():
+    from fokker_planck.validation import figure_tags
+
+    assert figure_tags(["a", "b", "a", "a"]) == ["a", "b", "a-2", "a-3"]
+    assert figure_tags(["a", "a-2", "a"]) == ["a", "a-2", "a-3"]
+
+
+def test_saddle_window_check_has_power_where_ks_has_little():
+    """Exact uniform samples pass the window test at the saddle energy; energies blurred by
+    the window half-width w (the log spike smeared out) fail it, while KS barely notices."""
+    from fokker_planck.sde import uniform_on_sphere
+    from fokker_planck.validation import SADDLE_WINDOW, _energy_law_checks
+
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.0))
+    rng = np.random.default_rng(mc_seed(21))
+    h = m.hamiltonian.value(uniform_on_sphere(rng, 100000))
+    ks, window = _energy_law_checks(m, h, 1)
+    assert window.kind == ks.kind == "statistical" and window.dof == 3 and ks.dof is None
+    assert window.p_value > 1e-3 and ks.p_value > 1e-3
+    w = SADDLE_WINDOW * (1 - 1 / 3) / 2
+    _, blurred = _energy_law_checks(m, h + w * rng.standard_normal(h.size), 1)
+    assert blurred.p_value < 1e-6
+
+
+def _synthetic_heavy_top(limit, *, n=16384, seed=22):
+    """Snapshots with <Γ₃>(t) = limit - 0.68/<|Π|²>(t), <|Π|²> = 3.8 + 0.073 t (what the θ = 0 top shows),
+    per-particle noise 0.55 correlated across times (a shared component)."""
+    rng = np.random.default_rng(mc_seed(seed))
+    times = [15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 80.0, 120.0, 160.0, 200.0]
+    shared = rng.standard_normal(n)
+    snaps = {}
+    for t in times:
+        P2 = 3.8 + 0.073 * t
+        X = np.zeros((n, 6))
+        X[:, 0] = math.sqrt(P2)
+        X[:, 5] = limit - 0.68 / P2 + 0.55 * (0.3 * shared + math.sqrt(1 - 0.09) * rng.standard_normal(n))
+        snaps[t] = X
+    return snaps
+
+
+def test_uniform_limit_claim_tests_the_limit_not_a_window():
+    """<Γ₃> still at -0.1 at t = 40 but tending to 0: the claim holds; tending to -0.05: refuted."""
+    from fokker_planck.validation import _uniform_limit_claim
+
+    holds, trend = _uniform_limit_claim(_synthetic_heavy_top(0.0), t_start=15.0)
+    assert holds.kind == "claim" and holds.p_value > 1e-3 and trend["mean_gamma3"][0] < -0.1
+    assert trend["fits"]["1/<|Pi|^2>"]["gof_p"] > 1e-3
+    refuted, _ = _uniform_limit_claim(_synthetic_heavy_top(-0.05), t_start=15.0)
+    assert refuted.p_value < 1e-6 and abs(refuted.extra["limit"] + 0.05) < 5 * refuted.extra["limit_se"]
 
 
 def test_report_files(tmp_path):
