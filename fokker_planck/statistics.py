@@ -40,7 +40,7 @@ __all__ = [
     "merge_cells",
     "MIN_EXPECTED",
     "paired_mean_z",
-    "LinearTrend",
+    "PolynomialTrend",
 ]
 
 
@@ -241,35 +241,35 @@ def paired_mean_z(name: str, before: np.ndarray, after: np.ndarray, *, kind: str
 
 
 @dataclass(frozen=True)
-class LinearTrend:
-    """Generalised least squares fit y(t_k) = a + b u_k with the covariance C of the y's.
+class PolynomialTrend:
+    """Generalised least squares fit y_k = Σ_{j ≤ d} c_j u_k^j with the covariance C of the y's.
 
-    (a, b) = (XᵀC⁻¹X)⁻¹ XᵀC⁻¹y with X = [1, u]; their covariance (XᵀC⁻¹X)⁻¹; the goodness
-    of fit rᵀC⁻¹r (r the residuals) is χ² with K - 2 degrees of freedom when the model holds.
-    ``a`` is the limit of y as u → 0.
+    c = (XᵀC⁻¹X)⁻¹ XᵀC⁻¹y with X = [u^0 … u^d], cov c = (XᵀC⁻¹X)⁻¹; the goodness of fit
+    rᵀC⁻¹r (r the residuals) is χ² with K - d - 1 degrees of freedom when the model holds.
+    ``a`` = c₀ is the limit of y as u → 0, ``a_se`` its standard error.
     """
 
+    degree: int
+    coefficients: tuple
     a: float
     a_se: float
-    b: float
-    b_se: float
     gof_chi2: float
     gof_dof: int
     gof_p: float
 
     @classmethod
-    def fit(cls, u: np.ndarray, y: np.ndarray, cov: np.ndarray) -> "LinearTrend":
+    def fit(cls, u: np.ndarray, y: np.ndarray, cov: np.ndarray, *, degree: int = 1) -> "PolynomialTrend":
         u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
-        if u.size < 3:
-            raise ValueError(f"a linear trend with a goodness of fit needs >= 3 points, got {u.size}")
-        X = np.stack([np.ones_like(u), u], axis=1)
+        if u.size < degree + 2:
+            raise ValueError(f"a degree-{degree} trend with a goodness of fit needs >= {degree + 2} points, got {u.size}")
+        X = u[:, None] ** np.arange(degree + 1)[None, :]
         W = np.linalg.inv(0.5 * (cov + cov.T))
-        cb = np.linalg.inv(X.T @ W @ X)
-        ab = cb @ X.T @ W @ y
-        r = y - X @ ab
+        cc = np.linalg.inv(X.T @ W @ X)
+        c = cc @ X.T @ W @ y
+        r = y - X @ c
         g = float(r @ W @ r)
-        dof = u.size - 2
-        return cls(a=float(ab[0]), a_se=float(math.sqrt(cb[0, 0])), b=float(ab[1]), b_se=float(math.sqrt(cb[1, 1])), gof_chi2=g, gof_dof=dof,
+        dof = u.size - degree - 1
+        return cls(degree=degree, coefficients=tuple(float(v) for v in c), a=float(c[0]), a_se=float(math.sqrt(cc[0, 0])), gof_chi2=g, gof_dof=dof,
                    gof_p=float(stats.chi2.sf(g, dof)))
 
 
@@ -308,3 +308,4 @@ def ks_energy(name: str, energies: np.ndarray, law: EnergyLaw, *, seed: int, kin
     res = stats.kstest(e, law.cdf)
     return Check(name=name, kind=kind, statistic=float(res.statistic), dof=None, p_value=float(res.pvalue),
                  detail=f"KS on h + δZ, δ = {law.delta:.3g} (2% of the range of h), smoothing seed {seed}; n = {len(e)}")
+

@@ -44,7 +44,7 @@ from .statistics import (
     BinGrid,
     Check,
     EnergyLaw,
-    LinearTrend,
+    PolynomialTrend,
     holm,
     ks_energy,
     moment_features,
@@ -370,35 +370,38 @@ def _uniform_limit_claim(snapshots: dict, *, t_start: float) -> tuple[Check, dic
     time average over a finite window is no test of a limit.  Instead: m(t) = ⟨Γ₃⟩(t) at
     the snapshot times t ≥ ``t_start``, with the covariance across times from the
     per-particle values (the same particles at every time), is fitted by generalised least
-    squares as m = a + b u(t), u = 1/⟨|Π|²⟩(t).  The clock u: on a leaf of energy E ≫ mg
-    the fibre over Γ has area ∝ E - mgΓ·χ + O(1), so a law spread over the leaf has
-    ⟨Γ₃⟩ ≈ -mg⟨Γ₃²⟩/E, and E grows like |Π|²; u is measured to ≪ its effect (its relative
-    s.e. is 1/√N, neglected).  The limit a = lim ⟨Γ₃⟩ is 0 under the claim: z = a/s.e.(a);
-    the goodness of fit of the trend is reported (if the model is rejected the extrapolation
-    is not to be trusted), and the fits in u = 1/t and 1/√t for comparison.
+    squares (:class:`PolynomialTrend`) as m = a + b u + c u² in the clock u = 1/⟨|Π|²⟩(t).
+    Why that clock: a law spread over the leaf at energy E ≫ mg has
+    ⟨Γ₃⟩ = -mg⟨Γ₃²⟩/E + O(E⁻²) (the fibre over Γ has area ∝ E - mgΓ·χ + O(1)), and E grows
+    like ⟨|Π|²⟩; the u² term is the next order, and keeps the extrapolation honest over a
+    short window (a wide interval) where the first order alone is not yet exact.  u is
+    measured to a relative s.e. ~ 1/√N (neglected).  The claim is a = lim ⟨Γ₃⟩ = 0:
+    z = a / s.e.(a).  The first-order fit and the fit in 1/t are reported beside it.
     """
+    from scipy import stats
+
     times = sorted(t for t in snapshots if t >= t_start - 1e-9)
-    if len(times) < 3:
-        raise InvalidParameterError(f"the θ = 0 heavy-top claim needs >= 3 snapshot times from the burn-in {t_start:g}, got {times}")
+    if len(times) < 4:
+        raise InvalidParameterError(f"the θ = 0 heavy-top claim needs >= 4 snapshot times from the burn-in {t_start:g} on, got {times}")
     G3 = np.stack([snapshots[t][:, 5] for t in times], axis=1)
     P2 = np.stack([np.sum(snapshots[t][:, :3] ** 2, axis=1) for t in times], axis=1)
     n = G3.shape[0]
     m, cov = G3.mean(0), np.cov(G3.T) / n
-    t = np.array(times)
-    fits = {name: LinearTrend.fit(u, m, cov) for name, u in (("1/<|Pi|^2>", 1.0 / P2.mean(0)), ("1/t", 1.0 / t), ("1/sqrt(t)", 1.0 / np.sqrt(t)))}
-    f = fits["1/<|Pi|^2>"]
+    u = 1.0 / P2.mean(0)
+    f = PolynomialTrend.fit(u, m, cov, degree=2)
+    first = PolynomialTrend.fit(u, m, cov, degree=1)
+    in_t = PolynomialTrend.fit(1.0 / np.array(times), m, cov, degree=1)
     z = f.a / f.a_se
-    from scipy import stats
-
-    others = "; ".join(f"in u = {k}: a = {v.a:.4f} ± {v.a_se:.4f}, fit χ² p = {v.gof_p:.2g}" for k, v in fits.items() if k != "1/<|Pi|^2>")
-    trusted = "the trend model fits" if f.gof_p > 0.01 else "the trend model does NOT fit the data (extrapolation not trusted)"
-    claim = Check(name="paper claim (Thm 2.5, §6.3): Γ-marginal tends to the uniform law at θ = 0; limit of <Γ₃>(t) (GLS trend in 1/<|Π|²>, z of the limit)",
+    fit_note = "the trend model fits" if f.gof_p > 0.01 else "the trend model does NOT fit (extrapolation not trusted)"
+    claim = Check(name="paper claim (Thm 2.5, §6.3): Γ-marginal tends to the uniform law at θ = 0; lim <Γ₃>(t) = 0 (GLS trend in 1/<|Π|²>, z of the limit)",
                   kind="claim", statistic=float(z), dof=None, p_value=float(2 * stats.norm.sf(abs(z))),
-                  detail=(f"{n} particles at t = {', '.join(f'{x:g}' for x in times)}: <Γ₃> from {m[0]:.4f} ± {math.sqrt(cov[0, 0]):.4f} to {m[-1]:.4f} ± {math.sqrt(cov[-1, -1]):.4f}; "
-                          f"extrapolated limit a = {f.a:.4f} ± {f.a_se:.4f} (slope {f.b:.3g}); {trusted} (χ² = {f.gof_chi2:.3g}, {f.gof_dof} dof, p = {f.gof_p:.2g}); {others}"),
+                  detail=(f"{n} particles at t = {', '.join(f'{x:g}' for x in times)}: <Γ₃> from {m[0]:.4f} ± {math.sqrt(cov[0, 0]):.4f} "
+                          f"to {m[-1]:.4f} ± {math.sqrt(cov[-1, -1]):.4f}, <|Π|²> from {1 / u[0]:.3g} to {1 / u[-1]:.3g}; "
+                          f"extrapolated limit a = {f.a:.4f} ± {f.a_se:.4f} (a + b u + c u², u = 1/<|Π|²>); {fit_note} (χ² = {f.gof_chi2:.3g}, {f.gof_dof} dof, p = {f.gof_p:.2g}); "
+                          f"first order a + b u: a = {first.a:.4f} ± {first.a_se:.4f} (fit p = {first.gof_p:.2g}); a + b/t: a = {in_t.a:.4f} ± {in_t.a_se:.4f} (fit p = {in_t.gof_p:.2g})"),
                   extra={"limit": f.a, "limit_se": f.a_se, "gof_p": f.gof_p})
     trend = {"times": times, "mean_gamma3": m.tolist(), "se_gamma3": np.sqrt(np.diag(cov)).tolist(), "mean_Pi2": P2.mean(0).tolist(),
-             "fits": {k: asdict(v) for k, v in fits.items()}}
+             "fits": {"a + b u + c u^2, u = 1/<|Pi|^2>": asdict(f), "a + b u": asdict(first), "a + b/t": asdict(in_t)}}
     return claim, trend
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from fokker_planck.statistics import LinearTrend, merge_cells, paired_mean_z, pearson_chi2
+from fokker_planck.statistics import PolynomialTrend, merge_cells, paired_mean_z, pearson_chi2
 
 from .conftest import mc_seed
 
@@ -70,18 +70,22 @@ def test_paired_z_has_the_right_size_for_correlated_snapshots():
     assert np.mean(np.array(two_sample) <= alpha) < alpha / 5
 
 
-def test_linear_trend_limit_is_unbiased_with_its_standard_error():
+def test_trend_limit_is_unbiased_with_its_standard_error():
     """GLS with correlated errors: (a - a_true)/s.e. is N(0, 1) and the goodness of fit is χ²(K-2)."""
     rng = np.random.default_rng(mc_seed(13))
     u = np.array([0.26, 0.22, 0.19, 0.155, 0.12, 0.09, 0.07, 0.055])
     K = u.size
     cov = 1e-4 * (0.3 ** np.abs(np.subtract.outer(np.arange(K), np.arange(K))))
     L = np.linalg.cholesky(cov)
-    zs, gof = [], []
-    for _ in range(1000):
-        y = 0.01 - 0.7 * u + L @ rng.standard_normal(K)
-        fit = LinearTrend.fit(u, y, cov)
-        zs.append((fit.a - 0.01) / fit.a_se)
-        gof.append(fit.gof_p)
-    assert stats.kstest(zs, "norm").pvalue > 1e-3
-    assert stats.kstest(gof, "uniform").pvalue > 1e-3
+    for degree in (1, 2):
+        zs, gof = [], []
+        for _ in range(1000):
+            y = 0.01 - 0.7 * u + 3.0 * u**2 + L @ rng.standard_normal(K)
+            fit = PolynomialTrend.fit(u, y, cov, degree=degree)
+            zs.append((fit.a - 0.01) / fit.a_se)
+            gof.append(fit.gof_p)
+        if degree == 1:  # the model misses the u² term: biased limit, and the fit says so
+            assert abs(np.mean(zs)) > 3 and np.mean(np.array(gof) < 0.05) > 0.1
+        else:
+            assert stats.kstest(zs, "norm").pvalue > 1e-3
+            assert stats.kstest(gof, "uniform").pvalue > 1e-3

@@ -238,9 +238,13 @@ def test_uniform_limit_claim_tests_the_limit_not_a_window():
 
     holds, trend = _uniform_limit_claim(_synthetic_heavy_top(0.0), t_start=15.0)
     assert holds.kind == "claim" and holds.p_value > 1e-3 and trend["mean_gamma3"][0] < -0.1
-    assert trend["fits"]["1/<|Pi|^2>"]["gof_p"] > 1e-3
+    assert holds.extra["gof_p"] > 1e-3
     refuted, _ = _uniform_limit_claim(_synthetic_heavy_top(-0.05), t_start=15.0)
-    assert refuted.p_value < 1e-6 and abs(refuted.extra["limit"] + 0.05) < 5 * refuted.extra["limit_se"]
+    assert refuted.p_value < 1e-4 and abs(refuted.extra["limit"] + 0.05) < 4 * refuted.extra["limit_se"]
+    # from a short window (t <= 40) the limit is not determined: the claim is not refuted
+    short = {t: X for t, X in _synthetic_heavy_top(-0.05).items() if t <= 40}
+    undecided, _ = _uniform_limit_claim(short, t_start=15.0)
+    assert undecided.p_value > 1e-3 and undecided.extra["limit_se"] > 0.05
 
 
 def test_report_files(tmp_path):
