@@ -206,7 +206,7 @@ def _factor(A: sp.spmatrix, operator: FokkerPlanckOperator):
 def _degenerate_message(operator: FokkerPlanckOperator, what: str) -> str:
     rank = operator.model.noise.rank
     if rank < 2:
-        return (f"{what}: degenerate noise of rank {rank} leaves conserved quantities, so the invariant law is not unique "
+        return (f"{what}: degenerate noise of rank {rank} leaves conserved quantities or fixed points, so the invariant law is not unique "
                 "and there is no relaxation spectrum; use noise vectors spanning at least two directions")
     return f"{what}: the invariant law is not unique"
 
