@@ -20,15 +20,17 @@ spectrum, so 𝓛' - σ is never singular for a generator):
    matrix and the selection is exact, by LAPACK);
 2. a run at the real shift s; the eigenvalues it returns are all those in the open
    disc |λ - s| < R around its shift (R = the distance of the farthest one returned);
-3. for every eigenvalue of the map with real part ≥ Re λ_k (less a 10 % margin) that
-   no disc covers yet, a run at σ = s + i Im t (its conjugate disc comes free: 𝓛' is
-   real).  Each eigenvalue is taken from the first disc that contains it, so the union
-   keeps multiplicities.  The k of largest real part are returned.
+3. the rectangle R = [Re λ_k - 10 %, max(0, Re of the map)] × [-Y, Y], Y the largest
+   |Im| of the map's eigenvalues in that strip (and of the k found), must be covered by
+   the discs: a sweep up the imaginary axis places a run at σ = s + iy at the first
+   height y not covered (its conjugate disc comes free: 𝓛' is real).  Each eigenvalue is
+   taken from the first disc that contains it, so the union keeps multiplicities.  The
+   k of largest real part are returned.
 
-Certified: every eigenvalue of 𝓛' inside the union of the discs is found, and every
-slow mode of the map lies inside it.  Limit: a slow mode that the degree-``COARSE_LMAX``
-map does not show (its eigenfunction not resolved at that degree) and that lies outside
-the discs would be missed.  The resolution check below flags most such problems (their
+Certified: every eigenvalue of 𝓛' inside R is found, and R holds every slow mode of
+the map.  Limit: a slow mode with |Im λ| > Y, i.e. beyond every slow mode the
+degree-``COARSE_LMAX`` map shows (its eigenfunction not resolved at that degree), would
+be missed.  The resolution check below flags most such problems (their
 slow eigenvectors are then themselves under-resolved), but it is not a proof.
 
 Precision.  An eigenvalue of a well-conditioned matrix is known to about ε‖𝓛'‖₁ (ε the
@@ -86,8 +88,9 @@ from .resolution import Resolution, check_resolution
 
 __all__ = ["SpectrumResult", "relaxation_spectrum", "COARSE_LMAX"]
 
-#: degree of the dense map of the slow spectrum (the whole problem when lmax ≤ it)
-COARSE_LMAX = 10
+#: degree of the dense map of the slow spectrum (the whole problem when lmax ≤ it); 80 unknowns keep
+#: LAPACK on its unblocked, single-threaded paths (a threaded 120 × 120 eig stalls on a busy machine)
+COARSE_LMAX = 8
 #: at most this many shift-invert runs per call
 MAX_RUNS = 12
 #: ε, the unit round-off of double precision
@@ -265,8 +268,26 @@ def _gather(runs: list) -> tuple[np.ndarray, np.ndarray]:
     return np.array(vals, complex), np.array(vecs).T
 
 
-def _covered(z: complex, runs: list) -> bool:
-    return any(abs(z - c) < r or abs(np.conj(z) - c) < r for c, _, _, r in runs)
+def _first_gap(left: float, right: float, top: float, runs: list) -> float | None:
+    """The least height y ∈ [0, top] at which no single disc holds both left + iy and right + iy, or None.
+
+    Discs are convex, so a disc holding both ends holds the segment; the sweep climbs from one
+    disc's upper reach to the next, so the rectangle [left, right] × [0, top] is covered iff None.
+    """
+    y = 0.0
+    while y <= top:
+        reach = None
+        for c, _, _, r in runs:
+            cy = abs(c.imag)
+            dx = max(abs(left - c.real), abs(right - c.real))
+            if dx < r:
+                half = math.sqrt(r * r - dx * dx)
+                if cy - half < y < cy + half or (y == 0.0 and c.imag == 0 and half > 0):
+                    reach = max(reach or y, cy + half)
+        if reach is None or reach <= y:
+            return y
+        y = reach * (1 + 1e-12) + 1e-300
+    return None
 
 
 def _slowest(lam: np.ndarray, k: int) -> np.ndarray:
@@ -295,28 +316,29 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
     all_ok = ok
     while True:
         vals, vecs = _gather(runs)
+        gap: float | None = 0.0
         if vals.size >= k:
             pick = _slowest(vals, k)
             edge = float(vals[pick[-1]].real)
-            threshold = edge - SELECTION_MARGIN * abs(edge)
-            missing = [t for t in coarse[np.argsort(-coarse.real)] if t.real >= threshold and not _covered(t, runs)]
-        else:
-            missing = [complex(s, 0.0)]
-        if not missing:
+            left = edge - SELECTION_MARGIN * abs(edge)
+            slow_map = coarse[coarse.real >= left]
+            right = max(0.0, float(slow_map.real.max(initial=0.0)))
+            top = max(float(np.abs(slow_map.imag).max(initial=0.0)), float(np.abs(vals[pick].imag).max()))
+            gap = _first_gap(left, right, top, runs)
+        if gap is None:
             return vals[pick], vecs[:, pick], all_ok
         if counter["runs"] >= MAX_RUNS:
-            notes.append(f"selection not certified after {MAX_RUNS} shift-invert runs: slow modes of the degree-{Lc} map near "
-                         + ", ".join(f"{t:.4g}" for t in missing[:3]) + " are not covered")
+            notes.append(f"selection not certified after {MAX_RUNS} shift-invert runs: the region of slow modes of the degree-{Lc} "
+                         f"map is not covered from Im lambda = {gap:.4g} on")
             if vals.size < k:
                 raise SolverError(f"could not find {k} eigenvalues of the deflated generator in {MAX_RUNS} shift-invert runs")
             return vals[pick], vecs[:, pick], False
-        t = missing[0]
-        if abs(t.imag) <= 1e-12 * max(abs(t), 1.0) or vals.size < k:  # the real disc is too small: widen it
+        if gap == 0.0:  # the real disc is too small: widen it
             count = min(n - 2, 2 * count)
             lam, V, rho, ok = _nearest(Gp, complex(s, 0.0), count, tol, operator, counter)
             runs[0] = (complex(s, 0.0), lam, V, rho)
         else:
-            shift = complex(s, abs(t.imag))
+            shift = complex(s, gap)
             lam, V, rho, ok = _nearest(Gp, shift, min(n - 2, k + 4), tol, operator, counter)
             runs.append((shift, lam, V, rho))
         all_ok = all_ok and ok
