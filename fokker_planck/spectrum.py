@@ -158,7 +158,8 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
     resid = np.array([np.linalg.norm(Gp @ vecs[:, i] - lam[i] * vecs[:, i]) / (gnorm * np.linalg.norm(vecs[:, i])) for i in range(k)])
     errors = (resid + EPS) * gnorm / np.abs(lam)
     refined = np.zeros(k, bool)
-    limited = np.flatnonzero(errors > tol)
+    # precision-limited: tiny against ‖𝓛'‖ (not merely a poor residual), the p smallest in modulus
+    limited = np.flatnonzero(EPS * gnorm > tol * np.abs(lam))
     extra: list[Resolution] = []
     if limited.size:
         lam, errors, refined, extra = _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, notes)
@@ -241,7 +242,7 @@ def _nearest(Gp: sp.csc_matrix, shift: complex, count: int, tol: float, operator
     ncv = min(n - 1, max(2 * count + 1, 40))
     ok = True
     try:
-        mu, V = spla.eigs(op, k=count, which="LM", ncv=ncv, tol=tol)
+        mu, V = spla.eigs(op, k=count, which="LM", ncv=ncv, tol=0.01 * tol)  # residuals well inside tol
     except spla.ArpackNoConvergence as exc:
         mu, V, ok = exc.eigenvalues, exc.eigenvectors, False
     lam = shift + 1.0 / mu
@@ -364,6 +365,9 @@ def _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, not
         notes.append("a precision-limited eigenvalue is complex: the Dirichlet-form quotient needs a real eigenpair")
         return lam, errors, refined, []
     p = limited.size
+    if np.max(np.abs(lam[limited])) >= np.min(np.abs(np.delete(lam, limited)), initial=math.inf):
+        notes.append("the precision-limited eigenvalues are not the smallest in modulus: no invariant subspace to refine them in")
+        return lam, errors, refined, []
     W = _backward_subspace(operator, Gp, p, counter)
     if W is None:
         notes.append(f"the backward eigenvectors of the {p} slowest modes did not separate from the rest under inverse iteration")
