@@ -347,7 +347,7 @@ def _cmd_spectrum(args) -> dict:
     text = "\n".join(f"  lambda_{i + 1} = {z.real:+.12e} {z.imag:+.6e}i" for i, z in enumerate(s.eigenvalues))
     summary = {
         "case": case.name, "lmax": lmax, "eigenvalues": ev, "relaxation_time": s.relaxation_time, "backward_errors": s.residuals,
-        "converged": s.converged, "wall_time_s": s.wall_time_s, "message": s.message,
+        "relative_errors": s.errors, "refined_by_dirichlet_form": s.refined, "converged": s.converged, "wall_time_s": s.wall_time_s, "message": s.message,
         "_text": f"{case.name} (lmax {lmax}): slowest eigenvalues of the generator\n{text}\nrelaxation time 1/|Re lambda_1| = {s.relaxation_time:.10g}"
         + ("" if s.converged else f"\nNOT CONVERGED: {s.message}"),
     }

@@ -129,9 +129,26 @@ class FokkerPlanckProblem:
         exact law when one is known; see :func:`fokker_planck.steady.steady_state`."""
         return steady_state(self.operator, exact=self.exact, rtol=self.tol)
 
-    def spectrum(self, *, k: int = 6) -> SpectrumResult:
-        """The ``k`` slowest relaxation rates; see :func:`fokker_planck.spectrum.relaxation_spectrum`."""
-        return relaxation_spectrum(self.operator, k=k)
+    def spectrum(self, *, k: int = 6, tol: float | None = None) -> SpectrumResult:
+        """The ``k`` slowest relaxation rates to relative accuracy ``tol`` (default: the problem's);
+        see :func:`fokker_planck.spectrum.relaxation_spectrum`.
+
+        With ``lmax="auto"``, a spectrum whose eigenvectors this degree does not resolve is
+        recomputed at the degree their tails predict (as for the steady state, up to
+        :data:`AUTO_MAX`); the result's ``lmax`` says where it was computed.
+        """
+        tol = self.tol if tol is None else tol
+        s = relaxation_spectrum(self.operator, k=k, tol=tol)
+        if self.lmax_choice["requested"] != "auto":
+            return s
+        cap = min(AUTO_MAX, max_lmax_for_memory())
+        while not s.resolution.resolved and s.lmax < cap:
+            L = s.lmax
+            guesses = [predict_lmax(s.eigenvectors[:, i], L, tol=s.resolution.tolerance) for i in range(s.eigenvectors.shape[1])]
+            guess = max((g for g in guesses if g is not None), default=2 * L)
+            L = min(cap, 2 * L, max(math.ceil(1.25 * L), guess))
+            s = relaxation_spectrum(FokkerPlanckOperator(self.model, lmax=L), k=k, tol=tol)
+        return s
 
     def evolve(self, x0: np.ndarray, *, t_end: float, **kwargs) -> EvolutionResult:
         """Evolve a density (coefficients (size,), mass 1) to ``t_end``; see

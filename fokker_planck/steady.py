@@ -98,7 +98,6 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     x = lu.solve(rhs)
     if not np.all(np.isfinite(x)):
         raise SolverError(_singular_message(operator))
-    wall = time.perf_counter() - t0
     res = operator.residual_norm(x) / basis.l2_norm(x)
     P = basis.synthesis(x)
     err = None
@@ -112,6 +111,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     if not resolution.resolved:
         problems.append(resolution.message)
     converged = not problems
+    wall = time.perf_counter() - t0  # the solve, the exact-law comparison and the checks
     return SteadyStateResult(
         coefficients=x,
         converged=converged,

@@ -117,6 +117,27 @@ def main() -> dict:
                 "final_error": float(err[-1])}
 
     res["evolve_to_gibbs_lmax31"] = {"bdf2_dt1.25": to_gibbs("bdf2", 1.25), "note": "wall time covers the whole run to t = 400 with observables every 8 steps"}
+
+    # 5. peaked laws: a direct steady state with the exact-law comparison (the Gibbs normaliser
+    # built from scratch each time), as the result reports its own wall time, and the normaliser alone
+    magnet20 = fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.diag([0.0, 0.0, -20.0])), noise=fp.Noise.isotropic(1.0), dissipation=fp.Dissipation(1.0))
+    beta16 = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(2.0))
+    peaked = {}
+    for name, model, lmax in (("rigid body beta 16, lmax 48", beta16, 48), ("uniaxial magnet 20 kT, lmax 64", magnet20, 64)):
+        runs = [fp.FokkerPlanckProblem(model, lmax=lmax).steady_state() for _ in range(5)]
+        peaked[name] = {"self_reported_wall_s": statistics.median(r.wall_time_s for r in runs), "error_vs_exact": runs[0].error_vs_exact,
+                        "converged": runs[0].converged, "target_s": 0.3}
+    norm = {}
+    for beta in (16.0, 100.0, 1000.0):
+        ts = []
+        for _ in range(7):
+            t = time.process_time()
+            g = fp.GibbsDensity(hamiltonian=fp.rigid_body([1, 2, 3]), beta=beta, radius=1.0)
+            g.log_z
+            ts.append(time.process_time() - t)
+        norm[f"beta {beta:g}"] = {"cpu_s": min(ts), "nodes": g.quadrature_nodes, "target_s": 0.010}
+    res["peaked_laws"] = {"steady_state": peaked, "gibbs_normaliser_rigid_body": norm,
+                          "note": "before issue 8: gibbs-beta-16 direct took 9-11 s (normaliser refined to its 2048-node cap)"}
     OUT.parent.mkdir(parents=True, exist_ok=True)
     write_json(OUT, res)
     return res
@@ -132,4 +153,8 @@ if __name__ == "__main__":
     print(f"relaxation time at lmax 48: {rl['relaxation_time']:.10f}; warm {rl['warm_s'] * 1e3:.1f} ms, cold {rl['cold_s'] * 1e3:.1f} ms (target 200 ms)")
     e = r["evolve_to_gibbs_lmax31"]["bdf2_dt1.25"]
     print(f"bdf2, dt = 1.25, lmax 31: 1e-10 of Gibbs reached at t = {e['t_reach_1e-10']}, whole run {e['wall_s']:.2f} s")
+    for name, v in r["peaked_laws"]["steady_state"].items():
+        print(f"peaked law, {name}: direct steady state with the exact-law comparison {v['self_reported_wall_s'] * 1e3:.1f} ms (target 300 ms), error {v['error_vs_exact']:.2e}, converged {v['converged']}")
+    for name, v in r["peaked_laws"]["gibbs_normaliser_rigid_body"].items():
+        print(f"Gibbs normaliser, rigid body, {name}: {v['cpu_s'] * 1e3:.2f} ms CPU, {v['nodes']} nodes (target 10 ms)")
     print(f"wrote {OUT}")
