@@ -307,6 +307,7 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
             mode="evolution to steady state" if steady else "evolution",
             time=r.time, mass=float(history["mass"][-1]), converged=r.converged, reached_steady_state=r.reached_steady_state,
             residual=r.residual, error_vs_exact=r.error_vs_exact, message=r.message, method=r.method, steps=r.steps, min_density=float(history["min_density"][-1]),
+            distance_to_steady_state=r.distance_to_steady_state,
         )
     _with_resolution(summary, r)
     solution(d / "solution.npz", x, t_final)
@@ -324,7 +325,9 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
         _not_converged(summary, f"{summary['mode']}: {r.message}")
     summary["_text"] = (
         f"{case.name}: {summary['mode']} at t = {t_final:g}, lmax {problem.lmax}; mass {summary['mass']:.15g}; "
-        f"residual {summary['residual']:.3g}; " + ("converged" if summary["converged"] else f"NOT CONVERGED ({r.message})") + "; "
+        f"residual {summary['residual']:.3g}; "
+        + ("" if summary.get("distance_to_steady_state") is None else f"distance to the direct steady state {summary['distance_to_steady_state']:.2g}; ")
+        + ("converged" if summary["converged"] else f"NOT CONVERGED ({r.message})") + "; "
         + ("error vs exact invariant law: n/a (none known)" if summary["error_vs_exact"] is None else f"max relative error vs the {summary['exact_law']['law']} law: {summary['error_vs_exact']:.3e}")
         + f"; wrote {d}"
     )
