@@ -10,6 +10,14 @@ only on the seed and the stream size — not on how many streams are processed a
 (``block``) nor on the number of worker processes.  Memory is O(block), whatever the
 number of particles, unless final states are kept.
 
+Each stream's steps run in chunks of about :data:`CHUNK_SECONDS` of compiled work, so
+that Python regains control (Ctrl-C is honoured within a second) and every chunk's states
+are checked to be finite.  The kernels draw their normals from the stream's Generator in
+step order, so the chunking does not change a single bit of the result.
+
+Before anything runs, :func:`sample` checks the step against the rates of the drift
+(:func:`drift_rates`), and the run's size against the memory and time it would need.
+
 Accumulators (:class:`TimeAverage`) take per-particle time averages of features along
 the run; since particles are independent, the spread of those averages across particles
 gives the Monte Carlo error of a time average with its autocorrelation included (the
@@ -19,6 +27,7 @@ effective sample size is reported).
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -29,8 +38,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from . import sde_kernels as K
-from .arguments import integer, real
-from .errors import InvalidParameterError, InvalidTypeError
+from .arguments import finite_array, integer, real
+from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import HeavyTop, Model
 
 __all__ = [
@@ -44,22 +53,60 @@ __all__ = [
     "von_mises_fisher_sample",
     "VonMisesFisherInitial",
     "STREAM_SIZE",
+    "DriftRates",
+    "drift_rates",
+    "PRECESSION_STEP_MAX",
+    "CHUNK_SECONDS",
 ]
 
 #: particles per random stream (fixed: changing it changes the numbers drawn)
 STREAM_SIZE = 4096
 #: off-orbit tolerance for user initial states, relative to the radius
 ORBIT_RTOL = 1e-10
+#: largest dt·(precession rate) accepted: a drift rotation of at most 2 atan(1) = 90° per step
+PRECESSION_STEP_MAX = 2.0
+#: target wall time of one compiled call; Python checks Ctrl-C and finiteness between calls
+CHUNK_SECONDS = 0.1
+#: particle-steps of the first call of a stream (then adapted to CHUNK_SECONDS from the measured time)
+FIRST_CHUNK_PARTICLE_STEPS = 2**18
+#: a throughput the compiled kernels beat on one core (particle-steps/s): the run-time estimate
+NOMINAL_THROUGHPUT = 3e7
+#: runs estimated above this wall time (one day at NOMINAL_THROUGHPUT) are refused
+MAX_RUN_SECONDS = 86400.0
+#: most observations per particle along a run (each is a Python call per stream)
+MAX_RECORDS = 10**7
 
 
 @dataclass(frozen=True)
 class SDEScheme:
+    """A split-step scheme.  ``max_relaxation_step`` is the largest dt·λ accepted, λ the
+    relaxation rate of the dissipation (:class:`DriftRates`).
+
+    Its drift step is explicit: near the energy minimum it multiplies a deviation by
+    1 - λdt (Lie–Euler) or by 1 - λh + (λh)²/2 per half step h = dt/2 (midpoint), so it is
+    stable for λdt < 2 (Lie–Trotter) and λdt < 4 (Strang); beyond it the mass is thrown
+    off the minimum (θ = 1000, dt = 0.1: λdt = 67 puts it on the wrong axis).  The limits
+    are set by accuracy, from the bias of the invariant mean energy above its minimum,
+    ⟨h⟩ - h_min, against the exact Gibbs value (rigid body I = (1, 2, 3), c = 1, θ = 1000,
+    β = 4 and 8000, 8192 particles, time averages; relative bias):
+
+        λdt           0.05    0.1     0.2     0.5     1.0    2.0    3.0
+        lie-trotter   +1.4%   +2.9%   +5.6%   +13%    +21%   +26%   +26%    (β = 4)
+                      +1.8%   +3.4%   +6.9%   +20%    +57%   ×25    ×880    (β = 8000)
+        strang        -0.04%  -0.1%   -0.2%   -1.6%   -5.9%  -19%   -34%    (β = 4)
+                      -0.05%  -0.08%  -0.3%   -1.4%   -4.2%  +1.9%  +84%    (β = 8000)
+
+    so the limits are where that bias reaches about 5 %: λdt ≤ 0.15 (Lie–Trotter) and
+    λdt ≤ 1 (Strang).
+    """
+
     name: str
     weak_order: int
     citation: str
     summary: str
     so3_kernel: Callable
     heavy_top_kernel: Callable
+    max_relaxation_step: float
 
 
 SDE_SCHEMES: dict[str, SDEScheme] = {
@@ -72,6 +119,7 @@ SDE_SCHEMES: dict[str, SDEScheme] = {
             "Lie-Euler drift rotation (Cayley), then the noise rotation exp(-(sum_i sigma_i dW_i)^)",
             K.so3_lie_trotter,
             K.heavy_top_lie_trotter,
+            0.15,
         ),
         SDEScheme(
             "strang",
@@ -80,6 +128,7 @@ SDE_SCHEMES: dict[str, SDEScheme] = {
             "half drift (Lie midpoint), exact single-axis noise rotations in random order, half drift",
             K.so3_strang,
             K.heavy_top_strang,
+            1.0,
         ),
     )
 }
@@ -92,6 +141,127 @@ def get_sde_scheme(name: str) -> SDEScheme:
         raise InvalidParameterError(f"unknown SDE scheme {name!r}; valid schemes: {', '.join(sorted(SDE_SCHEMES))}") from None
 
 
+# -- the step the drift allows -------------------------------------------------------------
+@dataclass(frozen=True)
+class DriftRates:
+    """Rates (1/time) of the deterministic drift ω(Π) × Π, which bound the explicit drift step.
+
+    ``relaxation`` λ: the largest relaxation rate of the dissipation at the energy minimum.
+    Linearising the dissipative drift (K(g × Π)) × Π at a minimum Π*, where g = μΠ* and
+    A - μ ⪰ 0, gives δ ↦ -(K((A - μ)δ × Π*)) × Π*, of norm ≤ |K| c² (a_max - μ), and
+    a_min - μ ≤ |b|/c since |(A - μ)Π*| = |b|; so λ ≤ |K| (c² (a_max - a_min) + c|b|), with
+    K = θ𝟙 (Casimir form: θc² times the spread of the eigenvalues of A) or θS (noise-matched).
+    ``precession``: the rotation rate of the Hamiltonian part, max |∇h| ≤ c|A| + |b|.
+
+    Heavy top, at the momentum and Γ scales P and G of the initial states: precession
+    a_max P + (mg|χ| a_max G)^½ (the rotation by Ω and the pendulum frequency); relaxation
+    θ a_max G² (Γ × (Γ × Ω)), plus θ((a_max - a_min) P² + mg|χ| G²) for the "Pi.Gamma"
+    bracket (Π × (Π × Ω) and Γ × (mg Γ × χ)).
+
+    The step must satisfy dt·precession ≤ :data:`PRECESSION_STEP_MAX` and
+    dt·relaxation ≤ the scheme's ``max_relaxation_step`` (:class:`SDEScheme`).  At
+    dt·|∇h| = 2 (θ = 0, uniform law) the measured bias of ⟨h⟩ - h_min is 6 % (Lie–Trotter)
+    and 0.4 % (Strang); the rotations stay rotations, so it does not grow much beyond.
+    """
+
+    precession: float
+    relaxation: float
+    precession_formula: str
+    relaxation_formula: str
+
+    def max_dt(self, scheme: SDEScheme) -> float:
+        """The largest dt both limits allow (0 when a rate is not finite)."""
+        out = math.inf
+        for rate, limit in ((self.precession, PRECESSION_STEP_MAX), (self.relaxation, scheme.max_relaxation_step)):
+            if not math.isfinite(rate):
+                return 0.0
+            if rate > 0:
+                out = min(out, limit / rate)
+        return out
+
+    def check(self, dt: float, scheme: SDEScheme, t_end: float) -> None:
+        """Refuse (InvalidParameterError) a dt beyond either limit, naming the rate and a step that works."""
+        limits = (
+            ("precession", self.precession, self.precession_formula, PRECESSION_STEP_MAX),
+            ("dissipation", self.relaxation, self.relaxation_formula, scheme.max_relaxation_step),
+        )
+        for kind, rate, formula, _ in limits:
+            if not math.isfinite(rate):
+                raise InvalidParameterError(
+                    f"the {kind} rate {formula} of this system is {rate} in double precision: its parameters are out of range"
+                )
+        for kind, rate, formula, limit in limits:
+            if rate * dt > limit:
+                dt_max = self.max_dt(scheme)
+                raise InvalidParameterError(
+                    f"dt = {dt:g} is too large for the {kind} rate {formula} = {rate:.4g}: {scheme.name}'s drift step needs "
+                    f"dt·rate <= {limit:g}, i.e. dt <= {dt_max:.3g}; {_suggest_dt(dt_max, t_end)}"
+                )
+
+
+def _suggest_dt(dt_max: float, t_end: float) -> str:
+    """A round step ≤ dt_max that divides t_end, with its number of steps."""
+    if not dt_max > 0:
+        return "no positive step is small enough"
+    if t_end / dt_max > 2.0**53:
+        return f"that is {t_end / dt_max:.3g} steps to t_end = {t_end:g}, out of reach: the system is too stiff to sample"
+    k = math.floor(math.log10(dt_max))
+    for e in range(k, k - 4, -1):
+        for m in (5, 2, 1):
+            cand = float(f"{m}e{e}")
+            n = round(t_end / cand)
+            if cand <= dt_max and n >= 1 and abs(n * cand - t_end) <= 1e-9 * t_end:
+                return f"use e.g. dt = {cand:g} ({n} steps to t_end = {t_end:g})"
+    n = math.ceil(t_end / dt_max)
+    return f"use e.g. dt = t_end/{n} = {t_end / n:.6g} ({n} steps to t_end = {t_end:g})"
+
+
+def _spectrum(M: np.ndarray) -> np.ndarray:
+    """Eigenvalues of a symmetric matrix, scaled first so that huge entries do not overflow."""
+    s = float(np.max(np.abs(M)))
+    return np.zeros(3) if s == 0 else s * np.linalg.eigvalsh(M / s)
+
+
+def drift_rates(system: Model | HeavyTop, *, momentum: float = 1.0, gamma: float = 1.0) -> DriftRates:
+    """The :class:`DriftRates` of ``system`` (a quadratic Model or a HeavyTop; ``momentum``,
+    ``gamma``: the scales |Π|, |Γ| of the heavy top's states)."""
+    if isinstance(system, Model):
+        qf = system.hamiltonian.quadratic_form()
+        if qf is None:
+            raise InvalidParameterError("the compiled sampler needs a quadratic Hamiltonian (QuadraticHamiltonian or rigid_body)")
+        A, b = (np.asarray(q, dtype=float) for q in qf)
+        a = _spectrum(A)
+        c, bn, theta = system.casimir, float(np.linalg.norm(b)), system.dissipation.theta
+        if system.dissipation.form == "casimir":
+            k, kname = theta, "θ"
+        else:
+            k, kname = theta * float(np.max(_spectrum(system.noise.covariance))), "θ|S|"
+        field_term = " + c|b|" if bn else ""
+        return DriftRates(
+            precession=c * float(np.max(np.abs(a))) + bn,
+            relaxation=k * (c * c * float(a[-1] - a[0]) + c * bn),
+            precession_formula="|∇h| <= c|A|" + (" + |b|" if bn else ""),
+            relaxation_formula=f"{kname}(c²·gap(A){field_term})" if field_term else f"{kname}c²·gap(A)",
+        )
+    if isinstance(system, HeavyTop):
+        a = 1.0 / system.inertia
+        amax, gap = float(a.max()), float(a.max() - a.min())
+        mgx = abs(system.mg) * float(np.linalg.norm(system.chi))
+        P, G, theta = float(momentum), float(gamma), system.theta
+        relax = amax * G * G
+        formula = "θ a_max|Γ|²"
+        if system.casimir == "Pi.Gamma":
+            relax += gap * P * P + mgx * G * G
+            formula = "θ(a_max|Γ|² + gap(A)|Π|² + mg|χ||Γ|²)"
+        return DriftRates(
+            precession=amax * P + math.sqrt(mgx * amax * G),
+            relaxation=theta * relax,
+            precession_formula="a_max|Π| + (mg|χ| a_max|Γ|)^½",
+            relaxation_formula=formula,
+        )
+    raise InvalidTypeError(f"system must be a Model or a HeavyTop, got {system!r}")
+
+
 # -- initial distributions ----------------------------------------------------------------
 def uniform_on_sphere(rng: np.random.Generator, n: int, radius: float = 1.0) -> np.ndarray:
     """n points uniform on the sphere of the given radius, shape (n, 3)."""
@@ -100,16 +270,30 @@ def uniform_on_sphere(rng: np.random.Generator, n: int, radius: float = 1.0) -> 
 
 
 def von_mises_fisher_sample(rng: np.random.Generator, n: int, *, mean, kappa: float, radius: float = 1.0) -> np.ndarray:
-    """Exact samples of the von Mises–Fisher law on S²_c (inverse CDF of w = μ·n), shape (n, 3)."""
-    mu = np.asarray(mean, dtype=float)
-    mu = mu / np.linalg.norm(mu)
+    """Exact samples of the von Mises–Fisher law on S²_c, shape (n, 3).
+
+    Inverse CDF of w = μ·n: 1 - w = -log(1 + (1 - u)(e^{-2κ} - 1))/κ, u uniform on [0, 1),
+    written with log1p/expm1 and for 1 - w (not w) so that it stays exact for κ → 0
+    (1 - w → 2(1 - u)) and for huge κ (1 - w ~ 1/κ; e^{-2κ} underflows, and the argument 0
+    at u = 0 is the end point w = -1).
+    """
+    mu = finite_array("mean", mean, (3,))
+    nrm = float(np.linalg.norm(mu))
+    if not 0 < nrm < math.inf:
+        raise InvalidParameterError(f"mean must be a finite non-zero 3-vector, got {mu.tolist()}")
+    mu = mu / nrm
+    kappa = real("kappa", kappa, minimum=0.0)
     u = rng.random(n)
     if kappa == 0:
         w = 2 * u - 1
+        t = 1.0 - w
     else:
-        w = 1.0 + np.log(u + (1.0 - u) * np.exp(-2.0 * kappa)) / kappa
+        x = (1.0 - u) * math.expm1(-2.0 * kappa)  # in [e^{-2κ} - 1, 0]
+        with np.errstate(divide="ignore"):
+            t = np.where(x > -1.0, np.minimum(2.0, -np.log1p(x) / kappa), 2.0)  # 1 - w
+        w = 1.0 - t
     phi = 2 * np.pi * rng.random(n)
-    s = np.sqrt(np.maximum(0.0, 1.0 - w * w))
+    s = np.sqrt(np.maximum(0.0, t * (2.0 - t)))
     # orthonormal frame (e1, e2, mu)
     a = np.array([1.0, 0.0, 0.0]) if abs(mu[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = np.cross(mu, a)
@@ -307,7 +491,34 @@ class _FunctionInitial:
         return _check_initial(self.system, self.f(rng, hi - lo), hi - lo)
 
 
-def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories):
+def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint):
+    """Run ``nsteps`` steps of ``kernel`` on X in calls of about :data:`CHUNK_SECONDS`.
+
+    Consecutive calls draw from ``rng`` in the order one call would, so the result is the
+    same to the bit.  Between calls Python handles signals (Ctrl-C) and checks that the
+    states are finite (SolverError otherwise).  Returns the chunk length adapted to the
+    measured speed, for the next call.
+    """
+    done = 0
+    while done < nsteps:
+        k = min(chunk, nsteps - done)
+        t = time.perf_counter()
+        kernel(X, k, dt, *args, rng)
+        elapsed = time.perf_counter() - t
+        done += k
+        if not np.isfinite(X).all():
+            i = int(np.argmax(~np.isfinite(X).all(axis=1)))
+            first, last = step0 + done - k + 1, step0 + done
+            raise SolverError(
+                f"the sampler's state of particle {where + i} is not finite after step {last} (t = {last * dt:g}; "
+                f"finite after step {first - 1}): the states outgrew the step dt = {dt:g}; {hint}; try a smaller dt"
+            )
+        if k == chunk:
+            chunk = max(1, min(4 * chunk, int(chunk * CHUNK_SECONDS / max(elapsed, 1e-9))))
+    return chunk
+
+
+def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories, hint):
     """Worker: run the given stream indices; returns (finals, snapshots, accumulators)."""
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
@@ -318,12 +529,14 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
         lo, hi = s * STREAM_SIZE, min(n_total, (s + 1) * STREAM_SIZE)
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(s,))))
         X = np.array(initial(rng, lo, hi), dtype=float, order="C", copy=True)  # the kernels work in place
+        chunk = max(1, FIRST_CHUNK_PARTICLE_STEPS // (hi - lo))
         for a in accs:
             a.start_chunk(hi - lo)
             a.observe(X, 0.0)
+        step = 0
         for k, (ns, t) in enumerate(zip(seg_steps, seg_times)):
-            if ns > 0:
-                kernel(X, ns, dt, *args, rng)
+            chunk = _advance(kernel, X, ns, dt, args, rng, chunk, step0=step, where=lo, hint=hint)
+            step += ns
             for a in accs:
                 a.observe(X, t)
             if k in snaps:
@@ -333,6 +546,46 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
         if keep_final:
             finals[s] = X
     return finals, snaps, accs
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (MemAvailable, else free pages), or None."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _bytes(n: float) -> str:
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n:.0f} B"
+
+
+def _check_size(*, particles: int, steps: int, dim: int, kept_sets: int, available: int | None) -> None:
+    """Refuse, before anything is allocated, a run beyond the memory available or MAX_RUN_SECONDS."""
+    need = kept_sets * particles * dim * 8
+    if available is not None and need > available:
+        raise InvalidParameterError(
+            f"particles = {particles} would need {_bytes(need)} to keep {kept_sets} set(s) of states (final and snapshots, "
+            f"particles x {dim} x 8 bytes each), more than the {_bytes(available)} of memory available; expected at most "
+            f"{available // (kept_sets * dim * 8)} particles, or keep_final=False and fewer snapshot times"
+        )
+    seconds = particles * steps / NOMINAL_THROUGHPUT
+    if seconds > MAX_RUN_SECONDS:
+        raise InvalidParameterError(
+            f"particles x steps = {particles} x {steps} = {particles * steps:.3g} particle-steps would take about {seconds:.3g} s "
+            f"({seconds / 86400:.3g} days) at {NOMINAL_THROUGHPUT:.0e} particle-steps/s, beyond the limit of {MAX_RUN_SECONDS / 86400:g} day(s); "
+            f"expected fewer particles or a larger dt"
+        )
 
 
 def sample(
@@ -357,9 +610,15 @@ def sample(
     ``initial``: "uniform" (on the orbit; for the heavy top: Γ uniform on the unit sphere
     and Π = Γ, so Π·Γ = |Γ|² = 1), an array (N, d), or ``f(rng, n) -> (n, d)``.
     ``snapshot_times`` are rounded to whole steps.  ``accumulators`` are factories of
-    :class:`TimeAverage`, observed every ``record_every`` steps.  ``block`` streams are run
-    per batch and ``workers`` processes share the streams; the numbers do not depend on
-    either.  Ctrl-C returns what finished (``interrupted=True``).
+    :class:`TimeAverage`, observed every ``record_every`` steps.  ``workers`` processes
+    share the streams, ``block`` streams at a time; the numbers do not depend on either.
+    Ctrl-C returns the streams that finished (``interrupted=True``).
+
+    Refused up front (InvalidParameterError): a dt beyond the drift's limits
+    (:class:`DriftRates`, the message names a step that works), a step count beyond 2⁵³,
+    more observations than :data:`MAX_RECORDS`, states to keep beyond the memory available,
+    a run beyond :data:`MAX_RUN_SECONDS` at :data:`NOMINAL_THROUGHPUT`.  A state that turns
+    non-finite during the run raises SolverError.
     """
     particles = integer("particles", particles, minimum=1)
     dt = real("dt", dt, minimum=0.0, strict=True)
@@ -368,20 +627,8 @@ def sample(
     block = integer("block", block, minimum=1)
     workers = integer("workers", workers, minimum=1)
     seed = integer("seed", seed, minimum=0)
-    get_sde_scheme(scheme)
+    sch = get_sde_scheme(scheme)
     d, _ = _kernel_args(system)
-    nsteps = max(1, int(round(t_end / dt)))
-    if abs(nsteps * dt - t_end) > 1e-9 * t_end:
-        raise InvalidParameterError(f"t_end = {t_end} is not a whole number of steps dt = {dt}")
-    snap_steps = sorted({int(round(float(t) / dt)) for t in snapshot_times})
-    for t, k in zip(sorted(snapshot_times), snap_steps):
-        if not (0 < k <= nsteps):
-            raise InvalidParameterError(f"snapshot time {t} is outside (0, t_end = {t_end}]")
-    records = set(range(record_every, nsteps + 1, record_every)) if accumulators else set()
-    marks = sorted(records | set(snap_steps) | {nsteps})
-    seg_steps = np.diff([0] + marks).tolist()
-    seg_times = [round(m * dt, 12) for m in marks]  # snapshot keys: whole steps, round-off removed
-    snapshot_idx = [marks.index(k) for k in snap_steps]
 
     if isinstance(initial, str):
         if initial != "uniform":
@@ -391,56 +638,91 @@ def sample(
         init = _FunctionInitial(system, initial)
     else:
         init = _ArrayInitial(_check_initial(system, initial, particles))
+    if d == 6 and not isinstance(init, _UniformInitial):
+        # the heavy top's rates scale with |Π| and |Γ|: take them from the states (stream 0 for a function)
+        X0 = init.states if isinstance(init, _ArrayInitial) else init(np.random.Generator(np.random.SFC64(np.random.SeedSequence(int(seed), spawn_key=(0,)))), 0, min(particles, STREAM_SIZE))
+        rates = drift_rates(system, momentum=float(np.max(np.linalg.norm(X0[:, :3], axis=1))), gamma=float(np.max(np.linalg.norm(X0[:, 3:], axis=1))))
+    else:
+        rates = drift_rates(system)
+    rates.check(dt, sch, t_end)
 
+    ratio = t_end / dt
+    if not ratio <= 2.0**53:
+        raise InvalidParameterError(f"t_end / dt = {t_end:g} / {dt:g} = {ratio:.3g} steps, beyond the 2^53 steps that can be counted; expected dt >= {t_end / 2.0**53:.3g}")
+    nsteps = max(1, int(round(ratio)))
+    if abs(nsteps * dt - t_end) > 1e-9 * t_end:
+        raise InvalidParameterError(f"t_end = {t_end} is not a whole number of steps dt = {dt}")
+    if accumulators and nsteps // record_every > MAX_RECORDS:
+        raise InvalidParameterError(
+            f"record_every = {record_every} gives {nsteps // record_every} observations per particle over {nsteps} steps, more than "
+            f"{MAX_RECORDS}; expected record_every >= {-(-nsteps // MAX_RECORDS)}"
+        )
+    snap_steps = sorted({int(round(float(t) / dt)) for t in snapshot_times})
+    for t, k in zip(sorted(snapshot_times), snap_steps):
+        if not (0 < k <= nsteps):
+            raise InvalidParameterError(f"snapshot time {t} is outside (0, t_end = {t_end}]")
+    _check_size(particles=particles, steps=nsteps, dim=d, kept_sets=int(keep_final) + len(snap_steps), available=_available_memory())
+    records = set(range(record_every, nsteps + 1, record_every)) if accumulators else set()
+    marks = sorted(records | set(snap_steps) | {nsteps})
+    seg_steps = np.diff([0] + marks).tolist()
+    seg_times = [round(m * dt, 12) for m in marks]  # snapshot keys: whole steps, round-off removed
+    snapshot_idx = [marks.index(k) for k in snap_steps]
+
+    hint = (f"at the start dt·rate = {dt * rates.precession:.3g} (precession {rates.precession_formula}) and "
+            f"{dt * rates.relaxation:.3g} (dissipation {rates.relaxation_formula})")
     n_streams = (particles + STREAM_SIZE - 1) // STREAM_SIZE
-    batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
     run = partial(_run_streams, system, scheme, n_total=particles, seed=int(seed), dt=dt, seg_steps=seg_steps, seg_times=seg_times,
-                  initial=init, keep_final=keep_final, snapshot_idx=snapshot_idx, acc_factories=tuple(accumulators))
-    finals, snaps, accs_total = {}, {i: {} for i in snapshot_idx}, [f() for f in accumulators]
-    done_streams: list[int] = []
+                  initial=init, keep_final=keep_final, snapshot_idx=snapshot_idx, acc_factories=tuple(accumulators), hint=hint)
+    final = np.empty((particles, d)) if keep_final else None
+    snaps = {k: np.empty((particles, d)) for k in snapshot_idx}
+    accs_total = [f() for f in accumulators]
+    n_done = 0  # streams are absorbed in order: the finished particles are always a prefix
     interrupted = False
     t0 = time.perf_counter()
 
     def absorb(res, streams):
+        nonlocal n_done
         f, s, a = res
-        finals.update(f)
-        for k in s:
-            snaps[k].update(s[k])
+        for st in streams:
+            lo, hi = st * STREAM_SIZE, min(particles, (st + 1) * STREAM_SIZE)
+            if keep_final:
+                final[lo:hi] = f[st]
+            for k in snaps:
+                snaps[k][lo:hi] = s[k][st]
+            n_done = hi
         for mine, theirs in zip(accs_total, a):
             mine.merge(theirs)
-        done_streams.extend(streams)
         if progress:
-            done = min(particles, len(done_streams) * STREAM_SIZE)
             if callable(progress):
-                progress(done, particles)
+                progress(n_done, particles)
             else:
-                print(f"\rsampled {done}/{particles} particles", end="", file=sys.stderr, flush=True)
+                print(f"\rsampled {n_done}/{particles} particles", end="", file=sys.stderr, flush=True)
 
     try:
-        if workers == 1 or len(batches) == 1:
-            for b in batches:
-                absorb(run(b), b)
+        if workers == 1 or n_streams <= block:
+            for st in range(n_streams):  # one stream at a time: an interrupt loses at most the running one
+                absorb(run([st]), [st])
         else:
-            with ProcessPoolExecutor(max_workers=workers) as ex:
+            batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
+            ex = ProcessPoolExecutor(max_workers=workers)
+            try:
                 futs = [(ex.submit(run, b), b) for b in batches]
                 for fut, b in futs:
                     absorb(fut.result(), b)
+            except BaseException:  # Ctrl-C or a failure: do not wait for the batches still queued
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
+            ex.shutdown(wait=True)
     except KeyboardInterrupt:
         interrupted = True
     if progress is True:
         print(file=sys.stderr)
     wall = time.perf_counter() - t0
-    # batches are absorbed in order, so the finished streams are always a prefix 0, 1, …, k-1:
-    # an interrupted result is the first k streams of the full run
-    keep = done_streams
-    n_done = min(particles, len(keep) * STREAM_SIZE)
-    final = np.concatenate([finals[s] for s in keep]) if keep_final and keep else (None if not keep_final else np.zeros((0, d)))
-    snapshots = {seg_times[k]: np.concatenate([snaps[k][s] for s in keep]) if keep else np.zeros((0, d)) for k in snapshot_idx}
     ps = n_done * nsteps / wall if wall > 0 else math.inf
     msg = f"{n_done} particles x {nsteps} steps of {scheme} (dt = {dt:g})" + (" — interrupted, finished streams kept" if interrupted else "")
     return SampleResult(
-        final=final,
-        snapshots=snapshots,
+        final=final[:n_done] if keep_final else None,
+        snapshots={seg_times[k]: v[:n_done] for k, v in snaps.items()},
         accumulators=accs_total,
         particles=particles,
         particles_done=n_done,
