@@ -5,6 +5,10 @@ stochastic Lie–Poisson systems on the coadjoint spheres of so(3).  The mathema
 signs and factors follow ``shared/MATH.md``; conventions are in
 :mod:`fokker_planck.conventions`.
 
+Importing the package imports no numerics: each name below is loaded from its module on
+first use (``fp.Model`` imports numpy, ``fp.FokkerPlanckProblem`` scipy and SHTns,
+``fp.sample`` numba), so ``import fokker_planck`` and the command line's ``--help`` are fast.
+
 Typical use::
 
     import fokker_planck as fp
@@ -16,58 +20,58 @@ Typical use::
 
 from __future__ import annotations
 
-from .basis import SphereBasis, real_harmonics
-from .errors import FokkerPlanckError, InvalidParameterError, InvalidTypeError, SolverError
-from .evolution import EvolutionResult, evolve
-from .measures import GibbsDensity, exact_invariant_density, sphere_quadrature, von_mises_fisher
-from .model import Dissipation, FunctionHamiltonian, Hamiltonian, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
-from .operators import FokkerPlanckOperator, coordinate_multipliers, rotation_generators
-from .problem import FokkerPlanckProblem
-from .sde import SDE_SCHEMES, SampleResult, TimeAverage, VonMisesFisherInitial, get_sde_scheme, sample, uniform_on_sphere, von_mises_fisher_sample
-from .spectrum import SpectrumResult, relaxation_spectrum
-from .steady import SteadyStateResult, steady_state
-from .timestepping import SCHEMES, get_scheme
+import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "Dissipation",
-    "EvolutionResult",
-    "FokkerPlanckError",
-    "FokkerPlanckOperator",
-    "FokkerPlanckProblem",
-    "FunctionHamiltonian",
-    "GibbsDensity",
-    "Hamiltonian",
-    "HeavyTop",
-    "InvalidParameterError",
-    "InvalidTypeError",
-    "SolverError",
-    "Model",
-    "Noise",
-    "QuadraticHamiltonian",
-    "SCHEMES",
-    "SDE_SCHEMES",
-    "SampleResult",
-    "TimeAverage",
-    "VonMisesFisherInitial",
-    "get_sde_scheme",
-    "sample",
-    "uniform_on_sphere",
-    "von_mises_fisher_sample",
-    "SpectrumResult",
-    "SphereBasis",
-    "SteadyStateResult",
-    "coordinate_multipliers",
-    "evolve",
-    "exact_invariant_density",
-    "get_scheme",
-    "real_harmonics",
-    "relaxation_spectrum",
-    "rigid_body",
-    "rotation_generators",
-    "sphere_quadrature",
-    "steady_state",
-    "von_mises_fisher",
-    "__version__",
-]
+#: public name -> the module that defines it
+_LAZY = {
+    "SphereBasis": "basis", "real_harmonics": "basis",
+    "FokkerPlanckError": "errors", "InvalidParameterError": "errors", "InvalidTypeError": "errors", "SolverError": "errors", "CaseError": "errors",
+    "EvolutionResult": "evolution", "evolve": "evolution",
+    "GibbsDensity": "measures", "exact_invariant_density": "measures", "sphere_quadrature": "measures", "von_mises_fisher": "measures",
+    "Dissipation": "model", "FunctionHamiltonian": "model", "Hamiltonian": "model", "HeavyTop": "model", "Model": "model", "Noise": "model",
+    "QuadraticHamiltonian": "model", "rigid_body": "model",
+    "FokkerPlanckOperator": "operators", "coordinate_multipliers": "operators", "rotation_generators": "operators",
+    "FokkerPlanckProblem": "problem",
+    "Resolution": "resolution",
+    "SDE_SCHEMES": "sde", "SampleResult": "sde", "TimeAverage": "sde", "VonMisesFisherInitial": "sde", "get_sde_scheme": "sde", "sample": "sde",
+    "uniform_on_sphere": "sde", "von_mises_fisher_sample": "sde",
+    "SpectrumResult": "spectrum", "relaxation_spectrum": "spectrum",
+    "SteadyStateResult": "steady", "steady_state": "steady",
+    "SCHEMES": "timestepping", "get_scheme": "timestepping",
+}
+
+__all__ = sorted(_LAZY) + ["__version__"]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(f".{module}", __name__), name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
+    try:  # a submodule: fokker_planck.problem etc.
+        return importlib.import_module(f".{name}", __name__)
+    except ModuleNotFoundError:
+        raise AttributeError(f"module 'fokker_planck' has no attribute {name!r}") from None
+
+
+def __dir__():
+    return __all__
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
+    from .basis import SphereBasis, real_harmonics  # noqa: F401
+    from .errors import CaseError, FokkerPlanckError, InvalidParameterError, InvalidTypeError, SolverError  # noqa: F401
+    from .evolution import EvolutionResult, evolve  # noqa: F401
+    from .measures import GibbsDensity, exact_invariant_density, sphere_quadrature, von_mises_fisher  # noqa: F401
+    from .model import Dissipation, FunctionHamiltonian, Hamiltonian, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body  # noqa: F401
+    from .operators import FokkerPlanckOperator, coordinate_multipliers, rotation_generators  # noqa: F401
+    from .problem import FokkerPlanckProblem  # noqa: F401
+    from .resolution import Resolution  # noqa: F401
+    from .sde import SDE_SCHEMES, SampleResult, TimeAverage, VonMisesFisherInitial, get_sde_scheme, sample, uniform_on_sphere, von_mises_fisher_sample  # noqa: F401
+    from .spectrum import SpectrumResult, relaxation_spectrum  # noqa: F401
+    from .steady import SteadyStateResult, steady_state  # noqa: F401
+    from .timestepping import SCHEMES, get_scheme  # noqa: F401

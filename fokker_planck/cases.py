@@ -31,99 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import FokkerPlanckError, InvalidParameterError, SolverError
-from .model import DISSIPATION_FORMS, HEAVY_TOP_CASIMIRS, Dissipation, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
-from .problem import INITIAL_KINDS
-from .sde import SDE_SCHEMES
-from .timestepping import SCHEMES
+from .errors import CaseError, FokkerPlanckError, SolverError
+from .model import Dissipation, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
+from .options import BOOLEAN, LMAX_VALUE, MATRIX3, NON_NEGATIVE, NUMBER, POSITIVE, POSITIVE_INT, SCHEMA, TIMES, VECTOR3, VECTORS3, schema_text
 
 __all__ = ["CaseError", "Case", "Option", "load_case", "parse_case", "SCHEMA", "apply_overrides", "schema_text"]
-
-
-class CaseError(InvalidParameterError):
-    """A case file (or an option overriding it) has a bad key or value."""
-
-
-_NUM = "number"
-_POS = "positive number"
-_NONNEG = "non-negative number"
-_INT = "positive integer"
-_LMAX = "positive integer or \"auto\""
-_BOOL = "boolean"
-_VEC = "3-vector"
-_MAT = "3x3 matrix"
-_VECS = "list of 3-vectors"
-_TIMES = "list of positive times"
-
-#: section -> key -> (expected, default, help)
-SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
-    "system": {
-        "kind": (("rigid-body", "quadratic", "heavy-top"), "rigid-body", "rigid-body: h = ½Π·I⁻¹Π; quadratic: h = ½Π·AΠ + b·Π; heavy-top (sampler only)"),
-        "inertia": (_VEC, [1.0, 2.0, 3.0], "principal moments I (rigid-body, heavy-top)"),
-        "matrix": (_MAT, None, "symmetric A of a quadratic h"),
-        "field": (_VEC, [0.0, 0.0, 0.0], "linear term b of a quadratic h (Zeeman field)"),
-        "casimir": (_POS, 1.0, "radius c = |Π| of the coadjoint sphere (so(3))"),
-        "chi": (_VEC, [0.0, 0.0, 1.0], "centre of mass χ (heavy-top)"),
-        "mg": (_NUM, 1.0, "weight mg (heavy-top)"),
-        "casimirs": (HEAVY_TOP_CASIMIRS, "Pi.Gamma", "Casimir of the heavy-top double bracket"),
-    },
-    "noise": {
-        "sigma": (_POS, None, "isotropic noise σ_i = σ e_i (default 0.5 when no vectors are given)"),
-        "vectors": (_VECS, None, "noise vectors σ_i, one per row"),
-        "eta": (_VECS, None, "heavy-top Γ-noise vectors η_i (same count as σ_i)"),
-    },
-    "dissipation": {
-        "theta": (_NONNEG, 0.0, "strength θ ≥ 0"),
-        "form": (DISSIPATION_FORMS, "casimir", "casimir: θΠ×(Π×∇h); noise-matched: -θD∇h"),
-    },
-    "initial": {
-        "kind": (INITIAL_KINDS, "uniform", "initial density"),
-        "mean": (_VEC, [0.0, 0.0, 1.0], "von Mises–Fisher mean direction"),
-        "kappa": (_NONNEG, 10.0, "von Mises–Fisher concentration κ"),
-    },
-    "solver": {
-        "lmax": (_LMAX, 32, "spherical-harmonic truncation degree; \"auto\": the smallest that meets tol"),
-        "tol": (_POS, 1e-10, "tolerance of lmax = \"auto\" and of the resolution checks"),
-        "method": (tuple(["exponential"] + sorted(SCHEMES)), "exponential", "time integrator"),
-        "dt": (_POS, 0.05, "step of a stepping scheme"),
-    },
-    "time": {
-        "t_end": (_POS, 20.0, "final time (the cap when steady = true)"),
-        "steady": (_BOOL, False, "evolve until ‖∂P/∂t‖/‖P‖ < steady_tol"),
-        "steady_tol": (_POS, 1e-10, "steady-state criterion"),
-        "snapshots": (_TIMES, [], "times at which snapshots are written"),
-        "outputs": (_INT, 100, "number of observable records over [0, t_end]"),
-    },
-    "monte-carlo": {
-        "particles": (_INT, 100000, "number of sample paths"),
-        "dt": (_POS, 0.05, "time step"),
-        "seed": (_INT, 1, "seed of the random streams"),
-        "scheme": (tuple(sorted(SDE_SCHEMES)), "strang", "SDE scheme"),
-        "t_end": (_POS, None, "final time (default: [time] t_end)"),
-        "burn_in": (_NONNEG, None, "start of time averages (default: half of t_end)"),
-        "block": (_INT, 16, "streams of 4096 particles per batch"),
-        "workers": (_INT, 1, "worker processes"),
-    },
-    "validation": {
-        "kind": (("invariant", "transient", "energy-law", "heavy-top"), "invariant", "what is validated"),
-        "degree": (_INT, 4, "highest degree L of the ⟨Y_lm⟩ moments"),
-        "bins": (_INT, 24, "number of equal-area bins"),
-        "times": (_TIMES, [0.25, 1.0, 4.0], "comparison times of a transient"),
-        "record_every": (_INT, 10, "steps between time-average records"),
-        "quick": ("table", {}, "overrides of [monte-carlo]/[solver]/[time] for the quick mode"),
-        "full": ("table", {}, "overrides for the full mode"),
-    },
-}
-
-
-def schema_text() -> str:
-    lines = []
-    for sec, keys in SCHEMA.items():
-        lines.append(f"[{sec}]")
-        for key, (exp, default, help_) in keys.items():
-            exp_s = " | ".join(f'"{e}"' for e in exp) if isinstance(exp, tuple) else exp
-            lines.append(f"  {key:<11} {exp_s}; default {default!r}: {help_}")
-    return "\n".join(lines)
 
 
 #: integers beyond this are refused before anything is sized by them
@@ -148,46 +60,46 @@ def _check(where: str, value, expected):
         if not isinstance(value, dict):
             _fail(where, value, "a table")
         return value
-    if expected == _BOOL:
+    if expected == BOOLEAN:
         if not isinstance(value, bool):
             _fail(where, value, "true or false")
         return value
-    if expected in (_NUM, _POS, _NONNEG):
+    if expected in (NUMBER, POSITIVE, NON_NEGATIVE):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             _fail(where, value, f"a finite {expected}")
-        if expected == _POS and value <= 0:
+        if expected == POSITIVE and value <= 0:
             _fail(where, value, "a number > 0")
-        if expected == _NONNEG and value < 0:
+        if expected == NON_NEGATIVE and value < 0:
             _fail(where, value, "a number >= 0")
         return float(value)
-    if expected == _INT:
+    if expected == POSITIVE_INT:
         if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
             _fail(where, value, "a positive integer")
         if value >= _INT_LIMIT:
             _fail(where, value, "a positive integer below 2^63")
         return int(value)
-    if expected == _LMAX:
+    if expected == LMAX_VALUE:
         if value == "auto":
             return value
         if isinstance(value, str):
             _fail(where, value, 'a positive integer or "auto"')
-        return _check(where, value, _INT)
-    if expected == _VEC:
+        return _check(where, value, POSITIVE_INT)
+    if expected == VECTOR3:
         if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
             _fail(where, value, "a list of 3 finite numbers")
         return [float(v) for v in value]
-    if expected == _MAT:
+    if expected == MATRIX3:
         if not (isinstance(value, list) and len(value) == 3):
             _fail(where, value, "a 3x3 matrix (list of 3 rows)")
-        return [_check(f"{where}[{i}]", row, _VEC) for i, row in enumerate(value)]
-    if expected == _VECS:
+        return [_check(f"{where}[{i}]", row, VECTOR3) for i, row in enumerate(value)]
+    if expected == VECTORS3:
         if not (isinstance(value, list) and len(value) >= 1):
             _fail(where, value, "a non-empty list of 3-vectors")
-        return [_check(f"{where}[{i}]", row, _VEC) for i, row in enumerate(value)]
-    if expected == _TIMES:
+        return [_check(f"{where}[{i}]", row, VECTOR3) for i, row in enumerate(value)]
+    if expected == TIMES:
         if not isinstance(value, list):
             _fail(where, value, "a list of positive times")
-        out = [_check(f"{where}[{i}]", t, _POS) for i, t in enumerate(value)]
+        out = [_check(f"{where}[{i}]", t, POSITIVE) for i, t in enumerate(value)]
         if any(b <= a for a, b in zip(out, out[1:])):
             _fail(where, value, "increasing times")
         return out

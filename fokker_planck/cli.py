@@ -10,29 +10,20 @@ Every input (case file, options, values) is checked, and the problem built, befo
 output directory is touched; the directory is written aside and put in place at the end
 (:class:`~fokker_planck.files.OutputDirectory`), so a failed run leaves no partial
 directory and loses no earlier result.  Exit statuses: :data:`EXIT_TEXT`.
+This module imports no numerics; the commands are in :mod:`fokker_planck.commands`.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import math
 import os
 import sys
-import time
-import zipfile
-from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
-import numpy as np
-
-from .cases import Case, CaseError, apply_overrides, load_case, schema_text
-from .errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
-from .evolution import OBSERVABLE_NAMES
-from .files import MARKER, OutputDirectory, record_files, write_json, write_npz
-from .files import jsonable as _jsonable
-from .provenance import provenance
+from .errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, CaseError, FokkerPlanckError, SolverError
+from .options import OUTPUT_MARKER as MARKER
+from .options import schema_text
 
 __all__ = ["main"]
 
@@ -148,327 +139,6 @@ def _given_options(args) -> dict[str, str]:
     return {k: getattr(args, k) for k in _OVERRIDES if getattr(args, k, None) is not None}
 
 
-def _case(path: str, args) -> Case:
-    case = load_case(path)
-    over, labels = {}, {}
-    for k, text in _given_options(args).items():
-        sec, key, kind = _OVERRIDES[k]
-        over[(sec, key)] = _option_value(_flag(k), text, kind)
-        labels[(sec, key)] = f"{_flag(k)} {text}"
-    return apply_overrides(case, over, options=labels)
-
-
-def _problem(case: Case):
-    """The spectral problem of an so(3) case, with a refusal blamed on [solver] lmax / tol."""
-    from .problem import FokkerPlanckProblem
-
-    solver = case["solver"]
-    try:
-        return FokkerPlanckProblem(case.system, lmax=solver["lmax"], tol=solver["tol"])
-    except SolverError:
-        raise
-    except FokkerPlanckError as exc:
-        raise case.blame(exc, ("solver", "lmax"), ("solver", "tol")) from None
-    except (MemoryError, OverflowError):
-        raise CaseError(f"{case.origin('solver', 'lmax')}: too large for this machine (out of memory); use a smaller lmax") from None
-
-
-def _output(args, inputs: Sequence[str]) -> OutputDirectory:
-    """The output directory of a run, checked now (nothing is created until the run writes)."""
-    return OutputDirectory(args.out, force=args.force, command=args.argv, inputs=inputs, label="--out")
-
-
-def _not_converged(summary: dict, what: str) -> None:
-    """Mark a summary whose result is not trusted: exit status 3 and one line on stderr."""
-    summary["_status"] = EXIT_NOT_TRUSTED
-    summary.setdefault("_warnings", []).append(f"NOT CONVERGED: {what}")
-
-
-def _with_resolution(summary: dict, result) -> None:
-    res = getattr(result, "resolution", None)
-    if res is not None:
-        summary["resolution"] = res.as_dict()
-
-
-def _whole_steps(t: float, dt: float) -> int | None:
-    """n when t = n·dt to round-off, else None."""
-    n = round(t / dt)
-    return int(n) if n >= 1 and abs(t - n * dt) <= 1e-9 * max(t, dt) else None
-
-
-def _step_that_fits(times: Sequence[float], dt: float) -> float | None:
-    """The largest step <= dt of which every time is a whole multiple (None if none is near)."""
-    t_end = max(times)
-    n0 = max(1, math.ceil(t_end / dt - 1e-9))
-    for n in range(n0, n0 + 100000):
-        h = t_end / n
-        if all(_whole_steps(t, h) is not None for t in times):
-            return h
-    return None
-
-
-def _record_times(case: Case) -> np.ndarray:
-    """Output times of an evolution: the [time] outputs records and the snapshots.
-
-    For a stepping method every output time must be a whole number of steps: the records
-    this tool picks are put on the step grid, a snapshot (or t_end) off it is refused."""
-    tsec, solver = case["time"], case["solver"]
-    t_end, snaps = tsec["t_end"], list(tsec["snapshots"])
-    records = np.linspace(0, t_end, tsec["outputs"] + 1)[1:]
-    if solver["method"] == "exponential":
-        return np.unique(np.concatenate([records, snaps]))
-    dt = solver["dt"]
-    for t, what in [(t_end, case.origin("time", "t_end"))] + [(s, f"{case.origin('time', 'snapshots')}: snapshot t = {s:g}") for s in snaps if s <= t_end]:
-        if _whole_steps(t, dt) is None:
-            h = _step_that_fits([t_end] + snaps, dt)
-            fix = f"use dt = {h:.12g} (it divides t_end and every snapshot)" if h is not None else "choose a dt that divides t_end and every snapshot"
-            raise CaseError(f"{what}: not a whole number of steps of {case.origin('solver', 'dt')} (method {solver['method']!r}); {fix}")
-    on_grid = np.unique(np.maximum(1, np.rint(records / dt))) * dt
-    return np.unique(np.concatenate([on_grid[on_grid <= t_end], snaps]))
-
-
-# -- commands -----------------------------------------------------------------------
-def _cmd_solve(args) -> dict:
-    case = _case(args.case, args)
-    if case.is_heavy_top:
-        raise UsageError(f"{case.source}: the spectral solver is for the so(3) sphere; kind = \"heavy-top\" works with 'sample' and 'validate'")
-    if args.direct:
-        for dest in ("t_end", "method"):
-            if getattr(args, dest) is not None:
-                raise UsageError(f"{_flag(dest)} {getattr(args, dest)}: does not apply to --direct, which solves for the steady state without time stepping")
-    out = _output(args, [args.case])
-    problem = _problem(case)
-    solver, tsec, init = case["solver"], case["time"], case["initial"]
-    steady = bool(args.steady or tsec["steady"])
-    if not args.direct:
-        outs = _record_times(case)
-        try:
-            x0 = problem.initial(init["kind"], mean=init["mean"], kappa=init["kappa"])
-        except (SolverError, UsageError):
-            raise
-        except FokkerPlanckError as exc:
-            raise case.blame(exc, ("initial", "kind"), ("initial", "mean"), ("initial", "kappa"), ("solver", "lmax")) from None
-    with out as d:
-        summary = _solve_into(d, args, case, problem, steady, None if args.direct else (x0, outs))
-    summary["_text"] = summary["_text"].replace(str(d), str(out.target))
-    return summary
-
-
-def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> dict:
-    from .plotting import plot_density, plot_observables
-
-    solver, tsec = case["solver"], case["time"]
-    t0 = time.perf_counter()
-    b = problem.basis
-    summary: dict[str, Any] = {"case": case.name, "case_file": case.source, "lmax": problem.lmax, "grid": [b.nlat, b.nphi]}
-    exact = problem.exact
-    summary["exact_law"] = None if exact is None else exact.describe()
-
-    def solution(path, x, t):
-        """One density file: the grid, its area weights and the density, with the coefficients."""
-        write_npz(path, points=b.points.reshape(-1, 3), weights=b.weights.ravel(), density=problem.density(x).ravel(), coefficients=x,
-                  lmax=problem.lmax, time=t, nlat=b.nlat, nphi=b.nphi, radius=b.radius)
-
-    if evolution is None:
-        r = problem.steady_state()
-        x, t_final = r.coefficients, math.inf
-        summary.update(mode="direct steady state", time=None, mass=r.mass, converged=r.converged, residual=r.residual, error_vs_exact=r.error_vs_exact, message=r.message, min_density=r.min_density)
-        history = None
-    else:
-        x0, outs = evolution
-        t_end = tsec["t_end"]
-        snaps = {float(s) for s in tsec["snapshots"]}
-        (d / "snapshots").mkdir()
-        csv_path = d / "observables.csv"
-        with csv_path.open("w", newline="") as fh:
-            csv.writer(fh).writerow(OBSERVABLE_NAMES)
-        progress = _Progress("solve", None if not args.json else False)
-
-        def on_output(t, x, row):
-            with csv_path.open("a", newline="") as fh:
-                csv.writer(fh).writerow([row[k] for k in OBSERVABLE_NAMES])
-            if any(abs(t - s) <= 1e-9 * max(1.0, s) for s in snaps):
-                solution(d / "snapshots" / f"t={t:.6g}.npz", x, t)
-            progress(t, t_end)
-
-        kw = {"method": solver["method"]}
-        if solver["method"] != "exponential":
-            kw["dt"] = solver["dt"]
-        try:
-            r = problem.evolve(x0, t_end=t_end, output_times=outs, steady_tol=tsec["steady_tol"] if steady else None, callback=on_output, **kw)
-        except (SolverError, UsageError):
-            raise
-        except FokkerPlanckError as exc:
-            raise case.blame(exc, ("solver", "method"), ("solver", "dt"), ("time", "t_end"), ("time", "snapshots"), ("time", "steady_tol")) from None
-        finally:
-            progress.close()
-        x, t_final, history = r.coefficients, r.time, r.history
-        summary.update(
-            mode="evolution to steady state" if steady else "evolution",
-            time=r.time, mass=float(history["mass"][-1]), converged=r.converged, reached_steady_state=r.reached_steady_state,
-            residual=r.residual, error_vs_exact=r.error_vs_exact, message=r.message, method=r.method, steps=r.steps, min_density=float(history["min_density"][-1]),
-            distance_to_steady_state=r.distance_to_steady_state,
-        )
-    _with_resolution(summary, r)
-    solution(d / "solution.npz", x, t_final)
-    summary["wall_time_s"] = time.perf_counter() - t0
-    summary["parameters"] = case.sections
-    summary["provenance"] = provenance()
-    if not args.no_plot:
-        plot_density(b.points, problem.density(x), d / "density.png", title=f"{case.name}, t = {t_final:g}")
-        if history is not None:
-            plot_observables(history, d / "observables.png")
-    write_json(d / "summary.json", summary)
-    if steady and evolution is not None and not summary["reached_steady_state"]:
-        _not_converged(summary, f"the t_end cap ({case.origin('time', 't_end')}) was reached before the steady-state criterion; raise --t-end: {r.message}")
-    elif not summary["converged"]:
-        _not_converged(summary, f"{summary['mode']}: {r.message}")
-    summary["_text"] = (
-        f"{case.name}: {summary['mode']} at t = {t_final:g}, lmax {problem.lmax}; mass {summary['mass']:.15g}; "
-        f"residual {summary['residual']:.3g}; "
-        + ("" if summary.get("distance_to_steady_state") is None else f"distance to the direct steady state {summary['distance_to_steady_state']:.2g}; ")
-        + ("converged" if summary["converged"] else f"NOT CONVERGED ({r.message})") + "; "
-        + ("error vs exact invariant law: n/a (none known)" if summary["error_vs_exact"] is None else f"max relative error vs the {summary['exact_law']['law']} law: {summary['error_vs_exact']:.3e}")
-        + f"; wrote {d}"
-    )
-    return summary
-
-
-def _cmd_spectrum(args) -> dict:
-    case = _case(args.case, args)
-    if case.is_heavy_top:
-        raise UsageError(f"{case.source}: the relaxation spectrum needs the so(3) spectral solver, not kind = \"heavy-top\"")
-    problem = _problem(case)
-    try:
-        s = problem.spectrum(k=args.k)
-    except SolverError:
-        raise
-    except FokkerPlanckError as exc:
-        raise UsageError(f"--k {args.k}: {exc}") from None
-    lmax = getattr(s, "lmax", problem.lmax)
-    ev = [{"re": float(z.real), "im": float(z.imag)} for z in s.eigenvalues]
-    text = "\n".join(f"  lambda_{i + 1} = {z.real:+.12e} {z.imag:+.6e}i" for i, z in enumerate(s.eigenvalues))
-    summary = {
-        "case": case.name, "lmax": lmax, "eigenvalues": ev, "relaxation_time": s.relaxation_time, "backward_errors": s.residuals,
-        "relative_errors": s.errors, "refined_by_dirichlet_form": s.refined, "converged": s.converged, "wall_time_s": s.wall_time_s, "message": s.message,
-        "_text": f"{case.name} (lmax {lmax}): slowest eigenvalues of the generator\n{text}\nrelaxation time 1/|Re lambda_1| = {s.relaxation_time:.10g}"
-        + ("" if s.converged else f"\nNOT CONVERGED: {s.message}"),
-    }
-    _with_resolution(summary, s)
-    if not s.converged:
-        _not_converged(summary, f"relaxation spectrum: {s.message}")
-    return summary
-
-
-_MC_KEYS = tuple(("monte-carlo", k) for k in ("particles", "dt", "t_end", "seed", "scheme", "block", "workers")) + (("time", "t_end"),)
-
-
-def _cmd_sample(args) -> dict:
-    from .sde import VonMisesFisherInitial, sample
-
-    case = _case(args.case, args)
-    out = _output(args, [args.case])
-    mc = case["monte-carlo"]
-    init: Any = "uniform"
-    try:
-        if case["initial"]["kind"] == "von-mises-fisher":
-            init = VonMisesFisherInitial(mean=case["initial"]["mean"], kappa=case["initial"]["kappa"], radius=case.system.casimir)
-    except FokkerPlanckError as exc:
-        raise case.blame(exc, ("initial", "mean"), ("initial", "kappa")) from None
-    progress = _Progress("sample", None if not args.json else False)
-    try:
-        r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init, block=mc["block"], workers=mc["workers"], progress=progress)
-    except SolverError:
-        raise
-    except FokkerPlanckError as exc:
-        raise case.blame(exc, *_MC_KEYS) from None
-    except MemoryError:
-        raise case.blame(MemoryError("out of memory; use fewer particles or a smaller block"), *_MC_KEYS) from None
-    finally:
-        progress.close()
-    summary = {
-        "case": case.name, "particles": r.particles_done, "steps": r.steps, "dt": r.dt, "time": r.t_end, "seed": r.seed, "scheme": r.scheme,
-        "interrupted": r.interrupted, "wall_time_s": r.wall_time_s, "particle_steps_per_s": r.particle_steps_per_s, "message": r.message,
-        "parameters": case.sections, "provenance": provenance(),
-    }
-    with out as d:
-        write_npz(d / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme)
-        write_json(d / "summary.json", summary)
-    summary["_text"] = f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out.target / 'samples.npz'}"
-    if r.interrupted:
-        summary["_status"] = EXIT_INTERRUPTED
-    return summary
-
-
-def _cmd_validate(args) -> dict:
-    from .validation import validate_cases
-
-    cases = [_case(c, args) for c in args.cases]
-    out = _output(args, args.cases)
-    with out as d:
-        report = validate_cases(cases, out=d, mode="full" if args.full else "quick", progress=not args.json and sys.stderr.isatty())
-    lines = []
-    for c in report["cases"]:
-        own = [k for k in c["checks"] if k["kind"] != "claim"]
-        claims = [k for k in c["checks"] if k["kind"] == "claim"]
-        line = f"{c['case']}: {'PASS' if c['passed'] else 'FAIL'} ({sum(k['passed'] for k in own)}/{len(own)} checks pass)"
-        if claims:
-            line += "; paper claims: " + ", ".join("holds" if k["passed"] else "REFUTED" for k in claims)
-        lines.append(line)
-    report["_text"] = "\n".join(lines) + f"\nreport: {out.target / 'report.html'}"
-    report["_status"] = EXIT_OK if report["passed"] else EXIT_VALIDATION_FAILED
-    return report
-
-
-def _load_npz(path: Path, keys: Sequence[str]) -> dict:
-    """The arrays ``keys`` of a solution file, or a one-line error if it is corrupt or partial."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in keys if k not in z.files]
-            if missing:
-                raise UsageError(f"{path}: not a complete solution file (no {', '.join(missing)}); expected a file written by 'fokker-planck solve'")
-            return {k: z[k] for k in keys}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise UsageError(f"{path}: cannot read it as a solution file ({type(exc).__name__}: {exc}); expected a file written by 'fokker-planck solve'") from None
-
-
-def _load_observables(path: Path) -> dict[str, np.ndarray]:
-    """The columns of observables.csv, or a one-line error if it is not the file 'solve' writes."""
-    try:
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-        if not rows or tuple(rows[0]) != OBSERVABLE_NAMES:
-            raise ValueError(f"the header is not {','.join(OBSERVABLE_NAMES)}")
-        data = np.array([[float(v) for v in row] for row in rows[1:]], dtype=float).reshape(-1, len(OBSERVABLE_NAMES))
-    except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
-        raise UsageError(f"{path}: not an observables file written by 'fokker-planck solve' ({exc})") from None
-    return {k: data[:, i] for i, k in enumerate(OBSERVABLE_NAMES)}
-
-
-def _cmd_plot(args) -> dict:
-    from .plotting import plot_density, plot_observables
-
-    d = Path(args.dir)
-    sol = d / "solution.npz"
-    if not sol.is_file():
-        raise UsageError(f"{str(d)!r} has no solution.npz; expected the output directory of 'fokker-planck solve'")
-    z = _load_npz(sol, ("points", "density", "nlat", "nphi", "time"))
-    try:
-        nlat, nphi = int(z["nlat"]), int(z["nphi"])
-        grids = [(z["points"].reshape(nlat, nphi, 3), z["density"].reshape(nlat, nphi), d / "density.png", f"t = {float(z['time']):g}")]
-        for snap in sorted((d / "snapshots").glob("t=*.npz")) if (d / "snapshots").is_dir() else []:
-            s = _load_npz(snap, ("points", "density"))
-            grids.append((s["points"].reshape(nlat, nphi, 3), s["density"].reshape(nlat, nphi), snap.with_suffix(".png"), snap.stem))
-    except (TypeError, ValueError) as exc:
-        raise UsageError(f"{d}: the solution files do not fit their grid ({exc}); expected the output of 'fokker-planck solve'") from None
-    obs = d / "observables.csv"
-    history = _load_observables(obs) if obs.is_file() else None
-    made = [plot_density(points, density, path, title=title) for points, density, path, title in grids]
-    if history is not None and history["time"].size > 1:
-        made.append(plot_observables(history, d / "observables.png"))
-    record_files(d)
-    return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
-
 # -- parser ------------------------------------------------------------------------
 EXAMPLES = {
     "solve": "examples:\n  fokker-planck solve validation/cases/paper-rigid-body.toml --steady --out runs/paper\n  fokker-planck solve case.toml --direct --lmax 48 --out runs/direct --json",
@@ -500,20 +170,20 @@ def _parser() -> argparse.ArgumentParser:
     mode.add_argument("--direct", action="store_true", help="solve for the steady state directly (sparse LU)")
     s.add_argument("--no-plot", action="store_true", help="skip the figures")
     _add_overrides(s, ["lmax", "method", "theta", "sigma", "casimir", "t_end"])
-    s.set_defaults(func=_cmd_solve)
+    s.set_defaults(func="solve")
 
     s = sub.add_parser("spectrum", parents=[common], help="slowest eigenvalues and the relaxation time", epilog=EXAMPLES["spectrum"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
     s.add_argument("--k", type=int, default=6, help="number of eigenvalues (default 6)")
     _add_overrides(s, ["lmax", "theta", "sigma", "casimir"])
-    s.set_defaults(func=_cmd_spectrum)
+    s.set_defaults(func="spectrum")
 
     s = sub.add_parser("sample", parents=[common], help="Monte Carlo sampling of the SDE", epilog=EXAMPLES["sample"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
     s.add_argument("--out", required=True, help=_OUT_HELP)
     s.add_argument("--force", action="store_true", help=_FORCE_HELP)
     _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "theta", "sigma", "casimir", "mc_t_end"])
-    s.set_defaults(func=_cmd_sample)
+    s.set_defaults(func="sample")
 
     s = sub.add_parser("validate", parents=[common], help="solver vs sampler vs exact law, with a report", epilog=EXAMPLES["validate"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("cases", nargs="+", metavar="CASE")
@@ -521,11 +191,11 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help=_FORCE_HELP)
     s.add_argument("--full", action="store_true", help="full mode (paper-size runs); default quick")
     _add_overrides(s, ["particles", "seed", "lmax"])
-    s.set_defaults(func=_cmd_validate)
+    s.set_defaults(func="validate")
 
     s = sub.add_parser("plot", parents=[common], help="figures of a solution directory", epilog=EXAMPLES["plot"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("dir")
-    s.set_defaults(func=_cmd_plot)
+    s.set_defaults(func="plot")
     return p
 
 
@@ -564,7 +234,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.print_help()
                 return EXIT_BAD_INPUT
             args.argv = [PROG, *argv]
-            result = args.func(args)
+            from . import commands  # the numerics, imported only to run a command
+
+            result = getattr(commands, f"cmd_{args.func}")(args)
         except (UsageError, CaseError) as exc:
             return _error(f"error: {exc}", EXIT_BAD_INPUT)
         except SolverError as exc:
@@ -587,7 +259,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = result.pop("_text", "")
         try:
             if getattr(args, "json", False):
-                print(json.dumps(_jsonable(result), indent=2))
+                from .files import jsonable
+
+                print(json.dumps(jsonable(result), indent=2))
             elif text:
                 print(text)
             sys.stdout.flush()

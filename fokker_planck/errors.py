@@ -15,6 +15,7 @@ __all__ = [
     "InvalidParameterError",
     "InvalidTypeError",
     "SolverError",
+    "CaseError",
     "EXIT_OK",
     "EXIT_VALIDATION_FAILED",
     "EXIT_BAD_INPUT",
@@ -33,6 +34,10 @@ class InvalidParameterError(FokkerPlanckError, ValueError):
 
 class InvalidTypeError(FokkerPlanckError, TypeError):
     """A parameter has the wrong type or shape."""
+
+
+class CaseError(InvalidParameterError):
+    """A case file (or an option overriding it) has a bad key or value."""
 
 
 class SolverError(FokkerPlanckError, ArithmeticError):

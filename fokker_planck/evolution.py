@@ -42,16 +42,13 @@ import scipy.sparse.linalg as spla
 from .arguments import real
 from .errors import InvalidParameterError, SolverError
 from .operators import FokkerPlanckOperator
+from .options import OBSERVABLE_NAMES
 from .resolution import Resolution, check_resolution
 from .steady import steady_state
 from .timestepping import get_scheme
 
 __all__ = ["EvolutionResult", "evolve", "observables", "OBSERVABLE_NAMES", "STABILITY_SLACK", "steps_for"]
 
-OBSERVABLE_NAMES = (
-    "time", "mass", "min_density", "max_density", "mean_energy", "mean_Pi_1", "mean_Pi_2", "mean_Pi_3", "residual",
-    "distance_to_steady_state", "error_vs_exact",
-)
 #: relative growth of the χ² distance tolerated before a run is called unstable (round-off
 #: and the truncation of the Galerkin semigroup, which keeps the monotonicity only to that level)
 STABILITY_SLACK = 1e-6

@@ -25,11 +25,11 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from .errors import InvalidParameterError
+from .options import OUTPUT_MARKER as MARKER
 
 __all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files"]
 
 #: the file that marks a directory as written by fokker-planck (JSON: command, times, files)
-MARKER = ".fokker-planck-output"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

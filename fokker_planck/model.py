@@ -28,6 +28,7 @@ import numpy as np
 from .arguments import finite_array as _finite_array
 from .arguments import integer, real
 from .errors import InvalidParameterError, InvalidTypeError
+from .options import DISSIPATION_FORMS, HEAVY_TOP_CASIMIRS
 
 __all__ = [
     "Hamiltonian",
@@ -50,7 +51,6 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     LEVI_CIVITA[_i, _j, _k] = 1.0
     LEVI_CIVITA[_i, _k, _j] = -1.0
 
-DISSIPATION_FORMS = ("casimir", "noise-matched")
 #: admissible radii c = |Π| of the orbit: c⁴ and c⁻⁴ stay finite normal floats
 RADIUS_RANGE = (1e-75, 1e75)
 
@@ -350,7 +350,6 @@ class Model:
         }
 
 
-HEAVY_TOP_CASIMIRS = ("Pi.Gamma", "Gamma^2")
 
 
 @dataclass(frozen=True)

@@ -34,13 +34,13 @@ from .measures import (
 )
 from .model import Model
 from .operators import FokkerPlanckOperator, max_lmax_for_memory
+from .options import INITIAL_KINDS
 from .resolution import predict_lmax
 from .spectrum import SpectrumResult, relaxation_spectrum
 from .steady import SteadyStateResult, steady_state
 
 __all__ = ["FokkerPlanckProblem", "INITIAL_KINDS", "AUTO_START", "AUTO_MAX"]
 
-INITIAL_KINDS = ("uniform", "von-mises-fisher")
 #: the first degree tried by lmax = "auto"
 AUTO_START = 16
 #: the largest degree lmax = "auto" tries (less when the memory would not hold it)

@@ -1,0 +1,129 @@
+"""Names and options, importable without numerics: reading a case file's schema or printing
+``fokker-planck --help`` imports no numpy, scipy, shtns or numba.
+
+The registries themselves (time-stepping and SDE schemes) live with their code; their names
+are repeated here once, and a test checks that the two agree.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = [
+    "SCHEMA",
+    "schema_text",
+    "DISSIPATION_FORMS",
+    "HEAVY_TOP_CASIMIRS",
+    "INITIAL_KINDS",
+    "TIME_SCHEME_NAMES",
+    "SDE_SCHEME_NAMES",
+    "SYSTEM_KINDS",
+    "VALIDATION_KINDS",
+    "OBSERVABLE_NAMES",
+    "OUTPUT_MARKER",
+    "NUMBER", "POSITIVE", "NON_NEGATIVE", "POSITIVE_INT", "LMAX_VALUE", "BOOLEAN", "VECTOR3", "MATRIX3", "VECTORS3", "TIMES",
+]
+
+#: forms of the double-bracket dissipation (:class:`fokker_planck.model.Dissipation`)
+DISSIPATION_FORMS = ("casimir", "noise-matched")
+#: Casimirs of the heavy-top double bracket (:class:`fokker_planck.model.HeavyTop`)
+HEAVY_TOP_CASIMIRS = ("Pi.Gamma", "Gamma^2")
+#: named initial densities (:meth:`fokker_planck.problem.FokkerPlanckProblem.initial`)
+INITIAL_KINDS = ("uniform", "von-mises-fisher")
+#: the keys of :data:`fokker_planck.timestepping.SCHEMES`
+TIME_SCHEME_NAMES = ("bdf2", "cnab2", "crank-nicolson", "imex-euler", "implicit-euler", "sbdf2")
+#: the keys of :data:`fokker_planck.sde.SDE_SCHEMES`
+SDE_SCHEME_NAMES = ("lie-trotter", "strang")
+SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top")
+VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top")
+#: the file that marks a directory as an output of this tool (:class:`fokker_planck.files.OutputDirectory`)
+OUTPUT_MARKER = ".fokker-planck-output"
+#: observables recorded by an evolution (:func:`fokker_planck.evolution.observables`), in CSV order
+OBSERVABLE_NAMES = (
+    "time", "mass", "min_density", "max_density", "mean_energy", "mean_Pi_1", "mean_Pi_2", "mean_Pi_3", "residual",
+    "distance_to_steady_state", "error_vs_exact",
+)
+
+#: the kinds of value a case-file key takes (the "expected" of :data:`SCHEMA`)
+NUMBER = "number"
+POSITIVE = "positive number"
+NON_NEGATIVE = "non-negative number"
+POSITIVE_INT = "positive integer"
+LMAX_VALUE = "positive integer or \"auto\""
+BOOLEAN = "boolean"
+VECTOR3 = "3-vector"
+MATRIX3 = "3x3 matrix"
+VECTORS3 = "list of 3-vectors"
+TIMES = "list of positive times"
+
+#: section -> key -> (expected, default, help)
+SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
+    "system": {
+        "kind": (SYSTEM_KINDS, "rigid-body", "rigid-body: h = ½Π·I⁻¹Π; quadratic: h = ½Π·AΠ + b·Π; heavy-top (sampler only)"),
+        "inertia": (VECTOR3, [1.0, 2.0, 3.0], "principal moments I (rigid-body, heavy-top)"),
+        "matrix": (MATRIX3, None, "symmetric A of a quadratic h"),
+        "field": (VECTOR3, [0.0, 0.0, 0.0], "linear term b of a quadratic h (Zeeman field)"),
+        "casimir": (POSITIVE, 1.0, "radius c = |Π| of the coadjoint sphere (so(3))"),
+        "chi": (VECTOR3, [0.0, 0.0, 1.0], "centre of mass χ (heavy-top)"),
+        "mg": (NUMBER, 1.0, "weight mg (heavy-top)"),
+        "casimirs": (HEAVY_TOP_CASIMIRS, "Pi.Gamma", "Casimir of the heavy-top double bracket"),
+    },
+    "noise": {
+        "sigma": (POSITIVE, None, "isotropic noise σ_i = σ e_i (default 0.5 when no vectors are given)"),
+        "vectors": (VECTORS3, None, "noise vectors σ_i, one per row"),
+        "eta": (VECTORS3, None, "heavy-top Γ-noise vectors η_i (same count as σ_i)"),
+    },
+    "dissipation": {
+        "theta": (NON_NEGATIVE, 0.0, "strength θ ≥ 0"),
+        "form": (DISSIPATION_FORMS, "casimir", "casimir: θΠ×(Π×∇h); noise-matched: -θD∇h"),
+    },
+    "initial": {
+        "kind": (INITIAL_KINDS, "uniform", "initial density"),
+        "mean": (VECTOR3, [0.0, 0.0, 1.0], "von Mises–Fisher mean direction"),
+        "kappa": (NON_NEGATIVE, 10.0, "von Mises–Fisher concentration κ"),
+    },
+    "solver": {
+        "lmax": (LMAX_VALUE, 32, "spherical-harmonic truncation degree; \"auto\": the smallest that meets tol"),
+        "tol": (POSITIVE, 1e-10, "tolerance of lmax = \"auto\" and of the resolution checks"),
+        "method": (("exponential",) + TIME_SCHEME_NAMES, "exponential", "time integrator"),
+        "dt": (POSITIVE, 0.05, "step of a stepping scheme"),
+    },
+    "time": {
+        "t_end": (POSITIVE, 20.0, "final time (the cap when steady = true)"),
+        "steady": (BOOLEAN, False, "evolve until ‖∂P/∂t‖/‖P‖ < steady_tol"),
+        "steady_tol": (POSITIVE, 1e-10, "steady-state criterion"),
+        "snapshots": (TIMES, [], "times at which snapshots are written"),
+        "outputs": (POSITIVE_INT, 100, "number of observable records over [0, t_end]"),
+    },
+    "monte-carlo": {
+        "particles": (POSITIVE_INT, 100000, "number of sample paths"),
+        "dt": (POSITIVE, 0.05, "time step"),
+        "seed": (POSITIVE_INT, 1, "seed of the random streams"),
+        "scheme": (SDE_SCHEME_NAMES, "strang", "SDE scheme"),
+        "t_end": (POSITIVE, None, "final time (default: [time] t_end)"),
+        "burn_in": (NON_NEGATIVE, None, "start of time averages (default: half of t_end)"),
+        "block": (POSITIVE_INT, 16, "streams of 4096 particles per batch"),
+        "workers": (POSITIVE_INT, 1, "worker processes"),
+    },
+    "validation": {
+        "kind": (VALIDATION_KINDS, "invariant", "what is validated"),
+        "degree": (POSITIVE_INT, 4, "highest degree L of the ⟨Y_lm⟩ moments"),
+        "bins": (POSITIVE_INT, 24, "number of equal-area bins"),
+        "times": (TIMES, [0.25, 1.0, 4.0], "comparison times of a transient"),
+        "record_every": (POSITIVE_INT, 10, "steps between time-average records"),
+        "quick": ("table", {}, "overrides of [monte-carlo]/[solver]/[time] for the quick mode"),
+        "full": ("table", {}, "overrides for the full mode"),
+    },
+}
+
+
+def schema_text() -> str:
+    lines = []
+    for sec, keys in SCHEMA.items():
+        lines.append(f"[{sec}]")
+        for key, (exp, default, help_) in keys.items():
+            exp_s = " | ".join(f'"{e}"' for e in exp) if isinstance(exp, tuple) else exp
+            lines.append(f"  {key:<11} {exp_s}; default {default!r}: {help_}")
+    return "\n".join(lines)
+
+
