@@ -20,7 +20,7 @@ import numpy as np
 from .cases import Case, CaseError, apply_overrides, load_case
 from .cli import _OVERRIDES, UsageError, _flag, _given_options, _option_value, _Progress
 from .errors import EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
-from .files import OutputDirectory, record_files, write_json, write_npz
+from .files import OutputDirectory, foreign_files, record_files, write_json, write_npz
 from .options import OBSERVABLE_NAMES
 from .provenance import provenance
 
@@ -342,8 +342,12 @@ def cmd_plot(args) -> dict:
         raise UsageError(f"{d}: the solution files do not fit their grid ({exc}); expected the output of 'fokker-planck solve'") from None
     obs = d / "observables.csv"
     history = _load_observables(obs) if obs.is_file() else None
+    targets = [g[2] for g in grids] + ([d / "observables.png"] if history is not None and history["time"].size > 1 else [])
+    foreign = foreign_files(d, targets)
+    if foreign:
+        raise UsageError(f"{str(foreign[0])!r} exists and fokker-planck did not write it; it is not overwritten (move it away first)")
     made = [plot_density(points, density, path, title=title) for points, density, path, title in grids]
     if history is not None and history["time"].size > 1:
         made.append(plot_observables(history, d / "observables.png"))
-    record_files(d)
+    record_files(d, made)
     return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}

@@ -142,16 +142,18 @@ def _chi2_functional(operator: FokkerPlanckOperator, steady_grid: np.ndarray):
     return chi2
 
 
-def _reference_steady_state(operator: FokkerPlanckOperator, *, required: bool) -> np.ndarray | None:
-    """The direct steady state, or the uniform law for θ = 0 when it is not unique (None when neither)."""
+def _reference_steady_state(operator: FokkerPlanckOperator, *, required: bool, tol: float) -> tuple[np.ndarray | None, str | None]:
+    """The direct steady state (and why it is not trusted, if it is not), or the uniform law for
+    θ = 0 when it is not unique (None when neither)."""
     try:
-        return steady_state(operator).coefficients
+        r = steady_state(operator, rtol=tol)
+        return r.coefficients, None if r.converged else r.message
     except SolverError as exc:
         if required:
             raise SolverError(f"evolution to steady state needs a unique steady state: {exc}") from None
     if operator.model.dissipation.theta == 0:  # divergence-free drift and noise: the uniform law is invariant
-        return operator.basis.constant(1.0 / (4 * math.pi * operator.basis.radius**2))
-    return None
+        return operator.basis.constant(1.0 / (4 * math.pi * operator.basis.radius**2)), None
+    return None, None
 
 
 def evolve(
@@ -212,9 +214,10 @@ def evolve(
         n_out = steps_for(out, dt)
         stepper = scheme.stepper(drift=operator.drift_matrix, diffusion=operator.diffusion_matrix, dt=dt)
     exact_grid = exact(operator.basis.points) if exact is not None else None
-    steady = _reference_steady_state(operator, required=steady_tol is not None) if (steady_tol is not None or stepper is not None) else None
+    steady, steady_doubt = (_reference_steady_state(operator, required=steady_tol is not None, tol=tol)
+                            if (steady_tol is not None or stepper is not None) else (None, None))
     chi2 = None
-    if stepper is not None and steady is not None:
+    if stepper is not None and steady is not None and steady_doubt is None:  # χ² is a Lyapunov function for the true P∞ only
         steady_grid = operator.basis.synthesis(steady)
         if np.min(steady_grid) > 0:
             chi2 = _chi2_functional(operator, steady_grid)
@@ -281,6 +284,8 @@ def evolve(
             rate = math.log(d[-2] / d[-1]) / (history["time"][-1] - history["time"][-2])
             need = f"; at the observed decay rate {rate:.3g} it needs about t_end = {last['time'] + math.log(d[-1] / steady_tol) / rate:.3g}"
         problems.append(f"t_end = {t_end:g} reached before ‖P - P∞‖/‖P∞‖ < {steady_tol:g} (distance {d[-1]:.3g}){need}")
+    if steady_tol is not None and steady_doubt is not None:
+        problems.append(f"the direct steady state that the distance is measured to is not trusted: {steady_doubt}")
     if not resolution.resolved:
         problems.append(resolution.message)
     converged = not problems

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import shutil
+import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -27,7 +28,7 @@ import numpy as np
 from .errors import InvalidParameterError
 from .options import OUTPUT_MARKER as MARKER
 
-__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files"]
+__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files", "foreign_files"]
 
 #: the file that marks a directory as written by fokker-planck (JSON: command, times, files)
 
@@ -103,13 +104,29 @@ def _write_marker(d: Path, command: Sequence[str], started: str, *, complete: bo
                             "complete": complete, "files": _files_under(d)})
 
 
-def record_files(d: Path) -> None:
-    """Add files written into an existing marked directory (e.g. by ``plot``) to its marker."""
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def record_files(d: Path, files: Iterable[Path]) -> None:
+    """Add the files a command wrote into an existing marked directory (e.g. ``plot``'s figures)
+    to its marker, and only those: a file the user put there stays foreign (never replaced)."""
     d = Path(d)
     marker = _read_marker(d)
     if marker is not None:
-        marker["files"] = _files_under(d)
+        rel = [Path(f).resolve().relative_to(d.resolve()).as_posix() for f in files]
+        marker["files"] = sorted(set(marker.get("files", [])) | set(rel))
         write_json(d / MARKER, marker)
+
+
+def foreign_files(d: Path, files: Iterable[Path]) -> list[Path]:
+    """Those of ``files`` (paths in ``d``) that exist but that this tool did not write into ``d``."""
+    d = Path(d)
+    marker = _read_marker(d)
+    ours = set(marker.get("files", [])) if marker is not None else set()
+    return [Path(f) for f in files if Path(f).exists() and Path(f).resolve().relative_to(d.resolve()).as_posix() not in ours]
 
 
 class OutputDirectory:
@@ -180,8 +197,9 @@ class OutputDirectory:
             p.mkdir()
             self._created.append(p)
         try:
-            self.path = parent / f".{self._abs.name}.fokker-planck-new-{os.getpid()}"
-            self.path.mkdir()
+            # a fresh name (mkdtemp never reuses an existing path), so nothing of anyone else's is ever discarded
+            self.path = Path(tempfile.mkdtemp(prefix=f".{self._abs.name}.fokker-planck-new-", dir=parent))
+            os.chmod(self.path, 0o777 & ~_umask())  # mkdtemp makes it private; the output is an ordinary directory
             _write_marker(self.path, self.command, self.started, complete=False)
         except BaseException:
             self._discard()
@@ -204,8 +222,8 @@ class OutputDirectory:
         t = self._abs
         if t.is_dir() and any(t.iterdir()):
             self.check()  # the target may have changed during the run
-            old = t.parent / f".{t.name}.fokker-planck-old-{os.getpid()}"
-            os.rename(t, old)
+            old = Path(tempfile.mkdtemp(prefix=f".{t.name}.fokker-planck-old-", dir=t.parent))
+            os.rename(t, old)  # onto the empty directory just made
             try:
                 os.rename(self.path, t)
             except BaseException:

@@ -21,6 +21,7 @@ from .arguments import real
 from .basis import SphereBasis
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import Hamiltonian, Model
+from .resolution import TAIL_DEGREES
 
 __all__ = [
     "sphere_quadrature",
@@ -275,10 +276,10 @@ def von_mises_fisher_lmax(kappa: float, *, tol: float) -> int:
     """The least degree at which the bump's spectral tail (:mod:`fokker_planck.resolution`) is ≤ ``tol``."""
     k = real("kappa", kappa, minimum=0.0)
     n = int(min(10**6, 20 + 4 * math.sqrt(k * max(1.0, math.log(1.0 / tol))) + 1))
-    d = von_mises_fisher_degree_norms(k, n)
-    tails = np.sqrt(d[1:] ** 2 + d[:-1] ** 2)  # tails[L - 1] = tail at degree L (degrees L-1, L)
+    d2 = von_mises_fisher_degree_norms(k, n) ** 2
+    tails = np.sqrt(np.convolve(d2, np.ones(TAIL_DEGREES))[: n + 1])  # tails[L]: the top TAIL_DEGREES degrees of degree L
     ok = np.flatnonzero(tails <= tol)
-    return int(ok[0] + 1) if ok.size else n
+    return int(ok[0]) if ok.size else n
 
 
 def von_mises_fisher_coefficients(basis: SphereBasis, *, mean, kappa: float, tol: float | None = None) -> np.ndarray:
@@ -292,7 +293,7 @@ def von_mises_fisher_coefficients(basis: SphereBasis, *, mean, kappa: float, tol
     k = real("kappa", kappa, minimum=0.0)
     if tol is not None:
         d = von_mises_fisher_degree_norms(k, basis.lmax)
-        tail = float(np.sqrt(np.sum(d[-2:] ** 2)))
+        tail = float(np.sqrt(np.sum(d[-TAIL_DEGREES:] ** 2)))
         if not tail <= tol:
             need = von_mises_fisher_lmax(k, tol=tol)
             raise InvalidParameterError(

@@ -5,9 +5,10 @@ geometrically (faster, for entire functions); the truncation error of a Galerkin
 solution at degree L is then of the size of its last few degree norms.  The
 *spectral tail* of coefficients x of degree ≤ L is
 
-    tail(x) = (Σ_{L-1 ≤ l ≤ L} ‖x_l‖²)^{1/2} / ‖x‖,
+    tail(x) = (Σ_{L-3 ≤ l ≤ L} ‖x_l‖²)^{1/2} / ‖x‖,
 
-two degrees, so that fields with only even (or only odd) degrees are measured too.
+four degrees, so that fields with gaps in their degrees are measured too: only even (or
+only odd) degrees, and cubic symmetry, whose harmonics skip degrees 1, 2, 3, 5, 7 and 11.
 A result is resolved at tolerance ``tol`` when tail ≤ tol and, for a density, when it
 is not negative beyond that tolerance: min P ≥ -tol · max P on the grid.
 
@@ -28,7 +29,7 @@ from .basis import SpectralLayout
 __all__ = ["Resolution", "degree_norms", "spectral_tail", "check_resolution", "predict_lmax", "TAIL_DEGREES"]
 
 #: how many of the highest degrees make the tail
-TAIL_DEGREES = 2
+TAIL_DEGREES = 4
 
 
 @dataclass(frozen=True)

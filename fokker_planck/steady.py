@@ -27,7 +27,7 @@ from .errors import SolverError
 from .operators import FokkerPlanckOperator
 from .resolution import Resolution, check_resolution
 
-__all__ = ["SteadyStateResult", "steady_state", "factor_deflated"]
+__all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,9 @@ class SteadyStateResult:
     exact measure is known); ``min_density`` = min P on the grid.
 
     ``converged`` is True only when the number is right to ``tolerance``: the residual is
-    below it and the result is resolved (tail ≤ tolerance, no negative density beyond it).
+    below it, the result is resolved (tail ≤ tolerance, no negative density beyond it) and
+    well conditioned (:func:`rounding_sensitivity` ≤ tolerance; high barriers between
+    wells are where it is not).
     """
 
     coefficients: np.ndarray = field(repr=False)
@@ -66,6 +68,28 @@ def _singular_message(operator: FokkerPlanckOperator) -> str:
         + (", fewer than the 2 independent directions that make the process ergodic" if noise.rank < 2 else "")
         + "; there are conserved quantities), so the steady state depends on the initial law: evolve from one instead"
     )
+
+
+#: statistical condition estimation: perturbations of this many units of round-off times |A||x|
+ROUNDING_FACTOR = 16.0
+
+
+def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -> float:
+    """How far rounding-size perturbations of A x = b move x: max over ``draws`` of ‖A⁻¹δ‖/‖x‖.
+
+    δ = 16 ε s∘(|A||x|) with random signs s (a fixed seed), the size and the sparsity
+    pattern of the backward error of a sparse LU (statistical condition estimation,
+    C. S. Kenney, A. J. Laub, SIAM J. Matrix Anal. Appl. 15 (1994) 36).  Because δ keeps the
+    pattern of |A||x|, a slow mode that symmetry decouples from the solution (the odd mode
+    between two symmetric wells) is not excited, as it is not by the LU's own rounding.
+    """
+    rng = np.random.default_rng(0)
+    ax = abs(A) @ np.abs(x)
+    worst = 0.0
+    for _ in range(draws):
+        delta = ROUNDING_FACTOR * np.finfo(float).eps * rng.choice([-1.0, 1.0], size=x.size) * ax
+        worst = max(worst, float(np.linalg.norm(lu.solve(delta)) / np.linalg.norm(x)))
+    return worst
 
 
 def factor_deflated(operator: FokkerPlanckOperator, matrix: sp.spmatrix):
@@ -105,9 +129,15 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         Pe = exact(basis.points)
         err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
+    sensitivity = rounding_sensitivity(lu, A, x)
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
+    if not sensitivity <= rtol:
+        problems.append(
+            f"ill-conditioned: rounding errors of the size of the arithmetic's move the solution by {sensitivity:.2g} (relative), "
+            "more than the tolerance (metastable states: the relaxation between wells is too slow for double precision to fix their populations)"
+        )
     if not resolution.resolved:
         problems.append(resolution.message)
     converged = not problems
@@ -123,7 +153,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         lmax=operator.lmax,
         tolerance=rtol,
         wall_time_s=wall,
-        counters={"unknowns": operator.size, "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz)},
+        counters={"unknowns": operator.size, "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz), "rounding_sensitivity": sensitivity},
         message="sparse LU of the generator with the mass constraint; "
         + (f"residual {res:.2g} and spectral tail {resolution.tail:.2g} within {rtol:g}" if converged else "; ".join(problems)),
     )

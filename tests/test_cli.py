@@ -37,7 +37,7 @@ def test_solve_direct_json(tmp_path, capsys):
 
 
 def test_solve_evolution_writes_snapshots_and_observables(tmp_path, capsys):
-    case = _write(tmp_path, '[initial]\nkind = "von-mises-fisher"\nmean = [0, 0, 1]\nkappa = 5.0\n[time]\nt_end = 2.0\nsnapshots = [0.5, 1.0]\noutputs = 8\n[solver]\nlmax = 20\n')
+    case = _write(tmp_path, '[initial]\nkind = "von-mises-fisher"\nmean = [0, 0, 1]\nkappa = 5.0\n[time]\nt_end = 2.0\nsnapshots = [0.5, 1.0]\noutputs = 8\n[solver]\nlmax = 22\n')
     out = tmp_path / "run"
     assert main(["solve", case, "--out", str(out)]) == 0
     assert "error vs" in capsys.readouterr().out
@@ -101,7 +101,7 @@ def test_help_everywhere(capsys):
 
 
 def test_spectrum_and_sample(tmp_path, capsys):
-    assert main(["spectrum", PAPER, "--lmax", "16", "--k", "3", "--json"]) == 0
+    assert main(["spectrum", PAPER, "--lmax", "20", "--k", "3", "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["relaxation_time"] == pytest.approx(4.218, rel=1e-3) and len(s["eigenvalues"]) == 3
     out = tmp_path / "mc"

@@ -388,7 +388,7 @@ def test_a_spectrum_that_is_not_converged_exits_3(tmp_path, monkeypatch, capsys)
 
 
 def test_steady_evolution_that_hits_the_t_end_cap_exits_3(tmp_path, capsys):
-    case = _write(tmp_path, SMALL + "[initial]\nkind = \"von-mises-fisher\"\nkappa = 0.1\n[time]\nt_end = 0.5\noutputs = 2\n")
+    case = _write(tmp_path, SMALL + "[initial]\nkind = \"von-mises-fisher\"\nkappa = 0.05\n[time]\nt_end = 0.5\noutputs = 2\n")
     assert main(["solve", case, "--steady", "--no-plot", "--out", str(tmp_path / "o")]) == EXIT_NOT_TRUSTED
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "t_end cap" in err[0] and "raise --t-end" in err[0], err
@@ -501,3 +501,46 @@ def test_lmax_auto_and_tol_reach_the_problem(tmp_path, monkeypatch, capsys, text
     assert main(_solve(case, tmp_path / "o", *extra)) == EXIT_NOT_TRUSTED
     capsys.readouterr()
     assert seen == {"lmax": "auto", "tol": 1e-8}
+
+
+def test_plot_neither_adopts_nor_overwrites_files_it_did_not_write(tmp_path, capsys):
+    """A note the user left in an output directory: plot used to list it in the marker, after
+    which --force deleted it; and a figure file of the user's was overwritten."""
+    case = _write(tmp_path, SMALL)
+    out = tmp_path / "res"
+    assert main(_solve(case, out)) == 0
+    (out / "notes.txt").write_text("mine")
+    assert main(["plot", str(out)]) == 0
+    assert main(_solve(case, out, "--force")) == EXIT_BAD_INPUT  # the note is foreign: refused
+    assert (out / "notes.txt").read_text() == "mine"
+    capsys.readouterr()
+    (out / "notes.txt").unlink()
+    (out / "density.png").unlink()
+    (out / "density.png").write_text("my own figure")
+    marker = json.loads((out / MARKER).read_text())
+    marker["files"].remove("density.png")
+    (out / MARKER).write_text(json.dumps(marker))
+    assert main(["plot", str(out)]) == EXIT_BAD_INPUT
+    assert (out / "density.png").read_text() == "my own figure"
+
+
+def test_an_existing_staging_name_is_never_discarded(tmp_path, monkeypatch, capsys):
+    """The hidden staging directory gets a fresh name: a directory of the same pattern that is
+    already there (not this run's) survives a failed run."""
+    import os
+
+    case = _write(tmp_path, SMALL)
+    precious = tmp_path / f".res.fokker-planck-new-{os.getpid()}"
+    precious.mkdir()
+    (precious / "keep.txt").write_text("x")
+    assert main(_solve(case, tmp_path / "res")) == 0
+    assert (precious / "keep.txt").read_text() == "x"
+    assert oct((tmp_path / "res").stat().st_mode & 0o777) == oct(0o777 & ~_current_umask())
+
+
+def _current_umask() -> int:
+    import os
+
+    m = os.umask(0)
+    os.umask(m)
+    return m

@@ -42,7 +42,7 @@ def test_kubo_oscillator_exact_transient():
     assert m.gibbs_beta is None  # one noise vector: not ergodic, no invariant law is claimed
     errs = {}
     for L in (16, 40):
-        p = fp.FokkerPlanckProblem(m, lmax=L, tol=1e-8)  # the κ = 4 start has tail 3e-9 at lmax 16
+        p = fp.FokkerPlanckProblem(m, lmax=L, tol=1e-6)  # the κ = 4 start has tail 1.6e-7 at lmax 16
         mean, kappa = [1.0, 0.0, 1.0], 4.0
         x0 = p.initial("von-mises-fisher", mean=mean, kappa=kappa)
         vmf = fp.von_mises_fisher(mean=mean, kappa=kappa, radius=m.casimir)
@@ -61,7 +61,7 @@ def test_kubo_oscillator_exact_transient():
 def test_scheme_order_is_measured(name, paper_model):
     """Log-log fit of the error at t = 1 against dt; the slope must match the declared order."""
     scheme = fp.get_scheme(name)
-    p = fp.FokkerPlanckProblem(paper_model, lmax=16, tol=1e-7)  # the time error is measured at one lmax; the κ = 5 start has tail 4e-8 there
+    p = fp.FokkerPlanckProblem(paper_model, lmax=16, tol=1e-5)  # the time error is measured at one lmax; the κ = 5 start has tail 1.4e-6 there
     x0 = p.initial("von-mises-fisher", mean=[1, 1, 1], kappa=5.0)
     ref = p.evolve(x0, t_end=1.0, output_times=[1.0]).coefficients
     dts = np.array([0.1, 0.05, 0.025, 0.0125])
@@ -74,7 +74,7 @@ def test_scheme_order_is_measured(name, paper_model):
 def test_exponential_propagator_is_exact_in_time(paper_model):
     """Splitting the interval changes nothing, and it agrees with a fine Crank–Nicolson run
     to the scheme's O(dt²) error (Richardson: the fine/coarse errors differ by 4)."""
-    p = fp.FokkerPlanckProblem(paper_model, lmax=12, tol=1e-6)  # time accuracy at one lmax (the κ = 3 start has tail 6e-7)
+    p = fp.FokkerPlanckProblem(paper_model, lmax=12, tol=1e-4)  # time accuracy at one lmax (the κ = 3 start has tail 2.8e-5)
     x0 = p.initial("von-mises-fisher", mean=[0, 1, 1], kappa=3.0)
     one = p.evolve(x0, t_end=1.5, output_times=[1.5]).coefficients
     many = p.evolve(x0, t_end=1.5, output_times=np.linspace(0.1, 1.5, 15)).coefficients
@@ -85,7 +85,7 @@ def test_exponential_propagator_is_exact_in_time(paper_model):
 
 
 def test_mass_is_conserved_over_many_steps(paper_model):
-    p = fp.FokkerPlanckProblem(paper_model, lmax=24)
+    p = fp.FokkerPlanckProblem(paper_model, lmax=26)
     x0 = p.initial("von-mises-fisher", mean=[1, 0, 0], kappa=8.0)
     r = p.evolve(x0, t_end=20.0, method="sbdf2", dt=0.02)
     assert r.steps == 1000

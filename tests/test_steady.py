@@ -60,7 +60,7 @@ def test_casimir_dissipation_with_anisotropic_noise_is_not_gibbs():
     """No closed form (MATH.md §4): the steady state differs from every exp(-βh)/Z by O(1)."""
     m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise(vectors=[[0.9, 0, 0], [0, 0.3, 0], [0, 0, 0.5]]), dissipation=fp.Dissipation(0.5))
     assert m.gibbs_beta is None
-    p = fp.FokkerPlanckProblem(m, lmax=24)
+    p = fp.FokkerPlanckProblem(m, lmax=28)
     r = p.steady_state()
     assert r.converged and r.error_vs_exact is None
     P = p.density(r.coefficients)

@@ -24,17 +24,44 @@ def magnet(K: float, *, theta: float = 1.0, sigma: float = 1.0, field=(0.0, 0.0,
 
 
 # -- resolution -------------------------------------------------------------------------
-def test_spectral_tail_measures_the_top_two_degrees():
-    L = 6
+def test_spectral_tail_measures_the_top_four_degrees():
+    L = 8
     x = np.zeros((L + 1) ** 2)
     lay = fp.SphereBasis(lmax=L)
     x[lay.index(0, 0)] = 1.0
-    x[lay.index(L, 3, 1)] = 1e-3  # only the top degree
+    x[lay.index(L - 3, 3, 1)] = 1e-3  # the lowest degree of the tail
     assert spectral_tail(x, L) == pytest.approx(1e-3 / math.hypot(1.0, 1e-3), rel=1e-12)
-    x[lay.index(L, 3, 1)] = 0.0
-    x[lay.index(L - 2, 1)] = 1e-3  # below the tail: not counted
+    x[lay.index(L - 3, 3, 1)] = 0.0
+    x[lay.index(L - 4, 1)] = 1e-3  # below the tail: not counted
     assert spectral_tail(x, L) == 0.0
-    assert degree_norms(x, L)[L - 2] == pytest.approx(1e-3)
+    assert degree_norms(x, L)[L - 4] == pytest.approx(1e-3)
+
+
+def test_a_law_with_gaps_in_its_degrees_is_not_called_resolved():
+    """Cubic anisotropy at lmax 3: the law has no content at degrees 1-3, so a two-degree tail
+    was exactly 0 and the (uniform) answer was called converged; the error was 0.81."""
+    val = lambda P: 5 * np.sum(P**4, axis=-1)  # noqa: E731
+    grad = lambda P: 20 * P**3  # noqa: E731
+    m = fp.Model(hamiltonian=fp.FunctionHamiltonian(val, grad, degree=4), noise=fp.Noise.isotropic(1.0), dissipation=fp.Dissipation(1.0))
+    for L in (3, 5, 6):
+        r = fp.FokkerPlanckProblem(m, lmax=L).steady_state()
+        assert r.error_vs_exact > 1e-3 and not r.converged, (L, r.error_vs_exact, r.resolution)
+
+
+def test_ill_conditioned_high_barrier_steady_state_is_not_converged():
+    """A 40 kT magnet with a small field breaking the symmetry of the wells: the direct solve's
+    well populations were off by 16 % and 11 %, reported converged.  Rounding-size perturbations
+    of the system (statistical condition estimation) show it; with symmetric wells (no field)
+    the slow mode is decoupled and the solve is exact, and stays converged."""
+    for K, b, converged in ((20.0, 0.1, False), (10.0, 0.1, False), (20.0, 0.0, True)):
+        p = fp.FokkerPlanckProblem(magnet(K, field=(0.0, 0.0, b)), lmax=96)
+        r = p.steady_state()
+        assert r.converged == converged, (K, b, r.error_vs_exact, r.message)
+        if not converged:
+            assert r.error_vs_exact > 1e-10 and "ill-conditioned" in r.message
+            assert r.counters["rounding_sensitivity"] >= r.error_vs_exact  # the estimate is conservative
+        else:
+            assert r.error_vs_exact < 1e-12
 
 
 def test_under_resolved_steady_state_is_not_converged():
