@@ -188,6 +188,11 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
             residual=r.residual, error_vs_exact=r.error_vs_exact, message=r.message, method=r.method, steps=r.steps, min_density=float(history["min_density"][-1]),
             distance_to_steady_state=r.distance_to_steady_state,
         )
+        unwritten = sorted(t for t in snaps if t > r.time * (1 + 1e-12))
+        if unwritten:
+            summary["snapshots_not_written"] = unwritten
+            summary.setdefault("_warnings", []).append(
+                f"note: the run stopped at the steady state at t = {r.time:g}; the snapshots at t = {', '.join(f'{t:g}' for t in unwritten)} were not written")
     _with_resolution(summary, r)
     solution(d / "solution.npz", x, t_final)
     summary["wall_time_s"] = time.perf_counter() - t0

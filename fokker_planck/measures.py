@@ -142,6 +142,31 @@ def adaptive_sphere_cubature(f: Callable[[np.ndarray], np.ndarray], *, radius: f
     raise SolverError(f"the adaptive cubature did not settle in {max_levels} levels ({face.size} squares still refining)")
 
 
+def _least_energy(hamiltonian: Hamiltonian, starts: np.ndarray, radius: float, *, beta: float, steps: int = 60) -> float:
+    """min h on S²_c by projected gradient descent (adaptive steps, then a retraction to the sphere)
+    from several starts (k, 3), to within about 0.01/β (all the normaliser needs: exp(-β(h - h₀))
+    then peaks at about 1); the least value seen is returned (never above the starts')."""
+    X = np.array(starts, dtype=float)
+    hx = hamiltonian.value(X)
+    best = float(np.min(hx))
+    step = np.full(len(X), 0.1 * radius)
+    for _ in range(steps):
+        g = hamiltonian.gradient(X)
+        n = X / radius
+        g = g - np.sum(g * n, axis=1, keepdims=True) * n  # tangent part
+        gn = np.linalg.norm(g, axis=1, keepdims=True)
+        if np.all(gn[:, 0] * step < 0.01 / max(beta, 1e-300)) or np.all(step < 1e-14 * radius):
+            break
+        Y = X - step[:, None] * g / np.maximum(gn, 1e-300)
+        Y *= radius / np.linalg.norm(Y, axis=1, keepdims=True)
+        hy = hamiltonian.value(Y)
+        better = hy < hx
+        X[better], hx[better] = Y[better], hy[better]
+        step = np.where(better, step * 1.5, step * 0.5)
+        best = min(best, float(np.min(hx)))
+    return best
+
+
 @dataclass(frozen=True)
 class GibbsDensity:
     """P(Π) = exp(-β h(Π))/Z on S²_c,  Z = ∫ exp(-βh) dA, normalised against the area element.
@@ -168,10 +193,13 @@ class GibbsDensity:
 
     @cached_property
     def _cubature(self):
-        # the least h on the first 6 × 16² nodes: exp(-β(h - h₀)) stays O(1) at the peak
+        # h₀: the least h, found from the best of the first 6 × 16² nodes by projected gradient
+        # descent on the orbit, so that exp(-β(h - h₀)) ≤ 1 nearly everywhere and is O(1) at the peak
         face = np.arange(6)
         pts, _ = _cube_nodes(face, np.zeros(6), np.zeros(6), np.full(6, math.pi / 4), self.radius)
-        h0 = float(np.min(self.hamiltonian.value(pts)))
+        pts = pts.reshape(-1, 3)
+        h = self.hamiltonian.value(pts)
+        h0 = _least_energy(self.hamiltonian, pts[np.argsort(h)[:8]], self.radius, beta=self.beta)
         beta = self.beta
 
         def integrand(p):
@@ -179,6 +207,12 @@ class GibbsDensity:
 
         p, w, fv, levels = adaptive_sphere_cubature(integrand, radius=self.radius)
         z = float(np.sum(w * fv))
+        if not (math.isfinite(z) and z > 0 and np.max(fv) >= 0.5):
+            raise SolverError(
+                f"the Gibbs normaliser of beta = {self.beta:g} is out of reach of the adaptive cubature (its peak, of width "
+                f"about {1 / math.sqrt(max(self.beta, 1e-300)):.2g}/sqrt(curvature of h), fell between the nodes); "
+                "expected a smaller beta, or a smaller range of h"
+            )
         return h0, math.log(z), p, w, levels
 
     @property

@@ -90,8 +90,8 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
     },
     "time": {
         "t_end": (POSITIVE, 20.0, "final time (the cap when steady = true)"),
-        "steady": (BOOLEAN, False, "evolve until ‖∂P/∂t‖/‖P‖ < steady_tol"),
-        "steady_tol": (POSITIVE, 1e-10, "steady-state criterion"),
+        "steady": (BOOLEAN, False, "evolve until ‖P - P∞‖/‖P∞‖ < steady_tol, P∞ the direct steady state (snapshots after that time are not written)"),
+        "steady_tol": (POSITIVE, 1e-10, "steady-state criterion: relative L² distance to the direct steady state"),
         "snapshots": (TIMES, [], "times at which snapshots are written"),
         "outputs": (POSITIVE_INT, 100, "number of observable records over [0, t_end]"),
     },

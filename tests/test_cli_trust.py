@@ -544,3 +544,12 @@ def _current_umask() -> int:
     m = os.umask(0)
     os.umask(m)
     return m
+
+
+def test_snapshots_after_a_steady_stop_are_reported_not_silently_dropped(tmp_path, capsys):
+    case = _write(tmp_path, "[solver]\nlmax = 24\n[dissipation]\ntheta = 0.5\n[time]\nsteady = true\nt_end = 300.0\nsnapshots = [1.0, 300.0]\noutputs = 300\n")
+    assert main(["solve", case, "--no-plot", "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    assert "t = 300 were not written" in err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["snapshots_not_written"] == [300.0] and summary["time"] < 300

@@ -284,3 +284,11 @@ def test_gibbs_density_is_lazy_and_integrates_to_one():
     g = fp.GibbsDensity(hamiltonian=fp.rigid_body([1, 2, 3]), beta=16.0, radius=1.0)
     assert "_cubature" not in g.__dict__  # nothing computed until asked
     assert g.expectation(lambda P: np.ones(len(P))) == pytest.approx(1.0, rel=1e-14)
+
+
+@pytest.mark.parametrize("beta, radius", [(1e6, 1.0), (1000.0, 1000.0)])
+def test_gibbs_normaliser_out_of_reach_is_a_solver_error(beta, radius):
+    """The peak narrower than the first nodes: log Z came out inf and the density 0, silently."""
+    h = fp.QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=[-1.0, 0.0, 0.0]) if radius == 1.0 else fp.rigid_body([1, 2, 3])
+    with pytest.raises(fp.SolverError, match="out of reach"):
+        fp.GibbsDensity(hamiltonian=h, beta=beta, radius=radius).log_z
