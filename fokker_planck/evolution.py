@@ -24,8 +24,9 @@ What is checked (so that ``converged`` means the numbers are right):
   not on ‖∂P/∂t‖, which a metastable state meets long before it has relaxed; reaching
   ``t_end`` first is reported as not converged, with the time the observed decay needs;
 * resolution of the final density (:mod:`fokker_planck.resolution`).
-A fixed-step scheme's time error is O(dt^p) of its declared order p and is not
-estimated; the exponential propagator is accurate to round-off in time.
+* time accuracy: a fixed-step scheme's error is estimated by step doubling (a companion run
+  at 2dt, or dt/2, and Richardson's formula with the declared order p) and must be ≤ tol;
+  the exponential propagator is accurate to round-off in time.
 """
 
 from __future__ import annotations
@@ -89,9 +90,11 @@ class EvolutionResult:
     ``times`` (k + 1,) are t = 0 followed by the k output times reached; ``history`` maps
     each of :data:`OBSERVABLE_NAMES` to an array (k + 1,) over those times; ``snapshots``
     (k + 1, size) the coefficients there (row 0 is the initial state); ``coefficients``
-    the final state.  ``resolution`` checks the final density.  ``converged``: the run
-    reached ``t_end`` stably with a resolved density and, when a steady state was asked
-    for, came within ``steady_tol`` of it (``reached_steady_state``).
+    the final state.  ``resolution`` checks the final density; ``time_error`` is the
+    step-doubling estimate of a fixed-step scheme's relative error (0 for the exponential
+    propagator).  ``converged``: the run reached ``t_end`` stably with a resolved density,
+    a time error ≤ tol and, when a steady state was asked for, came within ``steady_tol``
+    of it (``reached_steady_state``).
     """
 
     coefficients: np.ndarray = field(repr=False)
@@ -106,6 +109,7 @@ class EvolutionResult:
     error_vs_exact: float | None
     resolution: Resolution
     lmax: int
+    time_error: float
     method: str
     steps: int
     matvecs: int
@@ -140,6 +144,28 @@ def _chi2_functional(operator: FokkerPlanckOperator, steady_grid: np.ndarray):
         return float(np.sum(w * (operator.basis.synthesis(x) - steady_grid) ** 2))
 
     return chi2
+
+
+def _step_doubling_error(operator, scheme, dt: float, *, x0: np.ndarray, n_out: np.ndarray, states: list) -> float:
+    """Richardson estimate of the time error of a fixed-step run: max over the output times of
+    ‖x_dt - x_c‖ / ‖x_dt‖ scaled to the error of x_dt, with the companion run x_c at 2dt (when
+    every output is an even number of steps: error ≈ ‖x_dt - x_2dt‖/(2^p - 1)) or else at dt/2
+    (error ≈ 2^p ‖x_dt - x_dt/2‖/(2^p - 1)); p the scheme's declared order."""
+    if len(states) == 0:
+        return 0.0
+    p = scheme.order
+    coarse = bool(np.all(n_out % 2 == 0))
+    dtc, counts, factor = (2 * dt, n_out // 2, 1.0 / (2**p - 1)) if coarse else (dt / 2, n_out * 2, 2.0**p / (2**p - 1))
+    companion = scheme.stepper(drift=operator.drift_matrix, diffusion=operator.diffusion_matrix, dt=dtc)
+    x, n, worst = x0.copy(), 0, 0.0
+    for nk, xs in zip(counts, states):
+        while n < nk:
+            x = companion.step(x)
+            n += 1
+        if not np.all(np.isfinite(x)):
+            return math.inf
+        worst = max(worst, factor * float(np.linalg.norm(xs - x) / np.linalg.norm(xs)))
+    return worst
 
 
 def _reference_steady_state(operator: FokkerPlanckOperator, *, required: bool, tol: float) -> tuple[np.ndarray | None, str | None]:
@@ -239,6 +265,7 @@ def evolve(
             callback(t, x, row)
         return steady_tol is not None and row["distance_to_steady_state"] < steady_tol
 
+    time_error = 0.0  # the exponential propagator is exact in time (to round-off)
     if stepper is None:
         G = operator.matrix
         t = 0.0
@@ -265,6 +292,7 @@ def evolve(
                 reached = True
                 break
         steps, matvecs = n, stepper.matvecs
+        time_error = _step_doubling_error(operator, scheme, dt, x0=snaps[0], n_out=n_out[: len(snaps) - 1], states=snaps[1:])
     wall = time.perf_counter() - t0
     history = {k: np.array([r[k] for r in rows]) for k in OBSERVABLE_NAMES}
     last = rows[-1]
@@ -284,6 +312,9 @@ def evolve(
             rate = math.log(d[-2] / d[-1]) / (history["time"][-1] - history["time"][-2])
             need = f"; at the observed decay rate {rate:.3g} it needs about t_end = {last['time'] + math.log(d[-1] / steady_tol) / rate:.3g}"
         problems.append(f"t_end = {t_end:g} reached before ‖P - P∞‖/‖P∞‖ < {steady_tol:g} (distance {d[-1]:.3g}){need}")
+    if not time_error <= tol:
+        problems.append(f"estimated time-stepping error {time_error:.2g} > tol {tol:g} ({method} of order {stepper.scheme.order} at dt = {dt:g}, "
+                        f"by step doubling); reduce dt (about {dt * (tol / time_error) ** (1 / stepper.scheme.order):.2g}) or use the exponential propagator")
     if steady_tol is not None and steady_doubt is not None:
         problems.append(f"the direct steady state that the distance is measured to is not trusted: {steady_doubt}")
     if not resolution.resolved:
@@ -291,7 +322,7 @@ def evolve(
     converged = not problems
     if converged:
         msg = (f"within {steady_tol:g} of the direct steady state at t = {last['time']:g}" if reached else f"t_end = {t_end:g} reached") + (
-            "" if stepper is None else f"; {method} (order {stepper.scheme.order}) at dt = {dt:g}, time error O(dt^{stepper.scheme.order}) not estimated")
+            "" if stepper is None else f"; {method} (order {stepper.scheme.order}) at dt = {dt:g}, estimated time error {time_error:.2g}")
     else:
         msg = "; ".join(problems)
     return EvolutionResult(
@@ -307,6 +338,7 @@ def evolve(
         error_vs_exact=None if exact_grid is None else last["error_vs_exact"],
         resolution=resolution,
         lmax=operator.lmax,
+        time_error=time_error,
         method=method,
         steps=steps,
         matvecs=matvecs,

@@ -172,8 +172,24 @@ def test_inaccurate_explicit_stepper_is_not_converged(paper_model):
     r = p.evolve(x0, t_end=20.0, method="imex-euler", dt=5.0, output_times=[5.0, 10.0, 15.0, 20.0])
     assert not r.converged
     assert "negative density" in r.message and "dt" in r.message
-    good = p.evolve(x0, t_end=20.0, method="bdf2", dt=0.05, output_times=[5.0, 10.0, 15.0, 20.0])
+    loose = fp.FokkerPlanckProblem(paper_model, lmax=32, tol=1e-4)  # bdf2 at dt = 0.05 is accurate to ~1e-5
+    good = loose.evolve(x0, t_end=20.0, method="bdf2", dt=0.05, output_times=[5.0, 10.0, 15.0, 20.0])
     assert good.converged, good.message
+
+
+@pytest.mark.parametrize("method, dt", [("implicit-euler", 10.0), ("bdf2", 0.5), ("crank-nicolson", 0.02)])
+def test_fixed_step_time_error_is_estimated_and_decides_converged(paper_model, method, dt):
+    """implicit-euler at dt = t_end = 10 was 35 % off the exact-in-time propagator and said
+    converged.  Step doubling with the declared order estimates the error (within a factor 2
+    here), and converged needs it below tol."""
+    p = fp.FokkerPlanckProblem(paper_model, lmax=32)
+    x0 = p.initial("von-mises-fisher", mean=[1, 1, 1], kappa=10.0)
+    ref = p.evolve(x0, t_end=10.0, output_times=[10.0]).coefficients
+    r = p.evolve(x0, t_end=10.0, method=method, dt=dt, output_times=[10.0])
+    true = np.linalg.norm(r.coefficients - ref) / np.linalg.norm(r.coefficients)
+    assert 0.5 * true <= r.time_error <= 2.0 * true, (r.time_error, true)
+    assert not r.converged and "time-stepping error" in r.message
+    assert fp.FokkerPlanckProblem(paper_model, lmax=32, tol=3 * r.time_error).evolve(x0, t_end=10.0, method=method, dt=dt, output_times=[10.0]).converged
 
 
 def test_blow_up_is_a_solver_error(paper_model):
