@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -37,6 +37,65 @@ def fft_size(n: int) -> int:
         k += 1
 
 
+@lru_cache(maxsize=64)
+def _layout_arrays(lmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(l, m, part) of the real layout of degree ≤ lmax: m-major (SHTns order), cosine then sine."""
+    L = int(lmax)
+    count = np.arange(L + 1, 0, -1)  # degrees m … L in the block of order m
+    m0 = np.repeat(np.arange(L + 1), count)
+    start = np.cumsum(count) - count
+    l0 = np.arange(m0.size) - np.repeat(start, count) + m0
+    pos = m0 > 0
+    out = (np.concatenate([l0, l0[pos]]), np.concatenate([m0, m0[pos]]),
+           np.concatenate([np.zeros(l0.size, np.int64), np.ones(int(pos.sum()), np.int64)]))
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
+def grid_shape(lmax: int, extra_degree: int) -> tuple[int, int]:
+    """(nlat, nphi) of the dealiasing Gauss grid of :class:`SphereBasis`.
+
+    Exact quadrature of degree 2·lmax + d in cos ϑ needs nlat ≥ (2·lmax + d + 1)/2 (even,
+    at least SHTns' minimum); nphi is the least FFT-friendly size ≥ max(2·lmax + d + 1, 2·nlat).
+    """
+    L, d = int(lmax), int(extra_degree)
+    nlat = max(MIN_NLAT, L + 2, (2 * L + d + 2) // 2)
+    nlat += nlat % 2
+    return nlat, fft_size(max(2 * L + d + 1, 2 * nlat))
+
+
+@lru_cache(maxsize=64)
+def gauss_legendre_nodes(n: int) -> np.ndarray:
+    """The n Gauss–Legendre nodes cos ϑ_j, descending (SHTns' order), n even; read-only.
+
+    Newton's iteration on P_n(cos ϑ) in the angle ϑ, from Tricomi's asymptotic guess, on the
+    northern half (the rule is symmetric); P_n by Reinsch's form of the recurrence in
+    u = 1 - cos ϑ, accurate near the poles.  They agree with SHTns' nodes to an ulp, and
+    cost no SHTns planning.
+    """
+    n = int(n)
+    k = np.arange(1, n // 2 + 1)
+    th = math.pi * (4 * k - 1) / (4 * n + 2)
+    th = th + (n - 1) / (8.0 * n**3) / np.tan(th)  # cos θ₀ (1 - (n-1)/(8n³)) to first order in θ
+    for _ in range(20):
+        u = 2.0 * np.sin(0.5 * th) ** 2
+        p, d = 1.0 - u, -u  # P_1 and D_1 = P_1 - P_0
+        for j in range(2, n + 1):
+            d = ((j - 1) * d - (2 * j - 1) * u * p) / j  # D_j = P_j - P_{j-1}
+            p = p + d
+        x = 1.0 - u
+        # dP_n/dθ = -sin θ P_n'(x) = -n (P_{n-1} - x P_n) / sin θ
+        step = p * np.sin(th) / (n * ((p - d) - x * p))
+        th = th + step
+        if np.max(np.abs(step)) < 1e-10:  # quadratic convergence: the next step is below round-off
+            break
+    x = np.cos(th)
+    nodes = np.concatenate([x, -x[::-1]])
+    nodes.flags.writeable = False
+    return nodes
+
+
 def _check_lmax(lmax) -> int:
     return integer("lmax", lmax, minimum=MIN_LMAX)  # degree 2 is the least that resolves a quadratic h
 
@@ -47,19 +106,10 @@ class SpectralLayout:
 
     lmax: int
 
-    @cached_property
+    @property
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(l, m, part) of every real index, shape (size,) each."""
-        L = self.lmax
-        lm = [(l, m) for m in range(L + 1) for l in range(m, L + 1)]
-        l0 = np.array([p[0] for p in lm])
-        m0 = np.array([p[1] for p in lm])
-        pos = m0 > 0
-        return (
-            np.concatenate([l0, l0[pos]]),
-            np.concatenate([m0, m0[pos]]),
-            np.concatenate([np.zeros(l0.size, int), np.ones(int(pos.sum()), int)]),
-        )
+        """(l, m, part) of every real index, shape (size,) each (read-only, cached per lmax)."""
+        return _layout_arrays(self.lmax)
 
     @property
     def size(self) -> int:
@@ -98,25 +148,24 @@ class SphereBasis:
         self.lmax = _check_lmax(lmax)
         self.radius = real("radius", radius, minimum=0.0, strict=True)
         self.extra_degree = integer("extra_degree", extra_degree, minimum=0)
+        self.nlat, self.nphi = grid_shape(self.lmax, self.extra_degree)
         L = self.lmax
-        self._sh = shtns.sht(L, L, 1, SHTNS_NORM)
-        # exact quadrature of degree 2L + d in cos(theta): nlat >= (2L + d + 1) / 2
-        nlat = max(MIN_NLAT, L + 2, (2 * L + self.extra_degree + 2) // 2)
-        nlat += nlat % 2
-        nphi = fft_size(max(2 * L + self.extra_degree + 1, 2 * nlat))
-        self._sh.set_grid(nlat, nphi, SHTNS_GRID_FLAGS)
-        self.nlat, self.nphi = self._sh.nlat, self._sh.nphi
-        sh_l = np.asarray(self._sh.l, dtype=int)
-        sh_m = np.asarray(self._sh.m, dtype=int)
-        self._nlm = sh_l.size
-        self._pos = sh_m > 0
-        self.size = self._nlm + int(self._pos.sum())
-        assert self.size == (L + 1) ** 2
+        self.size = (L + 1) ** 2
         #: degree, order and part (0: cosine/zonal, 1: sine) of every real index, shape (size,)
-        self.l = np.concatenate([sh_l, sh_l[self._pos]])
-        self.m = np.concatenate([sh_m, sh_m[self._pos]])
-        self.part = np.concatenate([np.zeros(self._nlm, int), np.ones(int(self._pos.sum()), int)])
+        self.l, self.m, self.part = _layout_arrays(L)
+        self._nlm = (L + 1) * (L + 2) // 2
+        self._pos = self.m[: self._nlm] > 0
         self._scale = np.where(self._pos, SQRT2, 1.0)
+
+    @cached_property
+    def _sh(self):
+        """The SHTns transform, planned on first use (synthesis, analysis): planning costs
+        far more than anything else this class does, and a direct solve never needs it."""
+        sh = shtns.sht(self.lmax, self.lmax, 1, SHTNS_NORM)
+        sh.set_grid(self.nlat, self.nphi, SHTNS_GRID_FLAGS)
+        if (sh.nlat, sh.nphi) != (self.nlat, self.nphi):
+            raise AssertionError(f"SHTns changed the grid {(self.nlat, self.nphi)} to {(sh.nlat, sh.nphi)}")
+        return sh
 
     # -- layout ---------------------------------------------------------------
     def index(self, l: int, m: int, part: int = 0) -> int:
@@ -155,10 +204,20 @@ class SphereBasis:
             raise InvalidTypeError(f"grid values must have shape {(self.nlat, self.nphi)}, got {f.shape}")
         return self.from_complex(self._sh.analys(f))
 
+    def grid_values(self, x: np.ndarray) -> np.ndarray:
+        """The values :meth:`synthesis` gives (to round-off), computed without SHTns.
+
+        For one or a few fields this is cheaper than planning the transform: the normalised
+        associated Legendre functions by their recurrence in l (all orders at once) on the
+        Gauss latitudes, then a real FFT in φ (see :func:`_grid_synthesis`).
+        """
+        return _grid_synthesis(self.check_coefficients(x), self.lmax, self.cos_theta, self.nphi)
+
     # -- grid -----------------------------------------------------------------
     @cached_property
     def cos_theta(self) -> np.ndarray:
-        return np.asarray(self._sh.cos_theta, dtype=float)
+        """cos ϑ of the Gauss latitudes, descending (no SHTns planning needed)."""
+        return gauss_legendre_nodes(self.nlat)
 
     @cached_property
     def phi(self) -> np.ndarray:
@@ -209,6 +268,70 @@ class SphereBasis:
 
     def describe(self) -> dict:
         return {"lmax": self.lmax, "nlat": self.nlat, "nphi": self.nphi, "radius": self.radius}
+
+
+@lru_cache(maxsize=16)
+def _legendre_recurrence(lmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coefficients of the recurrence for normalised P̄_l^m (Condon–Shortley phase), shape (L+1, L+1) [l, m]:
+
+    P̄_m^m = -√((2m+1)/(2m)) sin ϑ P̄_{m-1}^{m-1},  P̄_{m+1}^m = √(2m+3) cos ϑ P̄_m^m,
+    P̄_l^m = a_lm (cos ϑ P̄_{l-1}^m - b_lm P̄_{l-2}^m),
+    a_lm = √((4l² - 1)/(l² - m²)),  b_lm = √(((l-1)² - m²)/(4(l-1)² - 1)).
+    """
+    L = int(lmax)
+    l = np.arange(L + 1, dtype=float)[:, None]
+    m = np.arange(L + 1, dtype=float)[None, :]
+    ok = l >= m + 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(ok, np.sqrt((4 * l * l - 1) / np.where(ok, l * l - m * m, 1.0)), 0.0)
+        b = np.where(ok, np.sqrt(np.maximum((l - 1) ** 2 - m * m, 0.0) / (4 * (l - 1) ** 2 - 1)), 0.0)
+    mm = np.arange(1, L + 1, dtype=float)
+    diag = np.concatenate([[1.0], -np.sqrt((2 * mm + 1) / (2 * mm))])
+    for arr in (a, b, diag):
+        arr.flags.writeable = False
+    return a, b, diag
+
+
+def _grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) -> np.ndarray:
+    """Σ_k x_k B_k on the grid cos_theta × (2πj/nphi), shape (nlat, nphi), by numpy alone.
+
+    The recurrence of :func:`_legendre_recurrence` runs over l with all orders m ≤ l at
+    once, accumulating F_m^C(ϑ) = Σ_l √2 x^C_lm P̄_l^m and F_m^S likewise (√2 → 1 for m = 0);
+    then f = Σ_m F_m^C cos mφ + F_m^S sin mφ is one real inverse FFT (nphi > 2 lmax).
+    Work O(lmax² nlat), memory O(lmax nlat).
+    """
+    L = int(lmax)
+    l, m, part = _layout_arrays(L)
+    C = np.zeros((L + 1, L + 1))  # [l, m]
+    S = np.zeros((L + 1, L + 1))
+    cos_ = part == 0
+    scale = np.where(m > 0, SQRT2, 1.0)
+    C[l[cos_], m[cos_]] = x[cos_] * scale[cos_]
+    S[l[~cos_], m[~cos_]] = x[~cos_] * SQRT2
+    a, b, diag = _legendre_recurrence(L)
+    ct = np.asarray(cos_theta, dtype=float)[None, :]
+    st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
+    pmm = np.cumprod(diag[:, None] * np.where(np.arange(L + 1)[:, None] > 0, st, 1.0), axis=0) / math.sqrt(4.0 * math.pi)
+    FC = np.zeros((L + 1, ct.size))
+    FS = np.zeros((L + 1, ct.size))
+    p1 = np.zeros((L + 1, ct.size))  # P̄_{l-1}^m for m ≤ l - 1 (rows m), zero above
+    p2 = np.zeros((L + 1, ct.size))  # P̄_{l-2}^m
+    for deg in range(L + 1):
+        p = np.empty((deg + 1, ct.size))
+        if deg >= 2:
+            p[: deg - 1] = a[deg, : deg - 1, None] * (ct * p1[: deg - 1] - b[deg, : deg - 1, None] * p2[: deg - 1])
+        if deg >= 1:
+            p[deg - 1] = math.sqrt(2 * deg + 1) * ct[0] * pmm[deg - 1]
+        p[deg] = pmm[deg]
+        FC[: deg + 1] += C[deg, : deg + 1, None] * p
+        FS[: deg + 1] += S[deg, : deg + 1, None] * p
+        p2[: deg + 1] = p1[: deg + 1]
+        p1[: deg + 1] = p
+    # f_j = Re Σ_m c_m e^{imφ_j} / nphi-normalised: irfft(c)_j = (c_0 + 2 Re Σ_{m≥1} c_m e^{imφ_j}) / nphi
+    spec = np.zeros((nphi // 2 + 1, ct.size), dtype=complex)
+    spec[0] = nphi * FC[0]
+    spec[1 : L + 1] = 0.5 * nphi * (FC[1:] - 1j * FS[1:])
+    return np.ascontiguousarray(np.fft.irfft(spec, n=nphi, axis=0).T)
 
 
 def real_harmonics(*, lmax: int, points: np.ndarray) -> np.ndarray:

@@ -203,10 +203,14 @@ class FokkerPlanckOperator:
         self.basis = SphereBasis(lmax=lmax, radius=model.casimir, extra_degree=max(model.omega_degree, 1))
         self.lmax = self.basis.lmax
         self.size = self.basis.size
-        self._omega_grid = np.ascontiguousarray(np.moveaxis(model.omega(self.basis.points), -1, 0))
         if model.omega_polynomial() is None:
             check_omega_degree(model)
         self._gens = rotation_generators(self.lmax)
+
+    @cached_property
+    def _omega_grid(self) -> np.ndarray:
+        """ω_j at the grid nodes, shape (3, nlat, nphi): only :meth:`apply` needs it (built on first use)."""
+        return np.ascontiguousarray(np.moveaxis(self.model.omega(self.basis.points), -1, 0))
 
     @cached_property
     def energy_grid(self) -> np.ndarray:

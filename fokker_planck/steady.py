@@ -8,6 +8,14 @@ has the block form
 
 * Steady state:  𝓛P = 0 with ∫P dA = 1.  Replacing the zero row by the mass functional
   gives a non-singular sparse system, solved by one sparse LU.
+* Symmetry blocks: when the matrix couples no two basis functions of different parity
+  under a rotation by π about a coordinate axis (or of different order m, for a model
+  symmetric about e₃), it is block diagonal in those labels and the right-hand side (the
+  mass) lives in the block of B₀, so only that block is factored (:func:`symmetry_block`):
+  a quarter of the unknowns for the rigid body, the same solution to round-off.  This is
+  done only when the noise has rank ≥ 2 — the diffusion is then hypoelliptic and the
+  invariant law unique, so no other block can hide a second zero eigenvalue; with rank
+  < 2 the whole matrix is factored and its degeneracy reported.
 
 The relaxation spectrum, which uses the same block form, is in :mod:`fokker_planck.spectrum`.
 """
@@ -27,7 +35,7 @@ from .errors import SolverError
 from .operators import FokkerPlanckOperator
 from .resolution import Resolution, check_resolution
 
-__all__ = ["SteadyStateResult", "steady_state", "factor_deflated"]
+__all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "symmetry_block"]
 
 
 @dataclass(frozen=True)
@@ -38,7 +46,9 @@ class SteadyStateResult:
     ``residual`` = ‖𝓛P∞‖_{L²(dA)} / ‖P∞‖_{L²(dA)}; ``resolution`` the check of
     :mod:`fokker_planck.resolution` (spectral tail of P∞ and its sign on the grid);
     ``error_vs_exact`` = max over the grid of |P - P_exact| / max P_exact (None when no
-    exact measure is known); ``min_density`` = min P on the grid.
+    exact measure is known); ``min_density`` = min P on the grid.  "The grid" is the basis's
+    Gauss grid (nlat × nphi, :attr:`SphereBasis.points`), where P is evaluated by
+    :meth:`SphereBasis.grid_values`.
 
     ``converged`` is True only when the number is right to ``tolerance``: the residual is
     below it and the result is resolved (tail ≤ tolerance, no negative density beyond it).
@@ -78,6 +88,27 @@ def factor_deflated(operator: FokkerPlanckOperator, matrix: sp.spmatrix):
         raise
 
 
+def symmetry_block(matrix: sp.csr_matrix, lmax: int) -> np.ndarray | None:
+    """Indices of the block of B₀ when ``matrix`` respects one of the symmetry labels below, else None.
+
+    Labels of the real basis function (l, m, part): its sign under the rotation by π about
+    e₃ ((-1)^m), about e₁ ((-1)^(l+m+part)), about e₂ (the product), and its order m
+    (rotations about e₃).  A label is respected when every stored entry joins two equal
+    labels; the block is where every respected label equals that of B₀ (l = m = 0).
+    """
+    from .basis import SpectralLayout
+
+    l, m, part = SpectralLayout(lmax).arrays
+    G = sp.csr_matrix(matrix)
+    rows = np.repeat(np.arange(G.shape[0]), np.diff(G.indptr))
+    cols = G.indices
+    keep = np.ones(G.shape[0], dtype=bool)
+    for label in (m % 2, (l + m + part) % 2, (l + part) % 2, m):
+        if np.array_equal(label[rows], label[cols]):
+            keep &= label == label[0]
+    return None if keep.all() else np.flatnonzero(keep)
+
+
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
     """Solve 𝓛P = 0 with ∫P dA = 1 by one sparse LU of the bordered generator (module docstring).
 
@@ -94,12 +125,18 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     A = operator.matrix + sp.csr_matrix(([1.0], ([0], [0])), shape=operator.matrix.shape)
     rhs = np.zeros(operator.size)
     rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))
-    lu = factor_deflated(operator, A)
-    x = lu.solve(rhs)
+    block = symmetry_block(A, operator.lmax) if operator.model.noise.rank >= 2 else None
+    if block is None:
+        lu = factor_deflated(operator, A)
+        x = lu.solve(rhs)
+    else:
+        lu = factor_deflated(operator, A[block][:, block])
+        x = np.zeros(operator.size)
+        x[block] = lu.solve(rhs[block])
     if not np.all(np.isfinite(x)):
         raise SolverError(_singular_message(operator))
     res = operator.residual_norm(x) / basis.l2_norm(x)
-    P = basis.synthesis(x)
+    P = basis.grid_values(x)  # the grid of the basis, without planning SHTns
     err = None
     if exact is not None:
         Pe = exact(basis.points)
@@ -123,7 +160,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         lmax=operator.lmax,
         tolerance=rtol,
         wall_time_s=wall,
-        counters={"unknowns": operator.size, "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz)},
+        counters={"unknowns": operator.size, "factored_unknowns": operator.size if block is None else int(block.size), "matrix_nnz": int(operator.matrix.nnz), "lu_nnz": int(lu.L.nnz + lu.U.nnz)},
         message="sparse LU of the generator with the mass constraint; "
         + (f"residual {res:.2g} and spectral tail {resolution.tail:.2g} within {rtol:g}" if converged else "; ".join(problems)),
     )
