@@ -128,6 +128,70 @@ def _restriction_matrix(lmax_big: int, lmax: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)), shape=(idx.size, n_big))
 
 
+def _complex_generators(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """L₁, L₂, L₃ and the multiplier n₃ in the complex basis Y_lm of degree ≤ lmax (index l² + l + m).
+
+    The index is degree-major, so the restriction to degree ≤ L is the leading (L+1)² block.
+    """
+    n_full = (lmax + 1) ** 2
+    ls = np.repeat(np.arange(lmax + 1), 2 * np.arange(lmax + 1) + 1)
+    ms = np.arange(n_full) - ls * ls - ls
+    lf, mf = ls.astype(float), ms.astype(float)
+    up = ms < ls
+    cp = np.sqrt((lf[up] - mf[up]) * (lf[up] + mf[up] + 1.0))
+    src = np.arange(n_full)
+    # J₊ has real entries and J₋ = J₊ᵀ
+    jp_r, jp_c = src[up] + 1, src[up]
+    Lx = sp.csr_matrix((np.concatenate([0.5j * cp, 0.5j * cp]), (np.concatenate([jp_r, jp_c]), np.concatenate([jp_c, jp_r]))), shape=(n_full, n_full))
+    Ly = sp.csr_matrix((np.concatenate([0.5 * cp, -0.5 * cp]) + 0j, (np.concatenate([jp_r, jp_c]), np.concatenate([jp_c, jp_r]))), shape=(n_full, n_full))
+    Lz = sp.diags(1j * mf).tocsr()
+    # cos ϑ Y_lm = a_lm Y_{l+1,m} + a_{l-1,m} Y_{l-1,m}
+    ok = ls + 1 <= lmax
+    a = np.sqrt(((lf[ok] + 1) ** 2 - mf[ok] ** 2) / ((2 * lf[ok] + 1) * (2 * lf[ok] + 3)))
+    to = (ls[ok] + 1) ** 2 + (ls[ok] + 1) + ms[ok]
+    Mz = sp.csr_matrix((np.concatenate([a, a]) + 0j, (np.concatenate([to, src[ok]]), np.concatenate([src[ok], to]))), shape=(n_full, n_full))
+    return Lx, Ly, Lz, Mz
+
+
+def _quadratic_drift_matrix(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray) -> sp.csr_matrix:
+    """-Σ_j L_j P M_{ω_j} P for ω_j = w0_j + c W1_ja n_a + c² W2_jab n_a n_b (P: degree ≤ lmax), exact.
+
+    Built in the complex basis of degree ≤ lmax + 1 (:func:`_complex_generators`), where the
+    truncated products P n_a n_b P = P n_a P' n_b P are exact (n_b raises the degree by one),
+    with n₁ = [n₃, L₂] and n₂ = [L₁, n₃]; ω for all j is one sparse matrix of the stacked
+    blocks, and -Σ_j L_j (…) one more product; then the real basis (:func:`_to_real`).
+    """
+    L = int(lmax)
+    n = (L + 1) ** 2
+    K = L + 1
+    Lx, Ly, Lz, Mz = _complex_generators(K)
+    Mx = (Mz @ Ly - Ly @ Mz).tocsr()
+    My = (Lx @ Mz - Mz @ Lx).tocsr()
+    mult = (Mx, My, Mz)
+    rows, cols, vals = [np.arange(3 * n)], [np.tile(np.arange(n), 3)], [np.repeat(np.asarray(w0, dtype=complex), n)]
+
+    def add(M, coef):  # coef[j] · M into the stacked blocks j = 0, 1, 2
+        M = M.tocoo()
+        for j in np.flatnonzero(coef):
+            rows.append(M.row + j * n), cols.append(M.col), vals.append(coef[j] * M.data)
+
+    for a in range(3):
+        if np.any(W1[:, a] != 0):
+            add(mult[a][:n, :n], c * W1[:, a])
+    # n_a n_b = n_b n_a (exact products): the symmetrised coefficients, a ≤ b
+    for a in range(3):
+        for b in range(a, 3):
+            coef = c * c * (W2[:, a, b] + W2[:, b, a] if a != b else W2[:, a, a])
+            if np.any(coef != 0):
+                add(mult[a][:n, :] @ mult[b][:, :n], coef)
+    Omega = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, n))
+    G = sp.hstack([Lj[:n, :n] for Lj in (Lx, Ly, Lz)], format="csr")
+    out = _to_real(-(G @ Omega), L)
+    out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
+    out.eliminate_zeros()
+    return out
+
+
 #: spectral content of ω above its declared degree (relative) that counts as aliasing
 ALIASING_TOL = 1e-12
 
@@ -205,7 +269,10 @@ class FokkerPlanckOperator:
         self.size = self.basis.size
         if model.omega_polynomial() is None:
             check_omega_degree(model)
-        self._gens = rotation_generators(self.lmax)
+
+    @cached_property
+    def _gens(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+        return rotation_generators(self.lmax)
 
     @cached_property
     def _omega_grid(self) -> np.ndarray:
@@ -241,24 +308,7 @@ class FokkerPlanckOperator:
         poly = self.model.omega_polynomial()
         if poly is None:
             return self._drift_matrix_by_columns()
-        w0, W1, W2 = poly
-        c = self.model.casimir
-        deg = 2 if np.any(W2 != 0) else (1 if np.any(W1 != 0) else 0)
-        K = self.lmax + deg
-        R = _restriction_matrix(K, self.lmax)
-        E = R.T.tocsr()
-        M = coordinate_multipliers(K)
-        I = sp.identity((K + 1) ** 2, format="csr")
-        out = sp.csr_matrix((self.size, self.size))
-        for j in range(3):
-            inner = [W1[j, a] * I + c * sum((W2[j, a, b] * M[b] for b in range(3) if W2[j, a, b] != 0), sp.csr_matrix(I.shape)) for a in range(3)]
-            Mw = w0[j] * I + c * sum(M[a] @ inner[a] for a in range(3))
-            Mw_L = (R @ sp.csr_matrix(Mw) @ E).tocsr()
-            out = out - self._gens[j] @ Mw_L
-        out = out.tocsr()
-        out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
-        out.eliminate_zeros()
-        return out
+        return _quadratic_drift_matrix(self.lmax, self.model.casimir, *poly)
 
     def _drift_matrix_by_columns(self) -> sp.csr_matrix:
         """-Σ_j L_j M_{ω_j} for a polynomial ω of any degree d (a non-quadratic h), assembled exactly.
