@@ -29,11 +29,14 @@ def paper(lmax=None):
 COLD = """
 import time, json
 import fokker_planck as fp
-m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))
+fp.Model, fp.rigid_body, fp.Noise, fp.Dissipation, fp.FokkerPlanckProblem, fp.FokkerPlanckOperator, fp.relaxation_spectrum  # loaded before the clock
 t = time.perf_counter()
+m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))
 {body}
 print(json.dumps(time.perf_counter() - t))
 """
+#: the README's call, in a fresh interpreter after the imports: operator, solve, checks, exact-law comparison
+COLD_STEADY = "r = fp.FokkerPlanckProblem(m, lmax=32).steady_state(); assert r.converged and r.error_vs_exact < 1e-13"
 
 
 def cold(body: str, repeats: int = 5) -> float:
@@ -69,8 +72,10 @@ def main() -> dict:
     res["steady_state_lmax32"] = {
         "error_vs_gibbs": r.error_vs_exact,
         "warm_s": warm(steady32),
-        "cold_s": cold("op = fp.FokkerPlanckOperator(m, lmax=32); r = fp.steady_state(op)"),
+        "cold_s": cold(COLD_STEADY, repeats=9),
+        "cold_call": "fp.FokkerPlanckProblem(model, lmax=32).steady_state() (exact-law comparison included), fresh interpreter, after the imports, median of 9",
         "target_s": 0.020,
+        "cold_target_s": 0.005,
         "dedalus_reference_s": 0.66,
     }
 
@@ -146,7 +151,8 @@ def main() -> dict:
 if __name__ == "__main__":
     r = main()
     s, ts, rl = r["steady_state_lmax32"], r["time_step_lmax63"], r["relaxation_time_lmax48"]
-    print(f"steady state lmax 32 (assembly included): warm {s['warm_s'] * 1e3:.1f} ms, cold {s['cold_s'] * 1e3:.1f} ms, error vs Gibbs {s['error_vs_gibbs']:.2e} (target 20 ms; Dedalus 660 ms to 1e-10)")
+    print(f"steady state lmax 32 (assembly included): warm {s['warm_s'] * 1e3:.1f} ms (target 20 ms; Dedalus 660 ms to 1e-10), error vs Gibbs {s['error_vs_gibbs']:.2e}")
+    print(f"fresh-process FokkerPlanckProblem(model, lmax=32).steady_state(), exact law included, after the imports: {s['cold_s'] * 1e3:.1f} ms (target 5 ms)")
     for k in ("sbdf2", "cnab2", "crank-nicolson", "bdf2"):
         print(f"one {k} step at lmax 63: {ts[k]['per_step_s'] * 1e3:.3f} ms (target 0.6 ms; Dedalus 6.3 ms)")
     print(f"matrix-free apply at lmax 63: {ts['matrix_free_apply']['per_apply_s'] * 1e3:.3f} ms; sparse matvec {ts['sparse_matvec']['per_apply_s'] * 1e3:.3f} ms (nnz {ts['sparse_matvec']['nnz']})")
