@@ -270,6 +270,15 @@ class FokkerPlanckOperator:
         if model.omega_polynomial() is None:
             check_omega_degree(model)
 
+    def extended(self, extra: int) -> "FokkerPlanckOperator":
+        """The same generator at degree lmax + ``extra`` (cached).  Galerkin matrices are nested:
+        its matrix restricted to the degrees ≤ lmax is this operator's :attr:`matrix`, so it serves
+        both the solve and the estimate of the truncation error (:mod:`fokker_planck.steady`)."""
+        cache = self.__dict__.setdefault("_extended", {})
+        if extra not in cache:
+            cache[extra] = FokkerPlanckOperator(self.model, lmax=self.lmax + extra)
+        return cache[extra]
+
     @cached_property
     def _gens(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
         return rotation_generators(self.lmax)

@@ -31,11 +31,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .arguments import real
+from .basis import SpectralLayout
 from .errors import SolverError
 from .operators import FokkerPlanckOperator
 from .resolution import Resolution, check_resolution
 
-__all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity", "symmetry_block"]
+__all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity", "symmetry_block", "truncation_error"]
 
 
 @dataclass(frozen=True)
@@ -51,9 +52,10 @@ class SteadyStateResult:
     :meth:`SphereBasis.grid_values`.
 
     ``converged`` is True only when the number is right to ``tolerance``: the residual is
-    below it, the result is resolved (tail ≤ tolerance, no negative density beyond it) and
-    well conditioned (:func:`rounding_sensitivity` ≤ tolerance; high barriers between
-    wells are where it is not).
+    below it, the result is resolved (tail ≤ tolerance, no negative density beyond it, and
+    the estimated truncation error :func:`truncation_error` ≤ tolerance) and well
+    conditioned (:func:`rounding_sensitivity` ≤ tolerance; high barriers between wells are
+    where it is not).  ``counters`` holds both estimates.
     """
 
     coefficients: np.ndarray = field(repr=False)
@@ -102,6 +104,30 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
     return worst
 
 
+#: degrees above lmax that the truncation-error estimate brings in
+TRUNCATION_PROBE_DEGREES = 2
+
+
+def truncation_error(Ghh: sp.spmatrix, Ghl: sp.spmatrix, Glh: sp.spmatrix, x: np.ndarray, solve) -> float:
+    """Estimate ‖x_{L+2} - x_L‖/‖x_L‖: one block Gauss–Seidel step towards the steady state at
+    two more degrees.  The degrees above L driven by x_L, y = -G_hh⁻¹ G_hl x, feed back into the
+    kept ones as δ = -𝓛_L⁻¹ G_lh y (``solve`` applies 𝓛_L⁻¹ with the mass row, which G_lh leaves 0).
+
+    Where the drift is strong against the noise (high Péclet number), that feedback makes the
+    truncation error far larger than the spectral tail of x itself (450× in a case found by
+    review), so the tail alone does not certify the solution.
+    """
+    if Ghh.shape[0] == 0:
+        return 0.0
+    try:
+        y = -spla.splu(sp.csc_matrix(Ghh), permc_spec="COLAMD").solve(Ghl @ x)
+    except RuntimeError:
+        return math.inf
+    delta = solve(-(Glh @ y))
+    est = math.sqrt(float(np.sum(delta**2) + np.sum(y**2))) / float(np.linalg.norm(x))
+    return est if math.isfinite(est) else math.inf
+
+
 def factor_deflated(operator: FokkerPlanckOperator, matrix: sp.spmatrix):
     """Sparse LU of a matrix built from 𝓛, with a singular factor reported as :class:`SolverError`."""
     try:
@@ -145,8 +171,15 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     rtol = real("rtol", rtol, minimum=0.0, strict=True)
     t0 = time.perf_counter()
     basis = operator.basis
+    # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
+    # couples to the degrees that the truncation drops (the estimate of the truncation error below)
+    L, K = operator.lmax, operator.lmax + TRUNCATION_PROBE_DEGREES
+    GK = operator.extended(TRUNCATION_PROBE_DEGREES).matrix
+    lo = SpectralLayout(K).restriction(L)
+    hi = np.setdiff1d(np.arange(GK.shape[0]), lo)
+    G = GK[lo][:, lo].tocsr()
     # row 0 of the generator is identically zero: adding e₀e₀ᵀ imposes the mass
-    A = operator.matrix + sp.csr_matrix(([1.0], ([0], [0])), shape=operator.matrix.shape)
+    A = G + sp.csr_matrix(([1.0], ([0], [0])), shape=G.shape)
     rhs = np.zeros(operator.size)
     rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))
     block = symmetry_block(A, operator.lmax) if operator.model.noise.rank >= 2 else None
@@ -161,7 +194,16 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         x[block] = lu.solve(rhs[block])
     if not np.all(np.isfinite(x)):
         raise SolverError(_singular_message(operator))
-    res = operator.residual_norm(x) / basis.l2_norm(x)
+    res = float(np.linalg.norm(G @ x) / np.linalg.norm(x))  # ‖𝓛P‖/‖P‖ in L²(dA)
+
+    def solve(v: np.ndarray) -> np.ndarray:
+        if block is None:
+            return lu.solve(v)
+        out = np.zeros_like(v)
+        out[block] = lu.solve(v[block])
+        return out
+
+    truncation = truncation_error(GK[hi][:, hi], GK[hi][:, lo], GK[lo][:, hi], x, solve)
     P = basis.grid_values(x)  # the grid of the basis, without planning SHTns
     err = None
     if exact is not None:
@@ -172,6 +214,8 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
+    if not truncation <= rtol:
+        problems.append(f"truncation error estimated at {truncation:.2g} > {rtol:g} (the degrees above lmax {L} still feed back; raise lmax or use lmax = \"auto\")")
     if not sensitivity <= rtol:
         problems.append(
             f"ill-conditioned: rounding errors of the size of the arithmetic's move the solution by {sensitivity:.2g} (relative), "
@@ -192,8 +236,9 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         lmax=operator.lmax,
         tolerance=rtol,
         wall_time_s=wall,
-        counters={"unknowns": operator.size, "factored_unknowns": operator.size if block is None else int(block.size), "matrix_nnz": int(operator.matrix.nnz),
-                  "lu_nnz": int(lu.L.nnz + lu.U.nnz), "rounding_sensitivity": sensitivity},
+        counters={"unknowns": operator.size, "factored_unknowns": operator.size if block is None else int(block.size), "matrix_nnz": int(G.nnz),
+                  "lu_nnz": int(lu.L.nnz + lu.U.nnz), "rounding_sensitivity": sensitivity, "truncation_error": truncation},
         message="sparse LU of the generator with the mass constraint; "
-        + (f"residual {res:.2g} and spectral tail {resolution.tail:.2g} within {rtol:g}" if converged else "; ".join(problems)),
+        + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, truncation error {truncation:.2g} and rounding sensitivity {sensitivity:.2g} within {rtol:g}"
+           if converged else "; ".join(problems)),
     )

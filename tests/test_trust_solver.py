@@ -308,3 +308,16 @@ def test_gibbs_normaliser_out_of_reach_is_a_solver_error(beta, radius):
     h = fp.QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=[-1.0, 0.0, 0.0]) if radius == 1.0 else fp.rigid_body([1, 2, 3])
     with pytest.raises(fp.SolverError, match="out of reach"):
         fp.GibbsDensity(hamiltonian=h, beta=beta, radius=radius).log_z
+
+
+def test_truncation_feedback_at_high_peclet_number_is_not_converged():
+    """Noise-matched dissipation with a strong indefinite A and weak anisotropic noise: at lmax 32
+    the spectral tail was 1e-5, the error 4.7e-3, and tol = 1e-4 was met 'converged'.  The
+    block Gauss-Seidel estimate of the truncation error sees the feedback of the dropped degrees."""
+    A = np.array([[-34.754, 19.927, -26.582], [19.927, -148.345, 58.185], [-26.582, 58.185, -30.93]])
+    V = np.array([[-0.1283, -0.2421, 0.0143], [0.0341, -0.015, 0.0518], [-0.6596, 0.3816, 0.5445]])
+    m = fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=A), noise=fp.Noise(vectors=V), dissipation=fp.Dissipation(0.1, "noise-matched"))
+    for L in (32, 40):
+        r = fp.FokkerPlanckProblem(m, lmax=L, tol=1e-4).steady_state()
+        assert r.counters["truncation_error"] >= r.error_vs_exact  # conservative where it matters
+        assert r.converged == (r.error_vs_exact <= 1e-4), (L, r.error_vs_exact, r.counters)
