@@ -7,7 +7,8 @@ solvers: :meth:`~FokkerPlanckProblem.steady_state`, :meth:`~FokkerPlanckProblem.
 :meth:`~FokkerPlanckProblem.spectrum`.
 
 ``lmax="auto"`` picks the truncation degree: the steady state is solved at
-:data:`AUTO_START`, and while its spectral tail is above ``tol`` the degree predicted by
+:data:`AUTO_START`, and while it is not resolved (spectral tail, sign, or estimated
+truncation error above ``tol``: :mod:`fokker_planck.steady`) the degree predicted by
 the geometric decay of its degree norms (:func:`fokker_planck.resolution.predict_lmax`,
 at least ×1.25 and at most ×2 per try) is tried next, up to :data:`AUTO_MAX`.  The
 chosen degree and the tries are in :attr:`FokkerPlanckProblem.lmax_choice`.
@@ -86,8 +87,9 @@ class FokkerPlanckProblem:
                 r = steady_state(op, rtol=self.tol)
             except SolverError as exc:
                 raise SolverError(f"lmax = 'auto' resolves the steady state, and {exc}; give lmax explicitly") from None
-            tries.append({"lmax": L, "tail": r.resolution.tail, "min_over_max": r.resolution.min_over_max})
-            if r.resolution.resolved:
+            trunc = r.counters["truncation_error"]
+            tries.append({"lmax": L, "tail": r.resolution.tail, "min_over_max": r.resolution.min_over_max, "truncation_error": trunc})
+            if r.resolution.resolved and trunc <= self.tol:
                 return op, tries
             if L >= cap:
                 raise SolverError(f"lmax = 'auto': no degree up to {cap} resolves the steady state to tol = {self.tol:g} "
