@@ -202,7 +202,8 @@ def evolve(
     ``method`` (a name of :data:`~fokker_planck.timestepping.SCHEMES`) ``dt`` is required
     and every output time must be a whole number of steps.
     ``steady_tol``: stop at the first output time where ‖P - P∞‖/‖P∞‖ < steady_tol, P∞
-    the direct steady state.  ``tol``: the resolution tolerance of the final density.
+    the direct steady state.  ``tol``: the tolerance of ``converged`` (resolution and sign of
+    the densities, and a fixed-step scheme's estimated time error).
     ``callback(t, x, observables)`` is called at t = 0 and every output time (e.g. to write
     snapshots as they come, so an interrupted run keeps them).
 
