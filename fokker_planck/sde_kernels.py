@@ -25,19 +25,29 @@ FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
 __all__ = ["so3_lie_trotter", "so3_strang", "heavy_top_lie_trotter", "heavy_top_strang"]
 
 
+@njit(cache=True, inline="always")
+def _so3_coefficients(A, bvec, Km):
+    """(A, b, K) as one tuple of 21 numbers, so that the particle loops keep them in registers."""
+    return (
+        A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2],
+        bvec[0], bvec[1], bvec[2],
+        Km[0, 0], Km[0, 1], Km[0, 2], Km[1, 0], Km[1, 1], Km[1, 2], Km[2, 0], Km[2, 1], Km[2, 2],
+    )
+
+
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _omega(p0, p1, p2, A, bvec, Km):
-    """ω = -g + K (g × Π) with g = AΠ + b (:meth:`Model.omega_coefficients`)."""
-    g0 = A[0, 0] * p0 + A[0, 1] * p1 + A[0, 2] * p2 + bvec[0]
-    g1 = A[1, 0] * p0 + A[1, 1] * p1 + A[1, 2] * p2 + bvec[1]
-    g2 = A[2, 0] * p0 + A[2, 1] * p1 + A[2, 2] * p2 + bvec[2]
+def _omega(p0, p1, p2, C):
+    """ω = -g + K (g × Π) with g = AΠ + b (:meth:`Model.omega_coefficients`), C = (A, b, K)."""
+    g0 = C[0] * p0 + C[1] * p1 + C[2] * p2 + C[9]
+    g1 = C[3] * p0 + C[4] * p1 + C[5] * p2 + C[10]
+    g2 = C[6] * p0 + C[7] * p1 + C[8] * p2 + C[11]
     c0 = g1 * p2 - g2 * p1
     c1 = g2 * p0 - g0 * p2
     c2 = g0 * p1 - g1 * p0
     return (
-        -g0 + Km[0, 0] * c0 + Km[0, 1] * c1 + Km[0, 2] * c2,
-        -g1 + Km[1, 0] * c0 + Km[1, 1] * c1 + Km[1, 2] * c2,
-        -g2 + Km[2, 0] * c0 + Km[2, 1] * c1 + Km[2, 2] * c2,
+        -g0 + C[12] * c0 + C[13] * c1 + C[14] * c2,
+        -g1 + C[15] * c0 + C[16] * c1 + C[17] * c2,
+        -g2 + C[18] * c0 + C[19] * c1 + C[20] * c2,
     )
 
 
@@ -105,10 +115,11 @@ def so3_lie_trotter(P, nsteps, dt, A, bvec, Km, sig, rng):
     ξ = Σ_i σ_i ΔW_i.  Weak order 1.  P (n, 3) is updated in place."""
     sq = math.sqrt(dt)
     k = sig.shape[0]
+    C = _so3_coefficients(A, bvec, Km)
     for _ in range(nsteps):
         for i in range(P.shape[0]):
             p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
-            o0, o1, o2 = _omega(p0, p1, p2, A, bvec, Km)
+            o0, o1, o2 = _omega(p0, p1, p2, C)
             p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
             x0 = 0.0
             x1 = 0.0
@@ -121,35 +132,6 @@ def so3_lie_trotter(P, nsteps, dt, A, bvec, Km, sig, rng):
             p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
             P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
 
-
-@njit(cache=True, inline="always", fastmath=FASTMATH)
-def _half_drift(p0, p1, p2, h, A, bvec, Km):
-    """Explicit midpoint in the Lie algebra (2nd order), Cayley map: one drift half-step h."""
-    o0, o1, o2 = _omega(p0, p1, p2, A, bvec, Km)
-    m0, m1, m2 = _cayley(0.5 * h * o0, 0.5 * h * o1, 0.5 * h * o2, p0, p1, p2)
-    o0, o1, o2 = _omega(m0, m1, m2, A, bvec, Km)
-    return _cayley(h * o0, h * o1, h * o2, p0, p1, p2)
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def so3_strang(P, nsteps, dt, A, bvec, Km, sig, rng):
-    """Symmetric split: half drift (midpoint), the noise by the Ninomiya–Victoir
-    composition of the exact single-axis rotations exp(-σ̂_i ΔW_i) in a random order
-    (forward or backward with probability ½), half drift.  Weak order 2."""
-    sq = math.sqrt(dt)
-    k = sig.shape[0]
-    h = 0.5 * dt
-    for _ in range(nsteps):
-        for i in range(P.shape[0]):
-            p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
-            p0, p1, p2 = _half_drift(p0, p1, p2, h, A, bvec, Km)
-            forward = rng.random() < 0.5
-            for jj in range(k):
-                j = jj if forward else k - 1 - jj
-                z = -rng.standard_normal() * sq
-                p0, p1, p2 = _rotate(sig[j, 0] * z, sig[j, 1] * z, sig[j, 2] * z, p0, p1, p2)
-            p0, p1, p2 = _half_drift(p0, p1, p2, h, A, bvec, Km)
-            P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
 
 
 # ---------------------------------------------------------------------------------
@@ -212,32 +194,32 @@ def _act_cayley(x0, x1, x2, u0, u1, u2, t, P0, P1, P2, G0, G1, G2):
     return RP0 + q0, RP1 + q1, RP2 + q2, RG0, RG1, RG2
 
 
-@njit(cache=True, inline="always", fastmath=FASTMATH)
-def _ht_generator(P0, P1, P2, G0, G1, G2, A, mgchi, theta, casimir_kind):
-    """(ξ, u) of the deterministic drift: Lie–Poisson (-Ω, -mgχ) plus the double bracket."""
-    O0 = A[0, 0] * P0 + A[0, 1] * P1 + A[0, 2] * P2
-    O1 = A[1, 0] * P0 + A[1, 1] * P1 + A[1, 2] * P2
-    O2 = A[2, 0] * P0 + A[2, 1] * P1 + A[2, 2] * P2
-    x0, x1, x2 = -O0, -O1, -O2
-    u0, u1, u2 = -mgchi[0], -mgchi[1], -mgchi[2]
-    if theta > 0.0:
-        w10, w11, w12 = _cross(G0, G1, G2, O0, O1, O2)  # w₁ = Γ × Ω
-        u0 -= theta * w10
-        u1 -= theta * w11
-        u2 -= theta * w12
-        if casimir_kind == 0:
-            a0, a1, a2 = _cross(P0, P1, P2, O0, O1, O2)
-            b0, b1, b2 = _cross(G0, G1, G2, mgchi[0], mgchi[1], mgchi[2])
-            x0 -= theta * (a0 + b0)  # w₂ = Π × Ω + mg Γ × χ
-            x1 -= theta * (a1 + b1)
-            x2 -= theta * (a2 + b2)
-    return x0, x1, x2, u0, u1, u2
+@njit(cache=True, inline="always")
+def _ht_coefficients(A, mgchi, theta, casimir_kind):
+    """(A, mgχ, θ, θ₂) as one tuple, θ₂ = θ for the "Pi.Gamma" bracket (casimir_kind 0) else 0."""
+    th2 = theta if casimir_kind == 0 else 0.0
+    return (
+        A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2],
+        mgchi[0], mgchi[1], mgchi[2], theta, th2,
+    )
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _ht_noise(P0, P1, P2, G0, G1, G2, sig, eta, j, z):
-    """Exact flow of the i-th noise generator (-σ_i, -η_i) over a Brownian increment z."""
-    return _act(-sig[j, 0], -sig[j, 1], -sig[j, 2], -eta[j, 0], -eta[j, 1], -eta[j, 2], z, P0, P1, P2, G0, G1, G2)
+def _ht_generator(P0, P1, P2, G0, G1, G2, H):
+    """(ξ, u) of the deterministic drift: Lie–Poisson (-Ω, -mgχ) plus the double bracket
+    θ(-Γ × Ω in u; -(Π × Ω + mg Γ × χ) in ξ for "Pi.Gamma"), H = :func:`_ht_coefficients`.
+    Without branches: a zero θ adds exact zeros."""
+    O0 = H[0] * P0 + H[1] * P1 + H[2] * P2
+    O1 = H[3] * P0 + H[4] * P1 + H[5] * P2
+    O2 = H[6] * P0 + H[7] * P1 + H[8] * P2
+    w0, w1, w2 = _cross(G0, G1, G2, O0, O1, O2)  # w₁ = Γ × Ω
+    a0, a1, a2 = _cross(P0, P1, P2, O0, O1, O2)
+    b0, b1, b2 = _cross(G0, G1, G2, H[9], H[10], H[11])
+    th, th2 = H[12], H[13]
+    return (
+        -O0 - th2 * (a0 + b0), -O1 - th2 * (a1 + b1), -O2 - th2 * (a2 + b2),
+        -H[9] - th * w0, -H[10] - th * w1, -H[11] - th * w2,
+    )
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -247,10 +229,11 @@ def heavy_top_lie_trotter(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta
     (Π, Γ), updated in place.  Weak order 1."""
     sq = math.sqrt(dt)
     k = sig.shape[0]
+    H = _ht_coefficients(A, mgchi, theta, casimir_kind)
     for _ in range(nsteps):
         for i in range(X.shape[0]):
             P0, P1, P2, G0, G1, G2 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
-            x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, A, mgchi, theta, casimir_kind)
+            x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
             P0, P1, P2, G0, G1, G2 = _act_cayley(x0, x1, x2, u0, u1, u2, dt, P0, P1, P2, G0, G1, G2)
             x0 = x1 = x2 = u0 = u1 = u2 = 0.0
             for j in range(k):
@@ -265,28 +248,226 @@ def heavy_top_lie_trotter(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta
             X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = P0, P1, P2, G0, G1, G2
 
 
+# ---------------------------------------------------------------------------------
+# Strang, both systems: passes over blocks of LANES particles
+# ---------------------------------------------------------------------------------
+# A step of a block: draw its random numbers (scalar: the Generator), then sweep its states
+# (structure of arrays) with the half drift, the k noise rotations and the half drift —
+# loops without calls or unpredictable branches, which the compiler vectorises.  The
+# random numbers are drawn particle by particle in step order, as a per-particle loop
+# would, so neither the block size nor the chunking of steps changes a bit.
+
+#: particles per block: its states and random numbers (a few tens of kB) stay in the L1 cache
+LANES = 512
+#: sin θ = θ Σ_q _SIN[q] θ^{2q} and 1 - cos θ = θ² Σ_q _VERS[q] θ^{2q} for θ² ≤ SERIES_MAX_THETA2,
+#: where the first neglected terms are below 1e-17 relative; math.sin beyond (rare: |θ| > 1)
+_SIN = np.array([(-1.0) ** q / math.factorial(2 * q + 1) for q in range(9)])
+_VERS = np.array([(-1.0) ** q / math.factorial(2 * q + 2) for q in range(9)])
+SERIES_MAX_THETA2 = 1.0
+
+
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _ht_half_drift(P0, P1, P2, G0, G1, G2, h, A, mgchi, theta, casimir_kind):
-    x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, A, mgchi, theta, casimir_kind)
-    M = _act_cayley(x0, x1, x2, u0, u1, u2, 0.5 * h, P0, P1, P2, G0, G1, G2)
-    x0, x1, x2, u0, u1, u2 = _ht_generator(M[0], M[1], M[2], M[3], M[4], M[5], A, mgchi, theta, casimir_kind)
-    return _act_cayley(x0, x1, x2, u0, u1, u2, h, P0, P1, P2, G0, G1, G2)
+def _sin_vers_series(t2):
+    """(sin θ / θ, (1 - cos θ) / θ²) from θ² ≤ SERIES_MAX_THETA2 (Horner, no branch)."""
+    s = _SIN[8]
+    c = _VERS[8]
+    for q in range(7, -1, -1):
+        s = s * t2 + _SIN[q]
+        c = c * t2 + _VERS[q]
+    return s, c
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def heavy_top_strang(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta, rng):
-    """Half drift (midpoint), Ninomiya–Victoir noise composition, half drift.  Weak order 2."""
-    sq = math.sqrt(dt)
+@njit(cache=True)
+def _unit_axes(V, sign):
+    """sign × rows of V as (unit vectors, norms); a zero row gives the zero axis (no rotation)."""
+    k = V.shape[0]
+    U = np.zeros((k, 3))
+    r = np.zeros(k)
+    for j in range(k):
+        r[j] = math.sqrt(V[j, 0] * V[j, 0] + V[j, 1] * V[j, 1] + V[j, 2] * V[j, 2])
+        if r[j] > 0.0:
+            for c in range(3):
+                U[j, c] = sign * V[j, c] / r[j]
+    return U, r
+
+
+@njit(cache=True)
+def _draw_block(rng, m, k, scale, radius, fw, Z, SX, nbig):
+    """The random numbers of one block, particle by particle: the order (forward when a uniform
+    is below ½), then the k Brownian increments z = scale·N(0, 1) in the order they act.
+    For the rare angle θ = z·radius beyond the series' range, the exact sin θ, 1 - cos θ
+    (as 2 sin²(θ/2)), (1 - cos θ)/θ and 1 - sin θ/θ go to SX[:, jj, i], counted in nbig[jj]."""
+    nbig[:] = 0
+    for i in range(m):
+        f = rng.random() < 0.5
+        fw[i] = f
+        for jj in range(k):
+            z = rng.standard_normal() * scale
+            Z[jj, i] = z
+            th = z * radius[jj if f else k - 1 - jj]
+            if th * th > SERIES_MAX_THETA2:
+                s = math.sin(th)
+                h = math.sin(0.5 * th)
+                c = 2.0 * h * h
+                SX[0, jj, i], SX[1, jj, i], SX[2, jj, i], SX[3, jj, i] = s, c, c / th, 1.0 - s / th
+                nbig[jj] += 1
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _noise_angle(f, zi, a, b):
+    """Axis (n₀, n₁, n₂) = a[:3] going forward (f), b[:3] backward; θ = zi·r (r = a[3] or b[3]),
+    θ², and sin θ/θ, (1 - cos θ)/θ² by the series (valid for θ² ≤ SERIES_MAX_THETA2)."""
+    n0, n1, n2, r = (a[0], a[1], a[2], a[3]) if f else (b[0], b[1], b[2], b[3])
+    th = zi * r
+    t2 = th * th
+    sr, cr = _sin_vers_series(min(t2, SERIES_MAX_THETA2))
+    return n0, n1, n2, th, t2, sr, cr
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _rodrigues(n0, n1, n2, s, c, v0, v1, v2):
+    """R v = v + s n × v + c n × (n × v): the rotation by θ about the unit n (s = sin θ, c = 1 - cos θ)."""
+    d = n0 * v0 + n1 * v1 + n2 * v2
+    w0, w1, w2 = _cross(n0, n1, n2, v0, v1, v2)
+    return v0 + s * w0 + c * (n0 * d - v0), v1 + s * w1 + c * (n1 * d - v1), v2 + s * w2 + c * (n2 * d - v2)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _so3_drift_pass(x0, x1, x2, m, h, C):
+    """Drift half-step h of a block: explicit midpoint in the Lie algebra (2nd order), Cayley map."""
+    for i in range(m):
+        p0, p1, p2 = x0[i], x1[i], x2[i]
+        o0, o1, o2 = _omega(p0, p1, p2, C)
+        m0, m1, m2 = _cayley(0.5 * h * o0, 0.5 * h * o1, 0.5 * h * o2, p0, p1, p2)
+        o0, o1, o2 = _omega(m0, m1, m2, C)
+        x0[i], x1[i], x2[i] = _cayley(h * o0, h * o1, h * o2, p0, p1, p2)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _so3_noise_pass(x0, x1, x2, m, fw, z, SX, a, b, exact):
+    """The exact rotation by θ = z·r about n of each particle of a block, (n, r) = a (forward
+    order) or b (backward), a and b = (n₀, n₁, n₂, r).  ``exact``: some θ² of the block is
+    beyond the series, whose (sin θ, 1 - cos θ) are then taken from SX (a slower loop)."""
+    if exact:
+        for i in range(m):
+            n0, n1, n2, th, t2, sr, cr = _noise_angle(fw[i], z[i], a, b)
+            s, c = th * sr, t2 * cr
+            if t2 > SERIES_MAX_THETA2:
+                s, c = SX[0, i], SX[1, i]
+            x0[i], x1[i], x2[i] = _rodrigues(n0, n1, n2, s, c, x0[i], x1[i], x2[i])
+    else:
+        for i in range(m):
+            n0, n1, n2, th, t2, sr, cr = _noise_angle(fw[i], z[i], a, b)
+            x0[i], x1[i], x2[i] = _rodrigues(n0, n1, n2, th * sr, t2 * cr, x0[i], x1[i], x2[i])
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def so3_strang(P, nsteps, dt, A, bvec, Km, sig, rng):
+    """Symmetric split: half drift (midpoint), the noise by the Ninomiya–Victoir
+    composition of the exact single-axis rotations exp(-σ̂_i ΔW_i) in a random order
+    (forward or backward with probability ½), half drift.  Weak order 2."""
+    n = P.shape[0]
     k = sig.shape[0]
+    if n == 0:
+        return
     h = 0.5 * dt
+    C = _so3_coefficients(A, bvec, Km)
+    U, r = _unit_axes(sig, 1.0)
+    S = np.empty((3, n))
+    for i in range(n):
+        S[0, i], S[1, i], S[2, i] = P[i, 0], P[i, 1], P[i, 2]
+    B = min(LANES, n)
+    fw = np.zeros(B, dtype=np.bool_)
+    Z = np.zeros((k, B))
+    SX = np.zeros((4, k, B))
+    nbig = np.zeros(k, dtype=np.int64)
     for _ in range(nsteps):
-        for i in range(X.shape[0]):
-            P0, P1, P2, G0, G1, G2 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
-            P0, P1, P2, G0, G1, G2 = _ht_half_drift(P0, P1, P2, G0, G1, G2, h, A, mgchi, theta, casimir_kind)
-            forward = rng.random() < 0.5
+        for lo in range(0, n, B):
+            m = min(B, n - lo)
+            _draw_block(rng, m, k, -math.sqrt(dt), r, fw, Z, SX, nbig)
+            x0, x1, x2 = S[0, lo:lo + m], S[1, lo:lo + m], S[2, lo:lo + m]
+            _so3_drift_pass(x0, x1, x2, m, h, C)
             for jj in range(k):
-                j = jj if forward else k - 1 - jj
-                z = rng.standard_normal() * sq
-                P0, P1, P2, G0, G1, G2 = _ht_noise(P0, P1, P2, G0, G1, G2, sig, eta, j, z)
-            P0, P1, P2, G0, G1, G2 = _ht_half_drift(P0, P1, P2, G0, G1, G2, h, A, mgchi, theta, casimir_kind)
-            X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = P0, P1, P2, G0, G1, G2
+                jb = k - 1 - jj
+                _so3_noise_pass(x0, x1, x2, m, fw, Z[jj], SX[:, jj], (U[jj, 0], U[jj, 1], U[jj, 2], r[jj]), (U[jb, 0], U[jb, 1], U[jb, 2], r[jb]), nbig[jj] > 0)
+            _so3_drift_pass(x0, x1, x2, m, h, C)
+    for i in range(n):
+        P[i, 0], P[i, 1], P[i, 2] = S[0, i], S[1, i], S[2, i]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _ht_drift_pass(y0, y1, y2, y3, y4, y5, m, h, H):
+    """Drift half-step h of a block: explicit midpoint (generator at the Cayley half-way state)."""
+    for i in range(m):
+        P0, P1, P2, G0, G1, G2 = y0[i], y1[i], y2[i], y3[i], y4[i], y5[i]
+        x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
+        M0, M1, M2, M3, M4, M5 = _act_cayley(x0, x1, x2, u0, u1, u2, 0.5 * h, P0, P1, P2, G0, G1, G2)
+        x0, x1, x2, u0, u1, u2 = _ht_generator(M0, M1, M2, M3, M4, M5, H)
+        y0[i], y1[i], y2[i], y3[i], y4[i], y5[i] = _act_cayley(x0, x1, x2, u0, u1, u2, h, P0, P1, P2, G0, G1, G2)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _ht_noise_lane(n0, n1, n2, s, c, e, g, zi, u0, u1, u2, P0, P1, P2, G0, G1, G2):
+    """exp(z(ξ, u)) (Π, Γ) with ξ = r n, A = zξ× = θN (θ = zr, N = n×), s = sin θ, c = 1 - cos θ,
+    e = (1 - cos θ)/θ, g = 1 - sin θ/θ: R = I + sN + cN² and b = z(u + eNu + gN²u)
+    (module docstring); Π ← RΠ + b × RΓ, Γ ← RΓ."""
+    RP0, RP1, RP2 = _rodrigues(n0, n1, n2, s, c, P0, P1, P2)
+    RG0, RG1, RG2 = _rodrigues(n0, n1, n2, s, c, G0, G1, G2)
+    v0, v1, v2 = zi * u0, zi * u1, zi * u2
+    b0, b1, b2 = _rodrigues(n0, n1, n2, e, g, v0, v1, v2)
+    q0, q1, q2 = _cross(b0, b1, b2, RG0, RG1, RG2)
+    return RP0 + q0, RP1 + q1, RP2 + q2, RG0, RG1, RG2
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _ht_noise_pass(y0, y1, y2, y3, y4, y5, m, fw, z, SX, a, b, exact):
+    """The exact action of exp(z(ξ, u)) on each particle of a block (:func:`_ht_noise_lane`):
+    (n, r, u) = a (forward order) or b (backward), a and b = (n₀, n₁, n₂, r, u₀, u₁, u₂).
+    ``exact``: some θ² of the block is beyond the series (coefficients from SX, a slower loop)."""
+    for i in range(m):
+        f = fw[i]
+        zi = z[i]
+        n0, n1, n2, th, t2, sr, cr = _noise_angle(f, zi, a, b)
+        u0, u1, u2 = (a[4], a[5], a[6]) if f else (b[4], b[5], b[6])
+        s, c, e, g = th * sr, t2 * cr, th * cr, 1.0 - sr
+        if exact and t2 > SERIES_MAX_THETA2:
+            s, c, e, g = SX[0, i], SX[1, i], SX[2, i], SX[3, i]
+        y0[i], y1[i], y2[i], y3[i], y4[i], y5[i] = _ht_noise_lane(n0, n1, n2, s, c, e, g, zi, u0, u1, u2, y0[i], y1[i], y2[i], y3[i], y4[i], y5[i])
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def heavy_top_strang(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta, rng):
+    """Half drift (midpoint), Ninomiya–Victoir composition of the exact actions of the noise
+    generators -(σ_i, η_i) over ΔW_i in a random order, half drift.  Weak order 2."""
+    n = X.shape[0]
+    k = sig.shape[0]
+    if n == 0:
+        return
+    h = 0.5 * dt
+    H = _ht_coefficients(A, mgchi, theta, casimir_kind)
+    U, r = _unit_axes(sig, -1.0)
+    S = np.empty((6, n))
+    for i in range(n):
+        for c in range(6):
+            S[c, i] = X[i, c]
+    B = min(LANES, n)
+    fw = np.zeros(B, dtype=np.bool_)
+    Z = np.zeros((k, B))
+    SX = np.zeros((4, k, B))
+    nbig = np.zeros(k, dtype=np.int64)
+    for _ in range(nsteps):
+        for lo in range(0, n, B):
+            m = min(B, n - lo)
+            _draw_block(rng, m, k, math.sqrt(dt), r, fw, Z, SX, nbig)
+            y0, y1, y2 = S[0, lo:lo + m], S[1, lo:lo + m], S[2, lo:lo + m]
+            y3, y4, y5 = S[3, lo:lo + m], S[4, lo:lo + m], S[5, lo:lo + m]
+            _ht_drift_pass(y0, y1, y2, y3, y4, y5, m, h, H)
+            for jj in range(k):
+                jb = k - 1 - jj
+                _ht_noise_pass(y0, y1, y2, y3, y4, y5, m, fw, Z[jj], SX[:, jj],
+                               (U[jj, 0], U[jj, 1], U[jj, 2], r[jj], -eta[jj, 0], -eta[jj, 1], -eta[jj, 2]),
+                               (U[jb, 0], U[jb, 1], U[jb, 2], r[jb], -eta[jb, 0], -eta[jb, 1], -eta[jb, 2]), nbig[jj] > 0)
+            _ht_drift_pass(y0, y1, y2, y3, y4, y5, m, h, H)
+    for i in range(n):
+        for c in range(6):
+            X[i, c] = S[c, i]
