@@ -2,7 +2,9 @@
 
 Schemes are data in :data:`SDE_SCHEMES`, each with its declared weak order; the kernels
 are in :mod:`fokker_planck.sde_kernels` (every update a group action, so |Π| — or |Γ|²
-and Π·Γ — are kept to round-off).
+and Π·Γ — are kept to round-off).  The registry names them; numba and the compiled
+kernels are imported when a kernel is first asked for (:meth:`SDEScheme.kernel`), not
+when this module is.
 
 Reproducibility: particles are cut into fixed *streams* of :data:`STREAM_SIZE`; stream
 s draws from ``Generator(SFC64(SeedSequence(seed, spawn_key=(s,))))``.  Results depend
@@ -37,7 +39,6 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import sde_kernels as K
 from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import HeavyTop, Model
@@ -104,31 +105,45 @@ class SDEScheme:
     weak_order: int
     citation: str
     summary: str
-    so3_kernel: Callable
-    heavy_top_kernel: Callable
+    #: names in :mod:`fokker_planck.sde_kernels` of the kernels for so(3) and the heavy top
+    kernel_names: tuple[str, str]
     max_relaxation_step: float
+
+    def kernel(self, dim: int) -> Callable:
+        """The compiled kernel for states of dimension 3 (so(3)) or 6 (heavy top); the first
+        call imports :mod:`fokker_planck.sde_kernels` (numba)."""
+        from . import sde_kernels
+
+        return getattr(sde_kernels, self.kernel_names[0 if dim == 3 else 1])
+
+    @property
+    def so3_kernel(self) -> Callable:
+        return self.kernel(3)
+
+    @property
+    def heavy_top_kernel(self) -> Callable:
+        return self.kernel(6)
 
 
 SDE_SCHEMES: dict[str, SDEScheme] = {
     s.name: s
     for s in (
         SDEScheme(
-            "lie-trotter",
-            1,
-            "H. F. Trotter, Proc. AMS 10 (1959) 545; the paper's split step (appendix 'Numerical scheme')",
-            "Lie-Euler drift rotation (Cayley), then the noise rotation exp(-(sum_i sigma_i dW_i)^)",
-            K.so3_lie_trotter,
-            K.heavy_top_lie_trotter,
-            0.15,
+            name="lie-trotter",
+            weak_order=1,
+            citation="H. F. Trotter, Proc. AMS 10 (1959) 545; the paper's split step (appendix 'Numerical scheme')",
+            summary="Lie-Euler drift rotation (Cayley), then the noise rotation exp(-(sum_i sigma_i dW_i)^)",
+            kernel_names=("so3_lie_trotter", "heavy_top_lie_trotter"),
+            max_relaxation_step=0.15,
         ),
         SDEScheme(
-            "strang",
-            2,
-            "G. Strang, SIAM J. Numer. Anal. 5 (1968) 506; S. Ninomiya, N. Victoir, Appl. Math. Finance 15 (2008) 107",
-            "half drift (Lie midpoint), exact single-axis noise rotations in random order, half drift",
-            K.so3_strang,
-            K.heavy_top_strang,
-            1.0,
+            name="strang",
+            weak_order=2,
+            citation="G. Strang, SIAM J. Numer. Anal. 5 (1968) 506; S. Ninomiya, N. Victoir, Appl. Math. Finance 15 (2008) 107",
+            summary="half drift (Lie midpoint), exact single-axis noise rotations (Rodrigues) in random order, half drift; "
+            "vectorised over blocks of particles, random numbers drawn per particle in step order",
+            kernel_names=("so3_strang", "heavy_top_strang"),
+            max_relaxation_step=1.0,
         ),
     )
 }
@@ -522,7 +537,7 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
     """Worker: run the given stream indices; returns (finals, snapshots, accumulators)."""
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
-    kernel = scheme.so3_kernel if d == 3 else scheme.heavy_top_kernel
+    kernel = scheme.kernel(d)
     accs = [f() for f in acc_factories]
     finals, snaps = {}, {i: {} for i in snapshot_idx}
     for s in streams:

@@ -424,15 +424,23 @@ def _ht_noise_pass(y0, y1, y2, y3, y4, y5, m, fw, z, SX, a, b, exact):
     """The exact action of exp(z(ξ, u)) on each particle of a block (:func:`_ht_noise_lane`):
     (n, r, u) = a (forward order) or b (backward), a and b = (n₀, n₁, n₂, r, u₀, u₁, u₂).
     ``exact``: some θ² of the block is beyond the series (coefficients from SX, a slower loop)."""
-    for i in range(m):
-        f = fw[i]
-        zi = z[i]
-        n0, n1, n2, th, t2, sr, cr = _noise_angle(f, zi, a, b)
-        u0, u1, u2 = (a[4], a[5], a[6]) if f else (b[4], b[5], b[6])
-        s, c, e, g = th * sr, t2 * cr, th * cr, 1.0 - sr
-        if exact and t2 > SERIES_MAX_THETA2:
-            s, c, e, g = SX[0, i], SX[1, i], SX[2, i], SX[3, i]
-        y0[i], y1[i], y2[i], y3[i], y4[i], y5[i] = _ht_noise_lane(n0, n1, n2, s, c, e, g, zi, u0, u1, u2, y0[i], y1[i], y2[i], y3[i], y4[i], y5[i])
+    if exact:
+        for i in range(m):
+            f, zi = fw[i], z[i]
+            n0, n1, n2, th, t2, sr, cr = _noise_angle(f, zi, a, b)
+            u0, u1, u2 = (a[4], a[5], a[6]) if f else (b[4], b[5], b[6])
+            s, c, e, g = th * sr, t2 * cr, th * cr, 1.0 - sr
+            if t2 > SERIES_MAX_THETA2:
+                s, c, e, g = SX[0, i], SX[1, i], SX[2, i], SX[3, i]
+            y0[i], y1[i], y2[i], y3[i], y4[i], y5[i] = _ht_noise_lane(n0, n1, n2, s, c, e, g, zi, u0, u1, u2, y0[i], y1[i], y2[i], y3[i], y4[i], y5[i])
+    else:
+        for i in range(m):
+            f, zi = fw[i], z[i]
+            n0, n1, n2, th, t2, sr, cr = _noise_angle(f, zi, a, b)
+            u0, u1, u2 = (a[4], a[5], a[6]) if f else (b[4], b[5], b[6])
+            y0[i], y1[i], y2[i], y3[i], y4[i], y5[i] = _ht_noise_lane(
+                n0, n1, n2, th * sr, t2 * cr, th * cr, 1.0 - sr, zi, u0, u1, u2, y0[i], y1[i], y2[i], y3[i], y4[i], y5[i]
+            )
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")

@@ -133,15 +133,16 @@ def test_heavy_top_rates_scale_with_the_initial_momentum():
 def test_a_state_that_turns_non_finite_is_a_solver_error(monkeypatch):
     """The driver checks every chunk; a state that overflows names the particle and the step."""
 
+    real_kernel = K.so3_lie_trotter
+
     def bad_kernel(P, nsteps, dt, *args):
-        K.so3_lie_trotter(P, nsteps, dt, *args)
+        real_kernel(P, nsteps, dt, *args)
         bad_kernel.steps += nsteps
         if bad_kernel.steps >= 37:
             P[5, 1] = np.inf
 
     bad_kernel.steps = 0
-    monkeypatch.setitem(sde.SDE_SCHEMES, "lie-trotter", fp.get_sde_scheme("lie-trotter").__class__(
-        **{**fp.get_sde_scheme("lie-trotter").__dict__, "so3_kernel": bad_kernel}))
+    monkeypatch.setattr(K, "so3_lie_trotter", bad_kernel)  # the registry resolves kernels by name at run time
     monkeypatch.setattr(sde, "FIRST_CHUNK_PARTICLE_STEPS", 1)
     monkeypatch.setattr(sde, "CHUNK_SECONDS", 1e-12)  # one step per call
     with pytest.raises(fp.SolverError, match=r"particle 5 is not finite after step 37 \(t = 0\.37; finite after step 36\)"):
