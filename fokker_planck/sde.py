@@ -139,7 +139,8 @@ SDE_SCHEMES: dict[str, SDEScheme] = {
         SDEScheme(
             name="strang",
             weak_order=2,
-            citation="G. Strang, SIAM J. Numer. Anal. 5 (1968) 506; S. Ninomiya, N. Victoir, Appl. Math. Finance 15 (2008) 107",
+            citation="G. Strang, SIAM J. Numer. Anal. 5 (1968) 506; S. Ninomiya, N. Victoir, Appl. Math. Finance 15 (2008) 107; "
+            "O. Rodrigues, J. Math. Pures Appl. 5 (1840) 380 (the exact single-axis rotations)",
             summary="half drift (Lie midpoint), exact single-axis noise rotations (Rodrigues) in random order, half drift; "
             "vectorised over blocks of particles, random numbers drawn per particle in step order",
             kernel_names=("so3_strang", "heavy_top_strang"),
