@@ -20,11 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
-import fokker_planck as fp
-from fokker_planck.files import write_json
-from fokker_planck.provenance import provenance
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # measure this checkout's package, not whichever one is installed
 
-OUT = Path(__file__).resolve().parent / "results" / "benchmarks-sampler.json"
+import fokker_planck as fp  # noqa: E402
+from fokker_planck.files import write_json  # noqa: E402
+from fokker_planck.provenance import provenance  # noqa: E402
+
+OUT = ROOT / "validation" / "results" / "benchmarks-sampler.json"
 SCHEMES = ("lie-trotter", "strang")
 #: issue 13: Strang at >= this fraction of Lie–Trotter's throughput, and the paper's run within PAPER_RUN_TARGET_S
 RATIO_TARGET = 0.6
@@ -52,7 +55,7 @@ def paper_run(system, scheme: str) -> dict:
 
 
 def main(*, paper: bool = True, lie_trotter_paper: bool = False) -> dict:
-    res: dict = {"provenance": provenance(), "load_average_at_start": os.getloadavg(),
+    res: dict = {"provenance": provenance(), "package": str(Path(fp.__file__).parent), "load_average_at_start": os.getloadavg(),
                  "reference_points_M_per_s": {"torchsde (Stratonovich Heun, batched)": 2.7, "sdeint": 0.012, "paper odeint split": 0.0036}}
     rb = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))
     ht = fp.HeavyTop(inertia=[1, 2, 3], chi=[0, 0, 1], mg=1.0, sigma=0.5 * np.eye(3), theta=0.2)
@@ -72,6 +75,7 @@ def main(*, paper: bool = True, lie_trotter_paper: bool = False) -> dict:
 
 if __name__ == "__main__":
     r = main(paper="--skip-paper-run" not in sys.argv, lie_trotter_paper="--lie-trotter-paper-run" in sys.argv)
+    print(f"package {r['package']}")
     print(f"load average (1, 5, 15 min) at start {r['load_average_at_start']}, at end {r['load_average_at_end']}")
     for key, name in (("rigid_body_M_per_s", "rigid body (10^6 particles x 100 steps)"), ("heavy_top_M_per_s", "heavy top (10^6 particles x 50 steps)")):
         v = r[key]
