@@ -29,7 +29,6 @@ effective sample size is reported).
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -42,6 +41,7 @@ import numpy as np
 from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import HeavyTop, Model
+from .resources import available_memory_bytes, format_bytes
 
 __all__ = [
     "SDEScheme",
@@ -564,35 +564,13 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
     return finals, snaps, accs
 
 
-def _available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (MemAvailable, else free pages), or None."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def _bytes(n: float) -> str:
-    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
-        if n >= size:
-            return f"{n / size:.3g} {unit}"
-    return f"{n:.0f} B"
-
-
 def _check_size(*, particles: int, steps: int, dim: int, kept_sets: int, available: int | None) -> None:
     """Refuse, before anything is allocated, a run beyond the memory available or MAX_RUN_SECONDS."""
     need = kept_sets * particles * dim * 8
     if available is not None and need > available:
         raise InvalidParameterError(
-            f"particles = {particles} would need {_bytes(need)} to keep {kept_sets} set(s) of states (final and snapshots, "
-            f"particles x {dim} x 8 bytes each), more than the {_bytes(available)} of memory available; expected at most "
+            f"particles = {particles} would need {format_bytes(need)} to keep {kept_sets} set(s) of states (final and snapshots, "
+            f"particles x {dim} x 8 bytes each), more than the {format_bytes(available)} of memory available; expected at most "
             f"{available // (kept_sets * dim * 8)} particles, or keep_final=False and fewer snapshot times"
         )
     seconds = particles * steps / NOMINAL_THROUGHPUT
@@ -677,7 +655,7 @@ def sample(
     for t, k in zip(sorted(snapshot_times), snap_steps):
         if not (0 < k <= nsteps):
             raise InvalidParameterError(f"snapshot time {t} is outside (0, t_end = {t_end}]")
-    _check_size(particles=particles, steps=nsteps, dim=d, kept_sets=int(keep_final) + len(snap_steps), available=_available_memory())
+    _check_size(particles=particles, steps=nsteps, dim=d, kept_sets=int(keep_final) + len(snap_steps), available=available_memory_bytes())
     records = set(range(record_every, nsteps + 1, record_every)) if accumulators else set()
     marks = sorted(records | set(snap_steps) | {nsteps})
     seg_steps = np.diff([0] + marks).tolist()

@@ -153,7 +153,7 @@ def test_a_state_that_turns_non_finite_is_a_solver_error(monkeypatch):
 def test_huge_sizes_are_refused_before_anything_is_allocated():
     m = _paper()
     t = time.perf_counter()
-    with pytest.raises(fp.InvalidParameterError, match=r"particles = 1000000000000 would need 24 TB .* memory available; expected at most \d+ particles"):
+    with pytest.raises(fp.InvalidParameterError, match=r"particles = 1000000000000 would need 21.8 TiB .* memory available; expected at most \d+ particles"):
         fp.sample(m, particles=10**12, dt=0.1, t_end=1.0, seed=1)
     with pytest.raises(fp.InvalidParameterError, match=r"1000000000000 x 100 = 1e\+14 particle-steps would take about 3\.33e\+06 s"):
         fp.sample(m, particles=10**12, dt=0.1, t_end=10.0, seed=1, keep_final=False)
