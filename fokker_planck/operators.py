@@ -37,6 +37,8 @@ from .errors import InvalidParameterError, InvalidTypeError
 from .model import Model
 from .resources import available_memory_bytes, require_memory
 
+SQRT2 = math.sqrt(2.0)
+
 __all__ = ["rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator", "operator_memory_bytes", "max_lmax_for_memory"]
 
 
@@ -128,68 +130,204 @@ def _restriction_matrix(lmax_big: int, lmax: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)), shape=(idx.size, n_big))
 
 
-def _complex_generators(lmax: int) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
-    """L₁, L₂, L₃ and the multiplier n₃ in the complex basis Y_lm of degree ≤ lmax (index l² + l + m).
+#: the largest shift in l or m of a composed band (the drift: J± ν_p ν_q reaches δm = ±3)
+_PAD = 3
 
-    The index is degree-major, so the restriction to degree ≤ L is the leading (L+1)² block.
+
+@lru_cache(maxsize=8)
+def _band_tables(K: int) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Closed-form matrix elements of the band operators of the complex basis Y_lm, degree ≤ K.
+
+    An operator O with O Y_lm = Σ_(δl,δm) c_(δl,δm)(l, m) Y_{l+δl, m+δm} is stored as bands
+    {(δl, δm): c}.  The tables here are c over -3 ≤ l ≤ K + 3, -6 ≤ m ≤ K + 3 (index
+    [l + 3, m + 6]; zero outside |m| ≤ l ≤ K), read shifted by :func:`_band_view`.  With
+    ν₊ = n₁ + i n₂ = sin ϑ e^{iφ}, ν₋ = n₁ - i n₂, ν₃ = n₃ = cos ϑ (Condon–Shortley phase,
+    orthonormal Y_lm):
+
+        ν₊ Y_lm = -√((l+m+1)(l+m+2)/((2l+1)(2l+3))) Y_{l+1,m+1} + √((l-m)(l-m-1)/((2l-1)(2l+1))) Y_{l-1,m+1},
+        ν₋ Y_lm =  √((l-m+1)(l-m+2)/((2l+1)(2l+3))) Y_{l+1,m-1} - √((l+m)(l+m-1)/((2l-1)(2l+1))) Y_{l-1,m-1},
+        ν₃ Y_lm =  √(((l+1)²-m²)/((2l+1)(2l+3))) Y_{l+1,m} + √((l²-m²)/((2l-1)(2l+1))) Y_{l-1,m},
+
+    and J± (module docstring), m (L₃ = i m) and 1.  Returns (ν, J₊, J₋, m, 1): ν maps 0, 1, 2
+    (ν₊, ν₋, ν₃) to its two bands, the others are one band each (δl = 0, δm = ±1, 0, 0).
+    Only the orders m ≥ -3 are kept: the real basis reads the rows m' ≥ 0 (:func:`_bands_to_real`).
     """
-    n_full = (lmax + 1) ** 2
-    ls = np.repeat(np.arange(lmax + 1), 2 * np.arange(lmax + 1) + 1)
-    ms = np.arange(n_full) - ls * ls - ls
-    lf, mf = ls.astype(float), ms.astype(float)
-    up = ms < ls
-    cp = np.sqrt((lf[up] - mf[up]) * (lf[up] + mf[up] + 1.0))
-    src = np.arange(n_full)
-    # J₊ has real entries and J₋ = J₊ᵀ
-    jp_r, jp_c = src[up] + 1, src[up]
-    Lx = sp.csr_matrix((np.concatenate([0.5j * cp, 0.5j * cp]), (np.concatenate([jp_r, jp_c]), np.concatenate([jp_c, jp_r]))), shape=(n_full, n_full))
-    Ly = sp.csr_matrix((np.concatenate([0.5 * cp, -0.5 * cp]) + 0j, (np.concatenate([jp_r, jp_c]), np.concatenate([jp_c, jp_r]))), shape=(n_full, n_full))
-    Lz = sp.diags(1j * mf).tocsr()
-    # cos ϑ Y_lm = a_lm Y_{l+1,m} + a_{l-1,m} Y_{l-1,m}
-    ok = ls + 1 <= lmax
-    a = np.sqrt(((lf[ok] + 1) ** 2 - mf[ok] ** 2) / ((2 * lf[ok] + 1) * (2 * lf[ok] + 3)))
-    to = (ls[ok] + 1) ** 2 + (ls[ok] + 1) + ms[ok]
-    Mz = sp.csr_matrix((np.concatenate([a, a]) + 0j, (np.concatenate([to, src[ok]]), np.concatenate([src[ok], to]))), shape=(n_full, n_full))
-    return Lx, Ly, Lz, Mz
+    P = _PAD
+    l = np.arange(-P, K + 1 + P, dtype=float)[:, None]
+    m = np.arange(-2 * P, K + 1 + P, dtype=float)[None, :]
+    ok = (np.abs(m) <= l) & (l <= K)
+
+    def table(num, den, sign=1.0):
+        num = np.where(ok, num, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = np.where(num > 0, sign * np.sqrt(num / np.where(ok, den, 1.0)), 0.0)
+        v.flags.writeable = False
+        return v
+
+    up = (2 * l + 1) * (2 * l + 3)
+    dn = (2 * l - 1) * (2 * l + 1)
+    nu = {
+        0: {(1, 1): table((l + m + 1) * (l + m + 2), up, -1.0), (-1, 1): table((l - m) * (l - m - 1), dn)},
+        1: {(1, -1): table((l - m + 1) * (l - m + 2), up), (-1, -1): table((l + m) * (l + m - 1), dn, -1.0)},
+        2: {(1, 0): table((l + 1) ** 2 - m * m, up), (-1, 0): table(l * l - m * m, dn)},
+    }
+    mm, one = np.where(ok, m, 0.0), ok.astype(float)
+    for a in (mm, one):
+        a.flags.writeable = False
+    return nu, table((l - m) * (l + m + 1), 1.0), table((l + m) * (l - m + 1), 1.0), mm, one
+
+
+def _band_view(table: np.ndarray, L: int, dl: int = 0, dm: int = 0) -> np.ndarray:
+    """table[l + dl, m + dm] over the sources 0 ≤ l ≤ L, -3 ≤ m ≤ K (a view; the bands' common grid)."""
+    P = _PAD
+    return table[P + dl : P + dl + L + 1, P + dm : P + dm + table.shape[1] - 2 * P]
+
+
+def _accumulate(bands: dict, key: tuple[int, int], term: np.ndarray) -> None:
+    if key in bands:
+        bands[key] += term
+    else:
+        bands[key] = term
+
+
+def _compose(outer: dict, inner: dict, L: int, coef: complex = 1.0, into: dict | None = None) -> dict:
+    """coef · (outer ∘ inner) as bands over the sources of degree ≤ L (outer: tables, inner: bands)."""
+    out = {} if into is None else into
+    for (dli, dmi), ci in inner.items():
+        for (dlo, dmo), co in outer.items():
+            _accumulate(out, (dli + dlo, dmi + dmo), (coef * ci) * _band_view(co, L, dli, dmi))
+    return out
+
+
+@lru_cache(maxsize=16)
+def _real_index_tables(lmax: int) -> tuple[np.ndarray, np.ndarray]:
+    """Real-layout positions of (l, m, cosine) and (l, m, sine), flat over [l, m] with 0 ≤ m ≤ l ≤ lmax (-1 elsewhere)."""
+    l, m, part = SpectralLayout(lmax).arrays
+    C = np.full((lmax + 1) ** 2, -1, dtype=np.int64)
+    S = np.full((lmax + 1) ** 2, -1, dtype=np.int64)
+    k = np.arange(l.size)
+    C[(l * (lmax + 1) + m)[part == 0]] = k[part == 0]
+    S[(l * (lmax + 1) + m)[part == 1]] = k[part == 1]
+    for a in (C, S):
+        a.flags.writeable = False
+    return C, S
+
+
+def _bands_to_real(bands: dict, K: int, lmax: int) -> sp.csr_matrix:
+    """The real-basis matrix (degree ≤ lmax) of a real operator given by its complex bands on degree ≤ K.
+
+    With z_lm = (x_C - i x_S)/√2, z_{l,-m} = (-1)^m conj z_lm (m > 0) and z_l0 = x_C, a complex
+    element v = a + ib from (l, m) to (l', m' ≥ 0) gives, with s = 1 (m ≥ 0) or (-1)^m,
+    t = -1 (m > 0) or (-1)^m, g = 1 (m = 0) or 1/√2, f = 1 (m' = 0) or √2:
+    (C', C) += f s g a,  (C', S) += -f t g b,  (S', C) += -√2 s g b,  (S', S) += -√2 t g a
+    (the sine entries only where m ≠ 0, m' > 0); duplicates are summed.  Only the rows m' ≥ 0
+    are read (those of a real operator with m' < 0 are their conjugates).
+    """
+    L = int(lmax)
+    keys = list(bands)
+    dl = np.array([k[0] for k in keys])
+    dm = np.array([k[1] for k in keys])
+    w = _PAD  # the bands' grid starts at m = -w (m' = m + δm ≥ 0 needs no lower m)
+    V = np.empty((len(keys), L + 1, K + 1 + w), dtype=complex)
+    for q, key in enumerate(keys):  # with the targets out of range (l' > lmax, m' < 0) zeroed
+        V[q] = bands[key]
+        if key[0] > 0:
+            V[q, L + 1 - key[0] :] = 0.0
+        if key[1] < w:
+            V[q, :, : w - key[1]] = 0.0
+    k = np.flatnonzero(V != 0)
+    v = V.ravel()[k]
+    q, k = np.divmod(k, V.shape[1] * V.shape[2])
+    l_src, j = np.divmod(k, V.shape[2])
+    m_src = j - w
+    l_dst, m_dst = l_src + dl[q], m_src + dm[q]
+    # the factors by order: index m + w over -w … K (source)
+    mo = np.arange(-w, K + 1)
+    par = np.where(mo % 2 == 0, 1.0, -1.0)
+    g = np.where(mo == 0, 1.0, 1.0 / SQRT2)
+    sg = np.where(mo >= 0, 1.0, par)[j] * g[j]
+    tg = np.where(mo > 0, -1.0, par)[j] * g[j]
+    f = np.where(m_dst == 0, 1.0, SQRT2)
+    IC, IS = _real_index_tables(L)
+    dst, src = l_dst * (L + 1) + m_dst, l_src * (L + 1) + np.abs(m_src)
+    rc, cc = IC[dst], IC[src]
+    a, b = v.real, v.imag
+    ra, rb = a != 0, b != 0  # the parts that are exactly zero (by symmetry) give no entries
+    src_s, dst_s = m_src != 0, m_dst > 0
+    cs, sc, ss, cc_ = src_s & rb, dst_s & rb, src_s & dst_s & ra, ra
+    rows = np.concatenate([rc[cc_], rc[cs], IS[dst[sc]], IS[dst[ss]]])
+    cols = np.concatenate([cc[cc_], IS[src[cs]], cc[sc], IS[src[ss]]])
+    vals = np.concatenate([(f * sg * a)[cc_], (-f * tg * b)[cs], (-SQRT2 * sg * b)[sc], (-SQRT2 * tg * a)[ss]])
+    n = (L + 1) ** 2
+    out = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
+    out.eliminate_zeros()
+    return out
+
+
+#: n_a = Σ_p T_ap ν_p with ν = (ν₊, ν₋, ν₃):  n₁ = (ν₊ + ν₋)/2,  n₂ = (ν₊ - ν₋)/(2i)
+_NU_OF_N = np.array([[0.5, 0.5, 0.0], [-0.5j, 0.5j, 0.0], [0.0, 0.0, 1.0]])
+#: L_j = Σ_p V_jp G_p with G = (J₊, J₋, m):  L₁ = i(J₊ + J₋)/2,  L₂ = (J₊ - J₋)/2,  L₃ = i m
+_GENERATORS_OF_LADDER = np.array([[0.5j, 0.5j, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0j]])
 
 
 def _quadratic_drift_matrix(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray) -> sp.csr_matrix:
     """-Σ_j L_j P M_{ω_j} P for ω_j = w0_j + c W1_ja n_a + c² W2_jab n_a n_b (P: degree ≤ lmax), exact.
 
-    Built in the complex basis of degree ≤ lmax + 1 (:func:`_complex_generators`), where the
-    truncated products P n_a n_b P = P n_a P' n_b P are exact (n_b raises the degree by one),
-    with n₁ = [n₃, L₂] and n₂ = [L₁, n₃]; ω for all j is one sparse matrix of the stacked
-    blocks, and -Σ_j L_j (…) one more product; then the real basis (:func:`_to_real`).
+    In the complex basis every factor is a band operator with closed-form elements
+    (:func:`_band_tables`): with n = Tν (:data:`_NU_OF_N`) and L = VG
+    (:data:`_GENERATORS_OF_LADDER`), -Σ_j L_j ω_j = Σ_k G_k Ω_k, Ω_k = -Σ_j V_jk ω_j a
+    polynomial of degree 2 in ν.  The products ν_p ν_q are composed on the degrees ≤ lmax + 1,
+    so the truncated product P ν_p ν_q P is exact (ν_q raises the degree by at most one) and
+    ν_p ν_q = ν_q ν_p; then one conversion to the real basis (:func:`_bands_to_real`).
     """
     L = int(lmax)
-    n = (L + 1) ** 2
     K = L + 1
-    Lx, Ly, Lz, Mz = _complex_generators(K)
-    Mx = (Mz @ Ly - Ly @ Mz).tocsr()
-    My = (Lx @ Mz - Mz @ Lx).tocsr()
-    mult = (Mx, My, Mz)
-    rows, cols, vals = [np.arange(3 * n)], [np.tile(np.arange(n), 3)], [np.repeat(np.asarray(w0, dtype=complex), n)]
+    nu, jp, jm, mm, one = _band_tables(K)
+    U = -_GENERATORS_OF_LADDER.T  # Ω_k = Σ_j U_kj ω_j
+    T = _NU_OF_N
+    b0 = U @ np.asarray(w0, dtype=complex)
+    b1 = c * (U @ np.asarray(W1, dtype=complex) @ T)
+    b2 = c * c * np.einsum("kj,jab,ap,bq->kpq", U, np.asarray(W2, dtype=complex), T, T)
+    b2 = b2 + np.swapaxes(b2, 1, 2) - np.einsum("kpp,pq->kpq", b2, np.eye(3))  # p ≤ q: ν_p ν_q = ν_q ν_p
+    products = {}  # the model-independent ν_p ν_q, p ≤ q (real bands)
+    for p in range(3):
+        for q in range(p, 3):
+            if np.any(b2[:, p, q] != 0):
+                products[p, q] = _compose(nu[p], {key: _band_view(tab, L) for key, tab in nu[q].items()}, L)
+    drift: dict = {}
+    for k, ladder in enumerate((jp, jm, mm)):
+        omega: dict = {}
+        if b0[k] != 0:
+            omega[0, 0] = b0[k] * _band_view(one, L)
+        for p in range(3):
+            if b1[k, p] != 0:
+                for key, tab in nu[p].items():
+                    _accumulate(omega, key, b1[k, p] * _band_view(tab, L))
+        for (p, q), bands in products.items():
+            if b2[k, p, q] != 0:
+                for key, band in bands.items():
+                    _accumulate(omega, key, b2[k, p, q] * band)
+        _compose({(0, (1, -1, 0)[k]): ladder}, omega, L, into=drift)
+    return _bands_to_real(drift, K, L)
 
-    def add(M, coef):  # coef[j] · M into the stacked blocks j = 0, 1, 2
-        M = M.tocoo()
-        for j in np.flatnonzero(coef):
-            rows.append(M.row + j * n), cols.append(M.col), vals.append(coef[j] * M.data)
 
-    for a in range(3):
-        if np.any(W1[:, a] != 0):
-            add(mult[a][:n, :n], c * W1[:, a])
-    # n_a n_b = n_b n_a (exact products): the symmetrised coefficients, a ≤ b
-    for a in range(3):
-        for b in range(a, 3):
-            coef = c * c * (W2[:, a, b] + W2[:, b, a] if a != b else W2[:, a, a])
-            if np.any(coef != 0):
-                add(mult[a][:n, :] @ mult[b][:, :n], coef)
-    Omega = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, n))
-    G = sp.hstack([Lj[:n, :n] for Lj in (Lx, Ly, Lz)], format="csr")
-    out = _to_real(-(G @ Omega), L)
-    out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
-    out.eliminate_zeros()
-    return out
+def _diffusion_bands_matrix(lmax: int, S: np.ndarray) -> sp.csr_matrix:
+    """½ Σ_jk S_jk L_j L_k in the real basis of degree ≤ lmax, from the bands of G_p G_q (L = VG,
+    :data:`_GENERATORS_OF_LADDER`): ½ Σ_pq (VᵀSV)_pq G_p G_q, then :func:`_bands_to_real`."""
+    L = int(lmax)
+    K = L + 1  # (the tables of the drift; G_p keeps the degree)
+    nu, jp, jm, mm, one = _band_tables(K)
+    V = _GENERATORS_OF_LADDER
+    C = 0.5 * (V.T @ np.asarray(S, dtype=complex) @ V)
+    G = [{(0, 1): jp}, {(0, -1): jm}, {(0, 0): mm}]
+    bands: dict = {}
+    for q in range(3):
+        inner = {key: _band_view(tab, L) for key, tab in G[q].items()}
+        for p in range(3):
+            if C[p, q] != 0:
+                _compose(G[p], inner, L, C[p, q], into=bands)
+    return _bands_to_real(bands, K, L)
 
 
 #: spectral content of ω above its declared degree (relative) that counts as aliasing
@@ -302,14 +440,7 @@ class FokkerPlanckOperator:
         if sigma is not None:
             l = self.basis.l.astype(float)
             return sp.diags(-0.5 * sigma**2 * l * (l + 1)).tocsr()
-        D = sp.csr_matrix((self.size, self.size))
-        for j in range(3):
-            for k in range(3):
-                if S[j, k] != 0:
-                    D = D + (0.5 * S[j, k]) * (self._gens[j] @ self._gens[k])
-        D = D.tocsr()
-        D.eliminate_zeros()
-        return D
+        return _diffusion_bands_matrix(self.lmax, S)
 
     @cached_property
     def drift_matrix(self) -> sp.csr_matrix:
