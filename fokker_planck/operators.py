@@ -225,8 +225,8 @@ def _bands_to_real(bands: dict, K: int, lmax: int) -> sp.csr_matrix:
     """
     L = int(lmax)
     keys = list(bands)
-    dl = np.array([k[0] for k in keys])
-    dm = np.array([k[1] for k in keys])
+    dl = np.array([k[0] for k in keys], dtype=np.int64)
+    dm = np.array([k[1] for k in keys], dtype=np.int64)
     w = _PAD  # the bands' grid starts at m = -w (m' = m + δm ≥ 0 needs no lower m)
     V = np.empty((len(keys), L + 1, K + 1 + w), dtype=complex)
     for q, key in enumerate(keys):  # with the targets out of range (l' > lmax, m' < 0) zeroed

@@ -108,14 +108,14 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
 TRUNCATION_PROBE_DEGREES = 2
 
 
-def truncation_error(Ghh: sp.spmatrix, Ghl: sp.spmatrix, Glh: sp.spmatrix, x: np.ndarray, solve) -> float:
+def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
     """Estimate ‖x_{L+2} - x_L‖/‖x_L‖: one block Gauss–Seidel step towards the steady state at
     two more degrees.  The degrees above L driven by x_L, y = -G_hh⁻¹ G_hl x, feed back into the
     kept ones as δ = -𝓛_L⁻¹ G_lh y (``solve`` applies 𝓛_L⁻¹ with the mass row, which G_lh leaves 0).
 
     Where the drift is strong against the noise (high Péclet number), that feedback makes the
     truncation error far larger than the spectral tail of x itself (450× in a case found by
-    review), so the tail alone does not certify the solution.
+    review), so the tail alone does not certify the solution.  ``Ghl`` and ``Glh`` need only ``@``.
     """
     if Ghh.shape[0] == 0:
         return 0.0
@@ -138,6 +138,20 @@ def factor_deflated(operator: FokkerPlanckOperator, matrix: sp.spmatrix):
         raise
 
 
+def _symmetry_labels(l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The labels of :func:`symmetry_block` of the real basis functions (l, m, part)."""
+    return (m % 2, (l + m + part) % 2, (l + part) % 2, m)
+
+
+def _block_of(labels, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | None:
+    """Where every label that the entries (rows, cols) respect equals that of index 0; None if everywhere."""
+    keep = np.ones(labels[0].size, dtype=bool)
+    for label in labels:
+        if np.array_equal(label[rows], label[cols]):
+            keep &= label == label[0]
+    return None if keep.all() else np.flatnonzero(keep)
+
+
 def symmetry_block(matrix: sp.csr_matrix, lmax: int) -> np.ndarray | None:
     """Indices of the block of B₀ when ``matrix`` respects one of the symmetry labels below, else None.
 
@@ -146,17 +160,32 @@ def symmetry_block(matrix: sp.csr_matrix, lmax: int) -> np.ndarray | None:
     (rotations about e₃).  A label is respected when every stored entry joins two equal
     labels; the block is where every respected label equals that of B₀ (l = m = 0).
     """
-    from .basis import SpectralLayout
-
-    l, m, part = SpectralLayout(lmax).arrays
     G = sp.csr_matrix(matrix)
     rows = np.repeat(np.arange(G.shape[0]), np.diff(G.indptr))
-    cols = G.indices
-    keep = np.ones(G.shape[0], dtype=bool)
-    for label in (m % 2, (l + m + part) % 2, (l + part) % 2, m):
-        if np.array_equal(label[rows], label[cols]):
-            keep &= label == label[0]
-    return None if keep.all() else np.flatnonzero(keep)
+    return _block_of(_symmetry_labels(*SpectralLayout(lmax).arrays), rows, G.indices)
+
+
+class _Coupling:
+    """The block G[rows, cols] of a sparse matrix G, applied without extracting it: v ↦ (G z)[rows], z = v on cols."""
+
+    def __init__(self, G: sp.csr_matrix, rows: np.ndarray, cols: np.ndarray) -> None:
+        self.G, self.rows, self.cols = G, rows, cols
+
+    def __matmul__(self, v: np.ndarray) -> np.ndarray:
+        z = np.zeros(self.G.shape[1])
+        z[self.cols] = v
+        return (self.G @ z)[self.rows]
+
+
+def _submatrix(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, position: np.ndarray, n: int, extra=None) -> sp.csc_matrix:
+    """The entries (rows, cols, vals) whose two ends have a ``position`` ≥ 0, at those positions (n × n, csc),
+    plus ``extra`` = (i, j, value) entries; duplicates summed."""
+    pr, pc = position[rows], position[cols]
+    ok = (pr >= 0) & (pc >= 0)
+    r, c, v = pr[ok], pc[ok], vals[ok]
+    if extra is not None:
+        r, c, v = (np.concatenate([a, [b]]) for a, b in zip((r, c, v), extra))
+    return sp.csc_matrix((v, (r, c)), shape=(n, n))
 
 
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
@@ -172,45 +201,56 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     t0 = time.perf_counter()
     basis = operator.basis
     # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
-    # couples to the degrees that the truncation drops (the estimate of the truncation error below)
+    # couples to the degrees that the truncation drops (the estimate of the truncation error below).
+    # The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
+    # order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.
     L, K = operator.lmax, operator.lmax + TRUNCATION_PROBE_DEGREES
     GK = operator.extended(TRUNCATION_PROBE_DEGREES).matrix
-    lo = SpectralLayout(K).restriction(L)
-    hi = np.setdiff1d(np.arange(GK.shape[0]), lo)
-    G = GK[lo][:, lo].tocsr()
-    # row 0 of the generator is identically zero: adding e₀e₀ᵀ imposes the mass
-    A = G + sp.csr_matrix(([1.0], ([0], [0])), shape=G.shape)
-    rhs = np.zeros(operator.size)
-    rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))
-    block = symmetry_block(A, operator.lmax) if operator.model.noise.rank >= 2 else None
-    if block is None:
-        Ab = A
-        lu = factor_deflated(operator, A)
-        x = lu.solve(rhs)
-    else:
-        Ab = A[block][:, block]
-        lu = factor_deflated(operator, Ab)
-        x = np.zeros(operator.size)
-        x[block] = lu.solve(rhs[block])
+    n, nK = operator.size, GK.shape[0]
+    layout_K = SpectralLayout(K)
+    lo = layout_K.restriction(L)
+    hi = np.flatnonzero(layout_K.arrays[0] > L)
+    rows = np.repeat(np.arange(nK), np.diff(GK.indptr))
+    cols, vals = GK.indices, GK.data
+    to_low = np.full(nK, -1)
+    to_low[lo] = np.arange(n)
+    # A = 𝓛 + e₀e₀ᵀ: row 0 of the generator is identically zero, and adding e₀e₀ᵀ imposes the mass
+    rl, cl = to_low[rows], to_low[cols]
+    in_low = (rl >= 0) & (cl >= 0)
+    block = None
+    if operator.model.noise.rank >= 2:
+        block = _block_of(_symmetry_labels(*SpectralLayout(L).arrays), rl[in_low], cl[in_low])
+    kept = np.arange(n) if block is None else block
+    position = np.full(nK, -1)
+    position[lo[kept]] = np.arange(kept.size)
+    Ab = _submatrix(rows, cols, vals, position, kept.size, extra=(0, 0, 1.0))
+    rhs = np.zeros(kept.size)
+    rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))  # B₀ is the first of the block
+    lu = factor_deflated(operator, Ab)
+    x = np.zeros(n)
+    x[kept] = lu.solve(rhs)
     if not np.all(np.isfinite(x)):
         raise SolverError(_singular_message(operator))
-    res = float(np.linalg.norm(G @ x) / np.linalg.norm(x))  # ‖𝓛P‖/‖P‖ in L²(dA)
+    xK = np.zeros(nK)
+    xK[lo] = x
+    res = float(np.linalg.norm((GK @ xK)[lo]) / np.linalg.norm(x))  # ‖𝓛P‖/‖P‖ in L²(dA)
 
     def solve(v: np.ndarray) -> np.ndarray:
-        if block is None:
-            return lu.solve(v)
         out = np.zeros_like(v)
-        out[block] = lu.solve(v[block])
+        out[kept] = lu.solve(v[kept])
         return out
 
-    truncation = truncation_error(GK[hi][:, hi], GK[hi][:, lo], GK[lo][:, hi], x, solve)
+    to_high = np.full(nK, -1)
+    to_high[hi] = np.arange(hi.size)
+    Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
+    truncation = truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve)
     P = basis.grid_values(x)  # the grid of the basis, without planning SHTns
     err = None
     if exact is not None:
         Pe = exact(basis.points)
         err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
-    sensitivity = rounding_sensitivity(lu, Ab, x if block is None else x[block])
+    sensitivity = rounding_sensitivity(lu, Ab, x[kept])
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
@@ -236,7 +276,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         lmax=operator.lmax,
         tolerance=rtol,
         wall_time_s=wall,
-        counters={"unknowns": operator.size, "factored_unknowns": operator.size if block is None else int(block.size), "matrix_nnz": int(G.nnz),
+        counters={"unknowns": operator.size, "factored_unknowns": operator.size if block is None else int(block.size), "matrix_nnz": int(np.count_nonzero(in_low)),
                   "lu_nnz": int(lu.L.nnz + lu.U.nnz), "rounding_sensitivity": sensitivity, "truncation_error": truncation},
         message="sparse LU of the generator with the mass constraint; "
         + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, truncation error {truncation:.2g} and rounding sensitivity {sensitivity:.2g} within {rtol:g}"
