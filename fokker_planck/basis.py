@@ -302,31 +302,25 @@ def _grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) 
     """
     L = int(lmax)
     l, m, part = _layout_arrays(L)
-    C = np.zeros((L + 1, L + 1))  # [l, m]
-    S = np.zeros((L + 1, L + 1))
-    cos_ = part == 0
-    scale = np.where(m > 0, SQRT2, 1.0)
-    C[l[cos_], m[cos_]] = x[cos_] * scale[cos_]
-    S[l[~cos_], m[~cos_]] = x[~cos_] * SQRT2
+    CS = np.zeros((2, L + 1, L + 1))  # [cosine/sine, l, m]
+    CS[part, l, m] = x * np.where(m > 0, SQRT2, 1.0)
     a, b, diag = _legendre_recurrence(L)
     ct = np.asarray(cos_theta, dtype=float)[None, :]
     st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
     pmm = np.cumprod(diag[:, None] * np.where(np.arange(L + 1)[:, None] > 0, st, 1.0), axis=0) / math.sqrt(4.0 * math.pi)
-    FC = np.zeros((L + 1, ct.size))
-    FS = np.zeros((L + 1, ct.size))
-    p1 = np.zeros((L + 1, ct.size))  # P̄_{l-1}^m for m ≤ l - 1 (rows m), zero above
-    p2 = np.zeros((L + 1, ct.size))  # P̄_{l-2}^m
+    pm1 = np.sqrt(2.0 * np.arange(1, L + 1) + 1.0)[:, None] * ct * pmm[:-1]  # P̄_{m+1}^m, rows m
+    F = np.zeros((2, L + 1, ct.size))  # F_m^C, F_m^S
+    p1 = p2 = None  # P̄_{l-1}^m and P̄_{l-2}^m for m ≤ l - 1 and m ≤ l - 2 (rows m)
     for deg in range(L + 1):
         p = np.empty((deg + 1, ct.size))
         if deg >= 2:
-            p[: deg - 1] = a[deg, : deg - 1, None] * (ct * p1[: deg - 1] - b[deg, : deg - 1, None] * p2[: deg - 1])
+            p[: deg - 1] = a[deg, : deg - 1, None] * (ct * p1[: deg - 1] - b[deg, : deg - 1, None] * p2)
         if deg >= 1:
-            p[deg - 1] = math.sqrt(2 * deg + 1) * ct[0] * pmm[deg - 1]
+            p[deg - 1] = pm1[deg - 1]
         p[deg] = pmm[deg]
-        FC[: deg + 1] += C[deg, : deg + 1, None] * p
-        FS[: deg + 1] += S[deg, : deg + 1, None] * p
-        p2[: deg + 1] = p1[: deg + 1]
-        p1[: deg + 1] = p
+        F[:, : deg + 1] += CS[:, deg, : deg + 1, None] * p
+        p1, p2 = p, p1
+    FC, FS = F
     # f_j = Re Σ_m c_m e^{imφ_j} / nphi-normalised: irfft(c)_j = (c_0 + 2 Re Σ_{m≥1} c_m e^{imφ_j}) / nphi
     spec = np.zeros((nphi // 2 + 1, ct.size), dtype=complex)
     spec[0] = nphi * FC[0]

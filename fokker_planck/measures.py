@@ -100,6 +100,16 @@ def _cube_nodes(face: np.ndarray, u0: np.ndarray, v0: np.ndarray, hs: np.ndarray
     return p.reshape(k, q * q, 3), wt.reshape(k, q * q)
 
 
+@lru_cache(maxsize=8)
+def _first_level_nodes(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_cube_nodes` of the six whole faces (read-only): the first level of
+    :func:`adaptive_sphere_cubature`, and where the Gibbs normaliser looks for the least energy."""
+    p, w = _cube_nodes(np.arange(6), np.zeros(6), np.zeros(6), np.full(6, math.pi / 4), radius)
+    for a in (p, w):
+        a.flags.writeable = False
+    return p, w
+
+
 def adaptive_sphere_cubature(f: Callable[[np.ndarray], np.ndarray], *, radius: float, max_levels: int = 30):
     """Nodes and area weights on which ∫ f dA of a positive, possibly sharply peaked f is exact to round-off.
 
@@ -118,7 +128,7 @@ def adaptive_sphere_cubature(f: Callable[[np.ndarray], np.ndarray], *, radius: f
     kept_p, kept_w, kept_f = [], [], []
     total_kept = 0.0
     for level in range(max_levels):
-        p, w = _cube_nodes(face, u0, v0, hs, radius)
+        p, w = _first_level_nodes(radius) if level == 0 else _cube_nodes(face, u0, v0, hs, radius)
         fv = f(p)
         part = np.sum(w * fv, axis=1)
         z = total_kept + float(np.sum(part))
@@ -195,15 +205,14 @@ class GibbsDensity:
     def _cubature(self):
         # h₀: the least h, found from the best of the first 6 × 16² nodes by projected gradient
         # descent on the orbit, so that exp(-β(h - h₀)) ≤ 1 nearly everywhere and is O(1) at the peak
-        face = np.arange(6)
-        pts, _ = _cube_nodes(face, np.zeros(6), np.zeros(6), np.full(6, math.pi / 4), self.radius)
-        pts = pts.reshape(-1, 3)
-        h = self.hamiltonian.value(pts)
+        first, _ = _first_level_nodes(self.radius)
+        h_first = self.hamiltonian.value(first)
+        pts, h = first.reshape(-1, 3), h_first.reshape(-1)
         h0 = _least_energy(self.hamiltonian, pts[np.argsort(h)[:8]], self.radius, beta=self.beta)
         beta = self.beta
 
-        def integrand(p):
-            return np.exp(-beta * (self.hamiltonian.value(p) - h0))
+        def integrand(p):  # (the first level's h is known already)
+            return np.exp(-beta * ((h_first if p is first else self.hamiltonian.value(p)) - h0))
 
         p, w, fv, levels = adaptive_sphere_cubature(integrand, radius=self.radius)
         z = float(np.sum(w * fv))

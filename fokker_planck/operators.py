@@ -155,23 +155,21 @@ def _band_tables(K: int) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.n
     P = _PAD
     l = np.arange(-P, K + 1 + P, dtype=float)[:, None]
     m = np.arange(-2 * P, K + 1 + P, dtype=float)[None, :]
-    ok = (np.abs(m) <= l) & (l <= K)
+    one = ((np.abs(m) <= l) & (l <= K)).astype(float)
 
-    def table(num, den, sign=1.0):
-        num = np.where(ok, num, 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            v = np.where(num > 0, sign * np.sqrt(num / np.where(ok, den, 1.0)), 0.0)
+    def table(num, den, sign=1.0):  # den > 0; outside the valid (l, m) masked by 0
+        v = (sign * one) * np.sqrt(np.maximum(num, 0.0) / den)
         v.flags.writeable = False
         return v
 
-    up = (2 * l + 1) * (2 * l + 3)
-    dn = (2 * l - 1) * (2 * l + 1)
+    up = np.abs((2 * l + 1) * (2 * l + 3))  # (nonzero for integer l)
+    dn = np.abs((2 * l - 1) * (2 * l + 1))
     nu = {
         0: {(1, 1): table((l + m + 1) * (l + m + 2), up, -1.0), (-1, 1): table((l - m) * (l - m - 1), dn)},
         1: {(1, -1): table((l - m + 1) * (l - m + 2), up), (-1, -1): table((l + m) * (l + m - 1), dn, -1.0)},
         2: {(1, 0): table((l + 1) ** 2 - m * m, up), (-1, 0): table(l * l - m * m, dn)},
     }
-    mm, one = np.where(ok, m, 0.0), ok.astype(float)
+    mm = one * m
     for a in (mm, one):
         a.flags.writeable = False
     return nu, table((l - m) * (l + m + 1), 1.0), table((l + m) * (l - m + 1), 1.0), mm, one
@@ -399,8 +397,10 @@ class FokkerPlanckOperator:
         if not isinstance(model, Model):
             raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
         lmax = integer("lmax", lmax, minimum=2)
-        require_memory(f"lmax = {lmax} ({(lmax + 1) ** 2} unknowns)", operator_memory_bytes(lmax),
-                       hint=f"expected an lmax whose operator fits, e.g. lmax <= {max_lmax_for_memory()}")
+        need = operator_memory_bytes(lmax)
+        if need > available_memory_bytes():  # (the hint searches the largest lmax that fits: only on refusal)
+            require_memory(f"lmax = {lmax} ({(lmax + 1) ** 2} unknowns)", need,
+                           hint=f"expected an lmax whose operator fits, e.g. lmax <= {max_lmax_for_memory()}")
         self.model = model
         self.basis = SphereBasis(lmax=lmax, radius=model.casimir, extra_degree=max(model.omega_degree, 1))
         self.lmax = self.basis.lmax
