@@ -439,7 +439,9 @@ class FokkerPlanckOperator:
         sigma = self.model.noise.isotropic_sigma
         if sigma is not None:
             l = self.basis.l.astype(float)
-            return sp.diags(-0.5 * sigma**2 * l * (l + 1)).tocsr()
+            d = -0.5 * sigma**2 * l * (l + 1)
+            k = np.flatnonzero(d)  # (the l = 0 entry is not stored)
+            return sp.csr_matrix((d[k], (k, k)), shape=(self.size, self.size))
         return _diffusion_bands_matrix(self.lmax, S)
 
     @cached_property
@@ -489,7 +491,11 @@ class FokkerPlanckOperator:
     @cached_property
     def matrix(self) -> sp.csr_matrix:
         """The assembled generator, sparse (size, size); row 0 (mass) is identically zero."""
-        G = (self.drift_matrix + self.diffusion_matrix).tocsr()
+        parts = [self.drift_matrix, self.diffusion_matrix]
+        rows = np.concatenate([np.repeat(np.arange(self.size), np.diff(P.indptr)) for P in parts])
+        G = sp.csr_matrix((np.concatenate([P.data for P in parts]), (rows, np.concatenate([P.indices for P in parts]))),
+                          shape=(self.size, self.size))  # one sum per common entry, as the sparse addition
+        G.eliminate_zeros()
         G.sort_indices()
         return G
 
