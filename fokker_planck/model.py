@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable, Literal, Protocol, runtime_checkable
 
 import numpy as np
@@ -188,7 +189,7 @@ class Noise:
         """S = Σ_i σ_i σ_iᵀ, shape (3, 3)."""
         return self.vectors.T @ self.vectors
 
-    @property
+    @cached_property
     def isotropic_sigma(self) -> float | None:
         """σ if S = σ² 𝟙 (to round-off), else None."""
         S = self.covariance
@@ -197,7 +198,7 @@ class Noise:
             return math.sqrt(s2)
         return None
 
-    @property
+    @cached_property
     def rank(self) -> int:
         """Number of independent noise directions (ergodic on the sphere when ≥ 2)."""
         return int(np.linalg.matrix_rank(self.vectors, tol=1e-12 * np.abs(self.vectors).max()))
