@@ -285,7 +285,7 @@ def cmd_sample(args) -> dict:
 
 
 def cmd_validate(args) -> dict:
-    from .validation import validate_cases
+    from .validation import claim_verdict, validate_cases
 
     cases = [_case(c, args) for c in args.cases]
     out = _output(args, args.cases)
@@ -297,7 +297,7 @@ def cmd_validate(args) -> dict:
         claims = [k for k in c["checks"] if k["kind"] == "claim"]
         line = f"{c['case']}: {'PASS' if c['passed'] else 'FAIL'} ({sum(k['passed'] for k in own)}/{len(own)} checks pass)"
         if claims:
-            line += "; paper claims: " + ", ".join("holds" if k["passed"] else "REFUTED" for k in claims)
+            line += "; paper claims: " + ", ".join(claim_verdict(k) for k in claims)
         lines.append(line)
     report["_text"] = "\n".join(lines) + f"\nreport: {out.target / 'report.html'}"
     report["_status"] = EXIT_OK if report["passed"] else EXIT_VALIDATION_FAILED

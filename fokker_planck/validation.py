@@ -362,6 +362,14 @@ def _log_fibre_gibbs(G: np.ndarray, ht: HeavyTop, beta: float, *, casimir: float
     return -0.5 * beta * quad - 0.5 * np.log(np.linalg.det(Q)) - beta * ht.mg * G @ ht.chi
 
 
+def claim_verdict(check: dict) -> str:
+    """How a claim came out: "holds", "REFUTED", or "UNDETERMINED" when the model its test
+    rests on does not fit the data (the test's p-value then says nothing about the claim)."""
+    if check.get("extra", {}).get("undetermined"):
+        return "UNDETERMINED"
+    return "holds" if check["passed"] else "REFUTED"
+
+
 def _uniform_limit_claim(snapshots: dict, *, t_start: float) -> tuple[Check, dict]:
     """The claim "the Γ-marginal tends to the uniform law" at θ = 0, as a long-time limit.
 
@@ -399,7 +407,7 @@ def _uniform_limit_claim(snapshots: dict, *, t_start: float) -> tuple[Check, dic
                           f"to {m[-1]:.4f} ± {math.sqrt(cov[-1, -1]):.4f}, <|Π|²> from {1 / u[0]:.3g} to {1 / u[-1]:.3g}; "
                           f"extrapolated limit a = {f.a:.4f} ± {f.a_se:.4f} (a + b u + c u², u = 1/<|Π|²>); {fit_note} (χ² = {f.gof_chi2:.3g}, {f.gof_dof} dof, p = {f.gof_p:.2g}); "
                           f"first order a + b u: a = {first.a:.4f} ± {first.a_se:.4f} (fit p = {first.gof_p:.2g}); a + b/t: a = {in_t.a:.4f} ± {in_t.a_se:.4f} (fit p = {in_t.gof_p:.2g})"),
-                  extra={"limit": f.a, "limit_se": f.a_se, "gof_p": f.gof_p})
+                  extra={"limit": f.a, "limit_se": f.a_se, "gof_p": f.gof_p, "undetermined": bool(f.gof_p <= 0.01)})
     trend = {"times": times, "mean_gamma3": m.tolist(), "se_gamma3": np.sqrt(np.diag(cov)).tolist(), "mean_Pi2": P2.mean(0).tolist(),
              "fits": {"a + b u + c u^2, u = 1/<|Pi|^2>": asdict(f), "a + b u": asdict(first), "a + b/t": asdict(in_t)}}
     return claim, trend
@@ -575,7 +583,7 @@ def _html(report: dict, out: Path) -> str:
         parts.append("<table><tr><th>check</th><th>kind</th><th>statistic</th><th>dof</th><th>p-value</th><th>Holm threshold / tolerance</th><th>verdict</th><th>detail</th></tr>")
         for c in r["checks"]:
             if c["kind"] == "claim":
-                verdict = f"<span class='claim'>{'holds' if c['passed'] else 'REFUTED'}</span>"
+                verdict = f"<span class='claim'>{claim_verdict(c)}</span>"
             else:
                 verdict = f"<span class='{'pass' if c['passed'] else 'fail'}'>{'pass' if c['passed'] else 'FAIL'}</span>"
             thr = c["tolerance"] if c["kind"] == "deterministic" else c["extra"].get("holm_threshold")

@@ -323,3 +323,20 @@ def test_report_wide_holm_makes_one_family():
     per_case = [Check(**d) for d in case([0.5] * 9 + [7e-4])["checks"]]
     holm(per_case, alpha=0.01)
     assert not per_case[9].passed  # the same p-value in a family of ten is rejected
+
+
+def test_a_claim_whose_trend_model_does_not_fit_is_undetermined():
+    """The full run (100,000 particles to t = 200) has a trend the model a + b u + c u² does not
+    fit (p = 0.001): the claim was reported "holds" on the strength of an extrapolation the
+    report itself called untrusted.  A law with <Γ₃> = -0.3 exp(-t/30) (no 1/<|Π|²> trend)
+    makes the fit fail: the verdict is UNDETERMINED, neither holds nor refuted."""
+    from fokker_planck.validation import _uniform_limit_claim, claim_verdict
+
+    snaps = _synthetic_heavy_top(0.0, n=65536)
+    for t, X in snaps.items():
+        X[:, 5] += 0.68 / (3.8 + 0.073 * t) - 0.3 * math.exp(-t / 30.0)
+    claim, _ = _uniform_limit_claim(snaps, t_start=15.0)
+    assert claim.extra["gof_p"] <= 0.01 and claim.extra["undetermined"]
+    assert claim_verdict(claim.as_dict() | {"passed": True}) == "UNDETERMINED"
+    good, _ = _uniform_limit_claim(_synthetic_heavy_top(0.0), t_start=15.0)
+    assert claim_verdict(good.as_dict() | {"passed": True}) == "holds"
