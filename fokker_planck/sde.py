@@ -66,6 +66,10 @@ STREAM_SIZE = 4096
 ORBIT_RTOL = 1e-10
 #: largest dt·(precession rate) accepted: a drift rotation of at most 2 atan(1) = 90° per step
 PRECESSION_STEP_MAX = 2.0
+#: largest DriftRates.balance accepted, by weak order: where the invariant law's bias reaches
+#: about 5 % (Lie–Trotter: 6 % at dt·|∇h| = 2 with σ = 0.5; Strang: 0.4 % there, and the
+#: balance scales the bias from one noise level to another)
+NOISE_BALANCE_MAX = {1: 6.7, 2: 200.0}
 #: target wall time of one compiled call; Python checks Ctrl-C and finiteness between calls
 CHUNK_SECONDS = 0.1
 #: particle-steps of the first call of a stream (then adapted to CHUNK_SECONDS from the measured time)
@@ -184,6 +188,15 @@ class DriftRates:
     relaxation: float
     precession_formula: str
     relaxation_formula: str
+    mixing: float = math.inf
+
+    def balance(self, dt: float, scheme: SDEScheme) -> float:
+        """(dt·ω)^p ω / (σ² + λ): the weak error of an order-p drift step, relative to how fast
+        noise (σ² = tr S / 3) and dissipation (λ) restore the law.  The invariant law's bias
+        is about a constant times this (the scheme's modified generator, δπ = -𝓛⁻¹ δ𝓛* π),
+        so it must stay below :data:`NOISE_BALANCE_MAX` of the scheme's order."""
+        w = self.precession
+        return (dt * w) ** scheme.weak_order * w / self.mixing if self.mixing > 0 else math.inf
 
     def max_dt(self, scheme: SDEScheme) -> float:
         """The largest dt both limits allow (0 when a rate is not finite)."""
@@ -213,6 +226,15 @@ class DriftRates:
                     f"dt = {dt:g} is too large for the {kind} rate {formula} = {rate:.4g}: {scheme.name}'s drift step needs "
                     f"dt·rate <= {limit:g}, i.e. dt <= {dt_max:.3g}; {_suggest_dt(dt_max, t_end)}"
                 )
+        bound = NOISE_BALANCE_MAX[scheme.weak_order]
+        if math.isfinite(self.mixing) and self.balance(dt, scheme) > bound:
+            dt_max = min(self.max_dt(scheme), (bound * self.mixing / self.precession) ** (1 / scheme.weak_order) / self.precession)
+            raise InvalidParameterError(
+                f"dt = {dt:g} is too large for this noise: the drift's error (dt·|∇h|)^{scheme.weak_order}·|∇h| = "
+                f"{self.balance(dt, scheme) * self.mixing:.3g} against the mixing rate σ² + λ = {self.mixing:.3g} "
+                f"(σ² = tr S/3) exceeds {bound:g} of it, where {scheme.name}'s invariant law is biased by about 5 %; "
+                f"dt <= {dt_max:.3g}; {_suggest_dt(dt_max, t_end)}"
+            )
 
 
 def _suggest_dt(dt_max: float, t_end: float) -> str:
@@ -253,9 +275,11 @@ def drift_rates(system: Model | HeavyTop, *, momentum: float = 1.0, gamma: float
         else:
             k, kname = theta * float(np.max(_spectrum(system.noise.covariance))), "θ|S|"
         field_term = " + c|b|" if bn else ""
+        relaxation = k * (c * c * float(a[-1] - a[0]) + c * bn)
         return DriftRates(
             precession=c * float(np.max(np.abs(a))) + bn,
-            relaxation=k * (c * c * float(a[-1] - a[0]) + c * bn),
+            relaxation=relaxation,
+            mixing=float(np.trace(system.noise.covariance)) / 3.0 + relaxation,
             precession_formula="|∇h| <= c|A|" + (" + |b|" if bn else ""),
             relaxation_formula=f"{kname}(c²·gap(A){field_term})" if field_term else f"{kname}c²·gap(A)",
         )
@@ -507,7 +531,48 @@ class _FunctionInitial:
         return _check_initial(self.system, self.f(rng, hi - lo), hi - lo)
 
 
-def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint):
+@dataclass(frozen=True)
+class _GrowthMonitor:
+    """The heavy top's rates grow with |Π| (at θ = 0 it grows without bound): between compiled
+    calls, the step is checked again at the largest |Π| and |Γ| of the states (SolverError when
+    dt has fallen behind, so a run never goes on with a step it would have refused at the start)."""
+
+    system: HeavyTop
+    scheme: str
+    dt: float
+    t_end: float
+
+    def __call__(self, X: np.ndarray, step: int) -> None:
+        P = float(np.sqrt(np.max(np.sum(X[:, :3] ** 2, axis=1))))
+        G = float(np.sqrt(np.max(np.sum(X[:, 3:] ** 2, axis=1))))
+        rates = drift_rates(self.system, momentum=P, gamma=G)
+        scheme = get_sde_scheme(self.scheme)
+        try:
+            rates.check(self.dt, scheme, self.t_end)
+        except InvalidParameterError as exc:
+            raise SolverError(f"by step {step} (t = {step * self.dt:g}) the momentum grew to max |Π| = {P:.3g}, and {exc}; "
+                              "the run was stopped rather than continued with that step") from None
+
+
+def _ignore_sigint() -> None:
+    """Initializer of worker processes: Ctrl-C is the parent's to handle."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(ex: ProcessPoolExecutor) -> None:
+    """Cancel the queued batches and end the worker processes now (not when they finish)."""
+    procs = list(getattr(ex, "_processes", {}).values())  # CPython's pool keeps them here
+    ex.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=1.0)
+
+
+def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, monitor=None):
     """Run ``nsteps`` steps of ``kernel`` on X in calls of about :data:`CHUNK_SECONDS`.
 
     Consecutive calls draw from ``rng`` in the order one call would, so the result is the
@@ -529,6 +594,8 @@ def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint):
                 f"the sampler's state of particle {where + i} is not finite after step {last} (t = {last * dt:g}; "
                 f"finite after step {first - 1}): the states outgrew the step dt = {dt:g}; {hint}; try a smaller dt"
             )
+        if monitor is not None:
+            monitor(X, step0 + done)
         if k == chunk:
             chunk = max(1, min(4 * chunk, int(chunk * CHUNK_SECONDS / max(elapsed, 1e-9))))
     return chunk
@@ -539,6 +606,7 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
     kernel = scheme.kernel(d)
+    monitor = _GrowthMonitor(system, scheme_name, dt, dt * sum(seg_steps)) if isinstance(system, HeavyTop) else None
     accs = [f() for f in acc_factories]
     finals, snaps = {}, {i: {} for i in snapshot_idx}
     for s in streams:
@@ -551,7 +619,7 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
             a.observe(X, 0.0)
         step = 0
         for k, (ns, t) in enumerate(zip(seg_steps, seg_times)):
-            chunk = _advance(kernel, X, ns, dt, args, rng, chunk, step0=step, where=lo, hint=hint)
+            chunk = _advance(kernel, X, ns, dt, args, rng, chunk, step0=step, where=lo, hint=hint, monitor=monitor)
             step += ns
             for a in accs:
                 a.observe(X, t)
@@ -698,13 +766,22 @@ def sample(
                 absorb(run([st]), [st])
         else:
             batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
-            ex = ProcessPoolExecutor(max_workers=workers)
+            # workers ignore SIGINT: the parent alone decides, keeps the finished batches and stops the rest
+            ex = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+            futs, absorbed = [], 0
             try:
                 futs = [(ex.submit(run, b), b) for b in batches]
                 for fut, b in futs:
                     absorb(fut.result(), b)
-            except BaseException:  # Ctrl-C or a failure: do not wait for the batches still queued
-                ex.shutdown(wait=False, cancel_futures=True)
+                    absorbed += 1
+            except BaseException:  # Ctrl-C or a failure: keep the finished prefix, do not wait for the rest
+                try:
+                    for fut, b in futs[absorbed:]:
+                        if not (fut.done() and not fut.cancelled() and fut.exception() is None):
+                            break
+                        absorb(fut.result(), b)
+                finally:
+                    _stop_pool(ex)
                 raise
             ex.shutdown(wait=True)
     except KeyboardInterrupt:

@@ -250,3 +250,57 @@ def test_von_mises_fisher_bad_parameters_are_refused():
             fp.von_mises_fisher_sample(rng, 3, mean=[0, 0, 1], kappa=kappa)
     with pytest.raises(fp.InvalidParameterError, match="mean"):
         fp.von_mises_fisher_sample(rng, 3, mean=[0, 0, 0], kappa=1.0)
+
+
+@pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
+def test_weak_noise_at_a_large_step_is_refused(scheme):
+    """σ = 0.03 (Gibbs β = 4) at dt = 2: the precession limit alone let it through and the mass
+    sat on the wrong axis (<Π₁²> = 0.56 against 0.24).  The drift's weak error must be small
+    against the mixing rate σ² + λ; the suggested step is accepted."""
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.03), dissipation=fp.Dissipation(0.0018))
+    with pytest.raises(fp.InvalidParameterError, match="too large for this noise") as exc:
+        fp.sample(m, particles=64, dt=2.0, t_end=4.0, seed=1, scheme=scheme)
+    dt = float(str(exc.value).split("use e.g. dt = ")[1].split()[0])
+    fp.sample(m, particles=64, dt=dt, t_end=4.0, seed=1, scheme=scheme)
+
+
+def test_heavy_top_whose_momentum_outgrows_the_step_is_stopped():
+    """θ = 0: |Π| grows without bound, so a step accepted at t = 0 (dt·rate = 2) was used to
+    t = 200 with dt·rate ≈ 18 and ⟨|Π|²⟩ = 52 against 18.7.  The rates are checked again
+    between compiled calls."""
+    ht = fp.HeavyTop(inertia=[1, 2, 3], chi=[0, 0, 1], mg=1.0, sigma=0.5 * np.eye(3), theta=0.0)
+    with pytest.raises(fp.SolverError, match="momentum grew"):
+        fp.sample(ht, particles=4096, dt=1.0, t_end=200.0, seed=1, scheme="strang")
+
+
+def test_ctrl_c_with_worker_processes_is_prompt_and_keeps_finished_streams():
+    """workers = 2: SIGINT used to return only when the run would have ended anyway, with
+    nothing kept.  Workers now ignore SIGINT; the parent keeps the finished prefix and ends them."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = (
+        "import fokker_planck as fp, json, time\n"
+        "m = fp.Model(hamiltonian=fp.rigid_body([1,2,3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))\n"
+        "fp.sample(m, particles=64, dt=0.1, t_end=0.2, seed=0, scheme='strang')\n"
+        "print('ready', flush=True)\n"
+        "r = fp.sample(m, particles=65536, dt=0.1, t_end=300.0, seed=1, scheme='strang', workers=2, block=1, keep_final=False)\n"
+        "print(json.dumps({'interrupted': r.interrupted, 'done': r.particles_done}), flush=True)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(3.0)
+        t = time.perf_counter()
+        os.killpg(p.pid, signal.SIGINT)
+        out = json.loads(p.stdout.readline())
+        waited = time.perf_counter() - t
+    finally:
+        p.kill()
+        p.wait()
+    assert out["interrupted"] and out["done"] % 4096 == 0 and 0 < out["done"] < 65536, out
+    assert waited < 2.0, waited
