@@ -719,10 +719,13 @@ def sample(
             f"record_every = {record_every} gives {nsteps // record_every} observations per particle over {nsteps} steps, more than "
             f"{MAX_RECORDS}; expected record_every >= {-(-nsteps // MAX_RECORDS)}"
         )
-    snap_steps = sorted({int(round(float(t) / dt)) for t in snapshot_times})
-    for t, k in zip(sorted(snapshot_times), snap_steps):
-        if not (0 < k <= nsteps):
+    for t in snapshot_times:
+        k = round(float(t) / dt)
+        if not (0 < float(t) <= t_end * (1 + 1e-12)):
             raise InvalidParameterError(f"snapshot time {t} is outside (0, t_end = {t_end}]")
+        if abs(k * dt - float(t)) > 1e-9 * max(float(t), dt):
+            raise InvalidParameterError(f"snapshot time {t} is not a whole number of steps dt = {dt:g}; expected a multiple of dt")
+    snap_steps = sorted({int(round(float(t) / dt)) for t in snapshot_times})
     _check_size(particles=particles, steps=nsteps, dim=d, kept_sets=int(keep_final) + len(snap_steps), available=available_memory_bytes())
     records = set(range(record_every, nsteps + 1, record_every)) if accumulators else set()
     marks = sorted(records | set(snap_steps) | {nsteps})

@@ -128,6 +128,23 @@ def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
     return est if math.isfinite(est) else math.inf
 
 
+def _has_second_zero_eigenvalue(lu, A: sp.spmatrix) -> bool:
+    """Whether 𝓛' (the generator without its mass row) has an eigenvalue 0 to round-off.
+
+    The bordered matrix [[1, 0], [g, 𝓛']] has the eigenvalues {1} ∪ spec(𝓛'), so a few steps
+    of inverse iteration with its LU give 1/|λ_min(𝓛')|.  Only degenerate noise (rank < 2) can
+    leave more than one invariant law (fixed points where the noise vanishes, conserved
+    quantities), and an LU need not fail for it: the eigenvalue is 0 only to round-off.
+    """
+    n = lu.shape[0]
+    z = np.random.default_rng(1).standard_normal(n)
+    for _ in range(8):
+        z = lu.solve(z / np.linalg.norm(z))
+    grow = float(np.linalg.norm(lu.solve(z / np.linalg.norm(z))))
+    norm = float(abs(A).sum(axis=0).max())
+    return not grow * np.finfo(float).eps * norm < 1e-3
+
+
 def factor_deflated(operator: FokkerPlanckOperator, matrix: sp.spmatrix):
     """Sparse LU of a matrix built from 𝓛, with a singular factor reported as :class:`SolverError`."""
     try:
@@ -230,6 +247,8 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     x = np.zeros(n)
     x[kept] = lu.solve(rhs)
     if not np.all(np.isfinite(x)):
+        raise SolverError(_singular_message(operator))
+    if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, Ab):
         raise SolverError(_singular_message(operator))
     xK = np.zeros(nK)
     xK[lo] = x

@@ -233,10 +233,15 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None, t
                 convergence.append((problem.lmax, st.error_vs_exact))
                 checks.append(Check(name="solver steady state vs exact law (max relative error)", kind="deterministic", statistic=st.error_vs_exact, dof=None, p_value=None,
                                     tolerance=SOLVER_TOL, passed=bool(st.error_vs_exact < SOLVER_TOL), detail=f"lmax {problem.lmax}, residual {st.residual:.2e}"))
-            tau = problem.spectrum(k=2).relaxation_time
+            checks.append(Check(name="solver steady state converged (residual, resolution, truncation error, conditioning)", kind="deterministic",
+                                statistic=max(st.residual, st.resolution.tail, st.counters["truncation_error"], st.counters["rounding_sensitivity"]),
+                                dof=None, p_value=None, tolerance=st.tolerance, passed=bool(st.converged), detail=st.message))
+            spec = problem.spectrum(k=2)
+            tau = spec.relaxation_time
             checks.append(Check(name="burn-in covers >= 8 relaxation times (initial bias <= e^-8)", kind="deterministic", statistic=case.burn_in / tau, dof=None,
-                                p_value=None, tolerance=BURN_IN_RELAXATION_TIMES, passed=bool(case.burn_in >= BURN_IN_RELAXATION_TIMES * tau),
-                                detail=f"burn-in {case.burn_in:g}, relaxation time 1/|Re λ₁| = {tau:.4g} (solver spectrum)"))
+                                p_value=None, tolerance=BURN_IN_RELAXATION_TIMES, passed=bool(spec.converged and case.burn_in >= BURN_IN_RELAXATION_TIMES * tau),
+                                detail=f"burn-in {case.burn_in:g}, relaxation time 1/|Re λ₁| = {tau:.4g} (solver spectrum"
+                                       + (")" if spec.converged else f", NOT converged: {spec.message})")))
             feats = moment_features(degree)
             accs = [lambda: TimeAverage(feats, t_start=case.burn_in, name="moments"), lambda: TimeAverage(bins.one_hot, t_start=case.burn_in, name="bins")]
             ts = time.perf_counter()
@@ -263,6 +268,9 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None, t
             ts = time.perf_counter()
             ev = problem.evolve(x0, t_end=times[-1], output_times=times)
             timings["solver_s"] = time.perf_counter() - ts
+            checks.append(Check(name="solver evolution converged (resolution and sign of the densities)", kind="deterministic",
+                                statistic=ev.resolution.tail, dof=None, p_value=None, tolerance=ev.resolution.tolerance,
+                                passed=bool(ev.converged), detail=ev.message))
             ts = time.perf_counter()
             r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=times[-1], seed=seed, scheme=mc["scheme"], snapshot_times=times,
                        initial=VonMisesFisherInitial(mean=init["mean"], kappa=init["kappa"], radius=model.casimir), block=mc["block"], workers=mc["workers"])

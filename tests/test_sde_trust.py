@@ -304,3 +304,11 @@ def test_ctrl_c_with_worker_processes_is_prompt_and_keeps_finished_streams():
         p.wait()
     assert out["interrupted"] and out["done"] % 4096 == 0 and 0 < out["done"] < 65536, out
     assert waited < 2.0, waited
+
+
+@pytest.mark.parametrize("t", [0.55, 0.04])
+def test_snapshot_times_off_the_step_grid_are_refused(t):
+    """0.55 at dt = 0.1 silently became 0.6; 0.04 was called 'outside (0, t_end]'."""
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5))
+    with pytest.raises(fp.InvalidParameterError, match="not a whole number of steps"):
+        fp.sample(m, particles=64, dt=0.1, t_end=2.0, seed=1, snapshot_times=[t])

@@ -321,3 +321,20 @@ def test_truncation_feedback_at_high_peclet_number_is_not_converged():
         r = fp.FokkerPlanckProblem(m, lmax=L, tol=1e-4).steady_state()
         assert r.counters["truncation_error"] >= r.error_vs_exact  # conservative where it matters
         assert r.converged == (r.error_vs_exact <= 1e-4), (L, r.error_vs_exact, r.counters)
+
+
+def test_a_second_invariant_law_is_found_even_when_the_lu_succeeds():
+    """One noise vector along a principal axis of the rigid body: the noise vanishes at ±e₁,
+    an equilibrium of the drift, so point masses there are invariant too.  The LU succeeded
+    (the second zero eigenvalue is 1e-16, not exactly 0) and the steady state said converged
+    while the spectrum said "not unique"; both say it now.  Dense eigenvalues are the referee."""
+    for vec, unique in (([[0.5, 0.0, 0.0]], False), ([[0.3, 0.4, 0.5]], True)):
+        m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise(vectors=vec))
+        p = fp.FokkerPlanckProblem(m, lmax=12)
+        ev = np.linalg.eigvals(p.operator.matrix.toarray()[1:, 1:])
+        assert (np.min(np.abs(ev)) > 1e-6) == unique
+        if unique:
+            assert p.steady_state().converged
+        else:
+            with pytest.raises(fp.SolverError, match="not unique"):
+                p.steady_state()

@@ -340,3 +340,13 @@ def test_a_claim_whose_trend_model_does_not_fit_is_undetermined():
     assert claim_verdict(claim.as_dict() | {"passed": True}) == "UNDETERMINED"
     good, _ = _uniform_limit_claim(_synthetic_heavy_top(0.0), t_start=15.0)
     assert claim_verdict(good.as_dict() | {"passed": True}) == "holds"
+
+
+def test_validation_fails_on_an_unconverged_solver(tmp_path):
+    """anisotropic-casimir at lmax 4 (no exact law to compare with): the steady state is not
+    converged (truncation error 0.03), yet the report said PASS."""
+    case = apply_overrides(load_case(CASES[[p.stem for p in CASES].index("anisotropic-casimir")]), {("solver", "lmax"): 4, ("monte-carlo", "particles"): 4096})
+    report = validate_cases([case], out=tmp_path, mode="quick")
+    checks = {c["name"]: c for c in report["cases"][0]["checks"]}
+    assert not checks["solver steady state converged (residual, resolution, truncation error, conditioning)"]["passed"]
+    assert not report["passed"]
