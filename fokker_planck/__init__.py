@@ -2,7 +2,7 @@
 
 Spectral (SHTns) Fokker–Planck solver and structure-preserving Monte Carlo sampler for
 stochastic Lie–Poisson systems on the coadjoint spheres of so(3).  The mathematics,
-signs and factors follow ``shared/MATH.md``; conventions are in
+signs and factors follow ``docs/maths.md``; conventions are in
 :mod:`fokker_planck.conventions`.
 
 Importing the package imports no numerics: each name below is loaded from its module on

@@ -24,7 +24,7 @@ Grid
     ``sht_gauss | SHT_PHI_CONTIGUOUS``, so spatial arrays have shape (nlat, nphi).
 Rotation generators
     (L_j f)(Π) = (e_j × Π)·∇f, so L₃ = ∂_φ.  They do not depend on c.
-Signs of the dynamics (MATH.md §2)
+Signs of the dynamics (docs/maths.md §3)
     dΠ = [Π × ∇h + θ Π × (Π × ∇h)] dt + Σ_i Π × σ_i ∘ dW_i  (Stratonovich),
     i.e. dΠ = (ω(Π) dt - Σ_i σ_i ∘ dW_i) × Π with ω = -(∇h + θ Π × ∇h).
 """

@@ -1,4 +1,4 @@
-"""Densities on S²_c: the exact invariant measures of MATH.md §4 and initial densities.
+"""Densities on S²_c: the exact invariant measures of docs/maths.md §5 and initial densities.
 
 All densities are with respect to the area element dA of S²_c and satisfy ∫ P dA = 1.
 
@@ -257,7 +257,7 @@ class GibbsDensity:
 
 
 def exact_invariant_density(model: Model) -> GibbsDensity | None:
-    """The invariant density MATH.md §4 gives for this model, or None when none is known."""
+    """The invariant density docs/maths.md §5 gives for this model, or None when none is known."""
     beta = model.gibbs_beta
     if beta is None:
         return None

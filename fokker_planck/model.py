@@ -1,7 +1,7 @@
 """One description of a stochastic Lie–Poisson system on the coadjoint sphere of so(3).
 
 The same :class:`Model` drives the spectral Fokker–Planck solver and the Monte Carlo
-sampler.  The Stratonovich SDE (MATH.md §2) is
+sampler.  The Stratonovich SDE (docs/maths.md §3) is
 
     dΠ = [Π × ∇h + D_θ(Π)] dt + Σ_i Π × σ_i ∘ dW_i,     |Π| = c,
 
@@ -321,7 +321,7 @@ class Model:
             d += 1
         return d
 
-    # -- the exact invariant measure, where MATH.md §4 gives one --------------------
+    # -- the exact invariant measure, where docs/maths.md §5 gives one --------------------
     @property
     def gibbs_beta(self) -> float | None:
         """β of the Gibbs law exp(-βh)/Z when one is known, 0 for the uniform law, else None.
@@ -355,7 +355,7 @@ class Model:
 
 @dataclass(frozen=True)
 class HeavyTop:
-    """The stochastic heavy top on se(3)*-like so(3) ⋉ R³ (MATH.md §6).
+    """The stochastic heavy top on se(3)*-like so(3) ⋉ R³ (docs/maths.md §7).
 
     h = ½ Π·I⁻¹Π + mg Γ·χ, Ω = I⁻¹Π;  Stratonovich SDE
 
@@ -434,7 +434,7 @@ class HeavyTop:
         return np.concatenate([dP, dG], axis=-1)
 
     def energy_rate(self, X: np.ndarray) -> np.ndarray:
-        """dh/dt of the deterministic flow as MATH.md §6 states it."""
+        """dh/dt of the deterministic flow as docs/maths.md §7 states it."""
         _, _, _, w1, w2 = self._w(X)
         rate = np.sum(w1 * w1, axis=-1)
         if self.casimir == "Pi.Gamma":

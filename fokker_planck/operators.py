@@ -1,6 +1,6 @@
 """Spectral operators on S²_c and the Fokker–Planck operator of a :class:`~fokker_planck.model.Model`.
 
-The forward Kolmogorov equation (MATH.md §3), conservative form, with respect to the
+The forward Kolmogorov equation (docs/maths.md §4), conservative form, with respect to the
 area element dA of S²_c:
 
     ∂P/∂t = 𝓛P = -div_S[(ω × Π) P] + ½ Σ_i A_i(A_i P),        A_i = (Π × σ_i)·∇.

@@ -1,4 +1,4 @@
-"""Monte Carlo sampling of the Stratonovich SDEs of MATH.md §2 (so(3)) and §6 (heavy top).
+"""Monte Carlo sampling of the Stratonovich SDEs of docs/maths.md §3 (so(3)) and §7 (heavy top).
 
 Schemes are data in :data:`SDE_SCHEMES`, each with its declared weak order; the kernels
 are in :mod:`fokker_planck.sde_kernels` (every update a group action, so |Π| — or |Γ|²

@@ -77,7 +77,7 @@ class Reference:
 
 
 def exact_reference(model: Model, *, degree: int, bins: BinGrid, lmax: int = 64) -> Reference | None:
-    """The exact law of MATH.md §4 as a Reference (projected at degree ``lmax``: entire functions)."""
+    """The exact law of docs/maths.md §5 as a Reference (projected at degree ``lmax``: entire functions)."""
     exact = exact_invariant_density(model)
     if exact is None:
         return None
