@@ -13,7 +13,7 @@ ZERO_H = fp.QuadraticHamiltonian(matrix=np.zeros((3, 3)))
 
 
 def test_ylm_decays_at_its_diffusion_rate():
-    """h = 0, isotropic σ: each Y_lm decays as exp(-½σ² l(l+1) t) (MATH.md §5)."""
+    """h = 0, isotropic σ: each Y_lm decays as exp(-½σ² l(l+1) t) (docs/maths.md §6)."""
     sigma = 0.7
     p = fp.FokkerPlanckProblem(fp.Model(hamiltonian=ZERO_H, noise=fp.Noise.isotropic(sigma)), lmax=8)
     b = p.basis

@@ -111,7 +111,7 @@ def test_isotropic_and_equivalent_anisotropic_diffusion_agree():
 
 
 def test_rotation_rate_reproduces_the_stated_drift(rng):
-    """ω × Π equals MATH.md §2's Π × ∇h + θ Π × (Π × ∇h) (Casimir) and Π × ∇h - θ D∇h (noise-matched)."""
+    """ω × Π equals docs/maths.md §3's Π × ∇h + θ Π × (Π × ∇h) (Casimir) and Π × ∇h - θ D∇h (noise-matched)."""
     h = fp.QuadraticHamiltonian(matrix=[[1.0, 0.3, 0.0], [0.3, -0.5, 0.2], [0.0, 0.2, 0.8]], field=[0.1, -0.2, 0.3])
     noise = fp.Noise(vectors=[[0.8, 0.0, 0.1], [0.0, 0.5, 0.0]])
     P = rng.standard_normal((10, 3))

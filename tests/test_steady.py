@@ -1,4 +1,4 @@
-"""Steady states against the exact invariant measures of MATH.md §4, and the relaxation spectrum."""
+"""Steady states against the exact invariant measures of docs/maths.md §5, and the relaxation spectrum."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def test_uniform_without_dissipation(noise):
 
 
 def test_gibbs_for_noise_matched_dissipation_with_anisotropic_noise():
-    """Drift -θD∇h: the steady state is exp(-2θh)/Z for any σ_i (MATH.md §4)."""
+    """Drift -θD∇h: the steady state is exp(-2θh)/Z for any σ_i (docs/maths.md §5)."""
     A = np.array([[0.7, 0.2, 0.0], [0.2, -0.4, 0.1], [0.0, 0.1, 0.3]])
     m = fp.Model(
         hamiltonian=fp.QuadraticHamiltonian(matrix=A, field=[0.3, 0.0, -0.2]),
@@ -57,7 +57,7 @@ def test_gibbs_for_noise_matched_dissipation_with_anisotropic_noise():
 
 
 def test_casimir_dissipation_with_anisotropic_noise_is_not_gibbs():
-    """No closed form (MATH.md §4): the steady state differs from every exp(-βh)/Z by O(1)."""
+    """No closed form (docs/maths.md §5): the steady state differs from every exp(-βh)/Z by O(1)."""
     m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise(vectors=[[0.9, 0, 0], [0, 0.3, 0], [0, 0, 0.5]]), dissipation=fp.Dissipation(0.5))
     assert m.gibbs_beta is None
     p = fp.FokkerPlanckProblem(m, lmax=28)
