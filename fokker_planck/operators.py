@@ -449,10 +449,10 @@ class FokkerPlanckOperator:
         """-Σ_j L_j M_{ω_j}, the transport and dissipative drift."""
         poly = self.model.omega_polynomial()
         if poly is None:
-            return self._drift_matrix_by_columns()
+            return self._general_drift_matrix()
         return _quadratic_drift_matrix(self.lmax, self.model.casimir, *poly)
 
-    def _drift_matrix_by_columns(self) -> sp.csr_matrix:
+    def _general_drift_matrix(self) -> sp.csr_matrix:
         """-Σ_j L_j M_{ω_j} for a polynomial ω of any degree d (a non-quadratic h), assembled exactly.
 
         ω_j(Π) restricted to the orbit is fitted, to round-off, by the monomials n^α, |α| ≤ d,
