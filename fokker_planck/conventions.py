@@ -31,29 +31,21 @@ Signs of the dynamics (docs/maths.md §3)
 
 from __future__ import annotations
 
-import os
+import contextlib
+import io
 import sys
 
 
 def _import_shtns_quietly():
-    """Import SHTns without its C-level banner on standard output (it would corrupt --json)."""
+    """Import SHTns without its banner on standard output (it would corrupt --json).
+
+    The banner is a Python ``print`` at import time (``shtns.py``), so redirecting
+    ``sys.stdout`` for the import is enough, wherever standard output goes.
+    """
     if "shtns" in sys.modules:
         return sys.modules["shtns"]
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError, AttributeError):
+    with contextlib.redirect_stdout(io.StringIO()):
         import shtns as mod
-
-        return mod
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, 1)
-        os.close(devnull)
-        import shtns as mod
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
     return mod
 
 
