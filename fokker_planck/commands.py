@@ -8,6 +8,7 @@ the command line prints (``_text``, ``_status`` and ``_warnings`` are its privat
 from __future__ import annotations
 
 import csv
+import json
 import math
 import sys
 import time
@@ -17,14 +18,23 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .cases import Case, CaseError, apply_overrides, load_case
+from .cases import _APPLIES_TO, Case, CaseError, apply_overrides, load_case
 from .cli import _OVERRIDES, UsageError, _flag, _given_options, _option_value, _Progress
 from .errors import EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
-from .files import OutputDirectory, foreign_files, record_files, write_json, write_npz
+from .files import OutputDirectory, foreign_files, jsonable, record_files, write_json, write_npz
 from .options import OBSERVABLE_NAMES
 from .provenance import provenance
 
-__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot"]
+__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
+
+#: version of the layout of solution.npz and of the snapshot files (README "Output files")
+SOLUTION_FORMAT_VERSION = 1
+#: what the ``coefficients`` and ``density`` of a solution file mean (fokker_planck/conventions.py)
+SOLUTION_NORMALISATION = (
+    "P(Pi) = sum_k coefficients[k] B_k(Pi/c) on the sphere |Pi| = c = radius, normalised by int P dA = 1 (dA = c^2 dOmega, "
+    "so the uniform law is 1/(4 pi c^2)); B_k real spherical harmonics orthonormal on the unit sphere with the Condon-Shortley phase: "
+    "B = Y_l0 (m = 0), sqrt(2) Re Y_lm (part 0, m > 0), sqrt(2) Im Y_lm (part 1); (l, m, part) of index k are l[k], m[k], part[k]"
+)
 
 
 def _case(path: str, args) -> Case:
@@ -106,6 +116,55 @@ def _record_times(case: Case) -> np.ndarray:
     return np.unique(np.concatenate([on_grid[on_grid <= t_end], snaps]))
 
 
+def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bool | None = None) -> dict:
+    """The case parameters a run of ``command`` ("solve" or "sample") uses, by section.
+
+    [system]       kind and the keys of that kind (rigid-body: inertia, casimir; quadratic:
+                   matrix, field, casimir; heavy-top: inertia, chi, mg, casimirs).
+    [noise]        vectors when given, else sigma (its default 0.5 filled in); eta for the
+                   heavy top only (zeros when not given).
+    [dissipation]  theta, and form for so(3) (the heavy top takes its Casimir from casimirs).
+    [initial]      kind, with mean and kappa for a von Mises–Fisher start; none for a direct
+                   solve, which has no initial density.
+    solve:         [solver] lmax, tol (+ method, and dt for a stepping method, unless direct);
+                   [time] t_end, steady, snapshots, outputs (+ steady_tol when steady), none
+                   when direct; ``steady`` (the --steady flag) wins over [time] steady when given.
+    sample:        [monte-carlo] particles, dt, t_end (resolved), seed, scheme, block, workers.
+    Values are the case's after defaults and command-line overrides.
+    """
+    if command not in ("solve", "sample"):
+        raise ValueError(f"command must be 'solve' or 'sample', got {command!r}")
+    kind = case["system"]["kind"]
+
+    def applies(sec: str, key: str) -> bool:
+        return kind in _APPLIES_TO.get((sec, key), (kind,))
+
+    out: dict[str, dict] = {"system": {k: v for k, v in case["system"].items() if applies("system", k)}}
+    noise = case["noise"]
+    out["noise"] = {"vectors": noise["vectors"]} if noise["vectors"] is not None else {"sigma": 0.5 if noise["sigma"] is None else noise["sigma"]}
+    if applies("noise", "eta"):
+        out["noise"]["eta"] = jsonable(case.system.eta)
+    diss = case["dissipation"]
+    out["dissipation"] = {"theta": diss["theta"]} if case.is_heavy_top else dict(diss)
+    init = case["initial"]
+    if not (command == "solve" and direct):
+        out["initial"] = dict(init) if init["kind"] == "von-mises-fisher" else {"kind": init["kind"]}
+    if command == "solve":
+        solver, tsec = case["solver"], case["time"]
+        out["solver"] = {"lmax": solver["lmax"], "tol": solver["tol"]}
+        if not direct:
+            out["solver"]["method"] = solver["method"]
+            if solver["method"] != "exponential":
+                out["solver"]["dt"] = solver["dt"]
+            steady = bool(tsec["steady"] if steady is None else steady)
+            out["time"] = {"t_end": tsec["t_end"], "steady": steady} | ({"steady_tol": tsec["steady_tol"]} if steady else {})
+            out["time"].update(snapshots=tsec["snapshots"], outputs=tsec["outputs"])
+    else:
+        mc = case["monte-carlo"]
+        out["monte-carlo"] = {k: (case.mc_t_end if k == "t_end" else mc[k]) for k in ("particles", "dt", "t_end", "seed", "scheme", "block", "workers")}
+    return out
+
+
 # -- commands -----------------------------------------------------------------------
 def cmd_solve(args) -> dict:
     case = _case(args.case, args)
@@ -134,6 +193,7 @@ def cmd_solve(args) -> dict:
 
 
 def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> dict:
+    from .basis import SpectralLayout
     from .plotting import plot_density, plot_observables
 
     solver, tsec = case["solver"], case["time"]
@@ -143,10 +203,14 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
     exact = problem.exact
     summary["exact_law"] = None if exact is None else exact.describe()
 
+    l_index, m_index, part_index = SpectralLayout(problem.lmax).arrays
+    model = json.dumps(jsonable(case.system.describe()), sort_keys=True)
+
     def solution(path, x, t):
-        """One density file: the grid, its area weights and the density, with the coefficients."""
+        """One density file: the grid, its area weights and the density, with the coefficients and their conventions."""
         write_npz(path, points=b.points.reshape(-1, 3), weights=b.weights.ravel(), density=problem.density(x).ravel(), coefficients=x,
-                  lmax=problem.lmax, time=t, nlat=b.nlat, nphi=b.nphi, radius=b.radius)
+                  lmax=problem.lmax, time=t, nlat=b.nlat, nphi=b.nphi, radius=b.radius, l=l_index, m=m_index, part=part_index,
+                  normalisation=SOLUTION_NORMALISATION, parameters=model, format_version=SOLUTION_FORMAT_VERSION)
 
     if evolution is None:
         r = problem.steady_state()
@@ -196,7 +260,8 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
     _with_resolution(summary, r)
     solution(d / "solution.npz", x, t_final)
     summary["wall_time_s"] = time.perf_counter() - t0
-    summary["parameters"] = case.sections
+    summary["parameters"] = run_parameters(case, command="solve", direct=evolution is None, steady=steady)
+    summary["system"] = case.system.describe()
     summary["provenance"] = provenance()
     if not args.no_plot:
         plot_density(b.points, problem.density(x), d / "density.png", title=f"{case.name}, t = {t_final:g}")
@@ -273,7 +338,7 @@ def cmd_sample(args) -> dict:
     summary = {
         "case": case.name, "particles": r.particles_done, "steps": r.steps, "dt": r.dt, "time": r.t_end, "seed": r.seed, "scheme": r.scheme,
         "interrupted": r.interrupted, "wall_time_s": r.wall_time_s, "particle_steps_per_s": r.particle_steps_per_s, "message": r.message,
-        "parameters": case.sections, "provenance": provenance(),
+        "parameters": run_parameters(case, command="sample"), "system": case.system.describe(), "provenance": provenance(),
     }
     with out as d:
         write_npz(d / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme)

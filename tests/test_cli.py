@@ -29,7 +29,7 @@ def test_solve_direct_json(tmp_path, capsys):
     assert z["points"].shape[1] == 3 and z["weights"].shape == z["density"].shape
     assert z["weights"].sum() == pytest.approx(4 * math.pi, rel=1e-13)
     assert np.sum(z["weights"] * z["density"]) == pytest.approx(1.0, rel=1e-13)
-    assert int(z["lmax"]) == 24
+    assert int(z["lmax"]) == 24 and int(z["format_version"]) == 1 and z["l"].shape == z["coefficients"].shape
     on_disk = json.loads((out / "summary.json").read_text())
     for key in ("mass", "time", "converged", "residual", "wall_time_s", "error_vs_exact"):
         assert key in on_disk
@@ -109,6 +109,9 @@ def test_spectrum_and_sample(tmp_path, capsys):
     z = np.load(out / "samples.npz")
     assert z["points"].shape == (5000, 3) and int(z["seed"]) == 4 and float(z["time"]) == pytest.approx(1.0)
     assert np.allclose(np.linalg.norm(z["points"], axis=1), 1.0, atol=1e-13)
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert set(on_disk["parameters"]) == {"system", "noise", "dissipation", "initial", "monte-carlo"}  # no [solver], [time], [validation]
+    assert on_disk["parameters"]["monte-carlo"]["particles"] == 5000 and on_disk["system"]["casimir"] == 1.0
 
 
 def test_interrupted_solve_keeps_written_snapshots(tmp_path, monkeypatch, capsys):
