@@ -35,7 +35,7 @@ from .errors import CaseError, FokkerPlanckError, SolverError
 from .model import Dissipation, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
 from .options import BOOLEAN, LMAX_VALUE, MATRIX3, NON_NEGATIVE, NUMBER, POSITIVE, POSITIVE_INT, SCHEMA, TIMES, VECTOR3, VECTORS3, schema_text
 
-__all__ = ["CaseError", "Case", "Option", "load_case", "parse_case", "SCHEMA", "apply_overrides", "schema_text"]
+__all__ = ["CaseError", "Case", "Option", "load_case", "parse_case", "SCHEMA", "apply_overrides", "schema_text", "APPLIES_TO"]
 
 
 #: integers beyond this are refused before anything is sized by them
@@ -200,7 +200,7 @@ def _blame(exc: Exception, source: str, options: dict, raw: dict, sections: dict
 
 
 #: the keys that apply only to some systems: (section, key) -> the system kinds they apply to
-_APPLIES_TO = {
+APPLIES_TO = {
     ("system", "inertia"): ("rigid-body", "heavy-top"),
     ("system", "matrix"): ("quadratic",),
     ("system", "field"): ("quadratic",),
@@ -219,7 +219,7 @@ def _q(text: str) -> str:
 def _check_applicable(raw: dict, sections: dict, source: str, options: dict) -> None:
     """Refuse a key that was given but does not apply to this case (decided by presence)."""
     kind = sections["system"]["kind"]
-    for (sec, key), kinds in _APPLIES_TO.items():
+    for (sec, key), kinds in APPLIES_TO.items():
         if _given(raw, sec, key) and kind not in kinds:
             where = _where(source, options, sec, key)
             raise CaseError(f"{where}: applies only to [system] kind = {' or '.join(_q(k) for k in kinds)}, not to kind = {_q(kind)}; remove it")

@@ -18,7 +18,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .cases import _APPLIES_TO, Case, CaseError, apply_overrides, load_case
+from .cases import APPLIES_TO, Case, CaseError, apply_overrides, load_case
 from .cli import _OVERRIDES, UsageError, _flag, _given_options, _option_value, _Progress
 from .errors import EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
 from .files import OutputDirectory, foreign_files, jsonable, record_files, write_json, write_npz
@@ -137,7 +137,7 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
     kind = case["system"]["kind"]
 
     def applies(sec: str, key: str) -> bool:
-        return kind in _APPLIES_TO.get((sec, key), (kind,))
+        return kind in APPLIES_TO.get((sec, key), (kind,))
 
     out: dict[str, dict] = {"system": {k: v for k, v in case["system"].items() if applies("system", k)}}
     noise = case["noise"]
