@@ -48,6 +48,19 @@ AUTO_START = 16
 AUTO_MAX = 384
 
 
+def _auto_cap() -> int:
+    """The largest degree lmax = "auto" may try: :data:`AUTO_MAX`, or less if memory is short."""
+    return min(AUTO_MAX, max_lmax_for_memory())
+
+
+def _next_degree(L: int, guesses, cap: int) -> int:
+    """The next degree lmax = "auto" tries after L: the largest of the predictions (None: no
+    prediction), but at least 1.25 L and at most 2 L and ``cap``."""
+    known = [g for g in guesses if g is not None]
+    guess = max(known) if known else 2 * L
+    return min(cap, 2 * L, max(math.ceil(1.25 * L), guess))
+
+
 class FokkerPlanckProblem:
     """The Fokker–Planck equation of ``model`` truncated at degree ``lmax``.
 
@@ -66,6 +79,7 @@ class FokkerPlanckProblem:
             raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
         self.model = model
         self.tol = real("tol", tol, minimum=0.0, strict=True)
+        self._steady: SteadyStateResult | None = None
         if isinstance(lmax, str):
             if lmax != "auto":
                 raise InvalidParameterError(f"lmax must be an integer >= 2 or 'auto', got {lmax!r}")
@@ -78,24 +92,24 @@ class FokkerPlanckProblem:
         self.lmax = self.operator.lmax
 
     def _auto_operator(self):
-        cap = min(AUTO_MAX, max_lmax_for_memory())
+        cap = _auto_cap()
         L = AUTO_START
         tries = []
         while True:
             op = FokkerPlanckOperator(self.model, lmax=L)
             try:
-                r = steady_state(op, rtol=self.tol)
+                r = steady_state(op, exact=self.exact, rtol=self.tol)
             except SolverError as exc:
                 raise SolverError(f"lmax = 'auto' resolves the steady state, and {exc}; give lmax explicitly") from None
             trunc = r.counters["truncation_error"]
             tries.append({"lmax": L, "tail": r.resolution.tail, "min_over_max": r.resolution.min_over_max, "truncation_error": trunc})
             if r.resolution.resolved and trunc <= self.tol:
+                self._steady = r  # the answer of steady_state() at the chosen degree: not solved twice
                 return op, tries
             if L >= cap:
                 raise SolverError(f"lmax = 'auto': no degree up to {cap} resolves the steady state to tol = {self.tol:g} "
                                   f"(at lmax {L}: {r.resolution.message}); the law is too peaked for this tolerance")
-            guess = predict_lmax(r.coefficients, L, tol=self.tol)
-            L = min(cap, 2 * L, max(math.ceil(1.25 * L), guess if guess is not None else 2 * L))
+            L = _next_degree(L, [predict_lmax(r.coefficients, L, tol=self.tol)], cap)
 
     @cached_property
     def exact(self) -> GibbsDensity | None:
@@ -129,7 +143,9 @@ class FokkerPlanckProblem:
     def steady_state(self) -> SteadyStateResult:
         """The steady state P∞ (𝓛P∞ = 0, ∫P∞ dA = 1) by a direct sparse solve, compared with the
         exact law when one is known; see :func:`fokker_planck.steady.steady_state`."""
-        return steady_state(self.operator, exact=self.exact, rtol=self.tol)
+        if self._steady is None:
+            self._steady = steady_state(self.operator, exact=self.exact, rtol=self.tol)
+        return self._steady
 
     def spectrum(self, *, k: int = 6, tol: float | None = None) -> SpectrumResult:
         """The ``k`` slowest relaxation rates to relative accuracy ``tol`` (default: the problem's);
@@ -143,13 +159,10 @@ class FokkerPlanckProblem:
         s = relaxation_spectrum(self.operator, k=k, tol=tol)
         if self.lmax_choice["requested"] != "auto":
             return s
-        cap = min(AUTO_MAX, max_lmax_for_memory())
+        cap = _auto_cap()
         while not s.resolution.resolved and s.lmax < cap:
-            L = s.lmax
-            guesses = [predict_lmax(s.eigenvectors[:, i], L, tol=s.resolution.tolerance) for i in range(s.eigenvectors.shape[1])]
-            guess = max((g for g in guesses if g is not None), default=2 * L)
-            L = min(cap, 2 * L, max(math.ceil(1.25 * L), guess))
-            s = relaxation_spectrum(FokkerPlanckOperator(self.model, lmax=L), k=k, tol=tol)
+            guesses = [predict_lmax(s.eigenvectors[:, i], s.lmax, tol=s.resolution.tolerance) for i in range(s.eigenvectors.shape[1])]
+            s = relaxation_spectrum(FokkerPlanckOperator(self.model, lmax=_next_degree(s.lmax, guesses, cap)), k=k, tol=tol)
         return s
 
     def evolve(self, x0: np.ndarray, *, t_end: float, **kwargs) -> EvolutionResult:
