@@ -300,6 +300,14 @@ def _unit_axes(V, sign):
 
 
 @njit(cache=True)
+def _draw_buffers(n, k):
+    """The work arrays of :func:`_draw_block` for blocks of at most LANES of n particles, k noise vectors:
+    the block size, the order flags, the normals, the stored exact rotations and their counts."""
+    B = min(LANES, n)
+    return B, np.zeros(B, dtype=np.bool_), np.zeros((k, B)), np.zeros((5, k, B)), np.zeros(k, dtype=np.int64)
+
+
+@njit(cache=True)
 def _draw_block(rng, m, k, scale, radius, fw, Z, SX, nbig):
     """The random numbers of one block, particle by particle: the order (forward when a uniform
     is below ½), then the k Brownian increments z = scale·N(0, 1) in the order they act.
@@ -388,11 +396,7 @@ def so3_strang(P, nsteps, dt, A, bvec, Km, sig, rng):
     S = np.empty((3, n))
     for i in range(n):
         S[0, i], S[1, i], S[2, i] = P[i, 0], P[i, 1], P[i, 2]
-    B = min(LANES, n)
-    fw = np.zeros(B, dtype=np.bool_)
-    Z = np.zeros((k, B))
-    SX = np.zeros((5, k, B))
-    nbig = np.zeros(k, dtype=np.int64)
+    B, fw, Z, SX, nbig = _draw_buffers(n, k)
     for _ in range(nsteps):
         for lo in range(0, n, B):
             m = min(B, n - lo)
@@ -470,11 +474,7 @@ def heavy_top_strang(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta, rng
     for i in range(n):
         for c in range(6):
             S[c, i] = X[i, c]
-    B = min(LANES, n)
-    fw = np.zeros(B, dtype=np.bool_)
-    Z = np.zeros((k, B))
-    SX = np.zeros((5, k, B))
-    nbig = np.zeros(k, dtype=np.int64)
+    B, fw, Z, SX, nbig = _draw_buffers(n, k)
     for _ in range(nsteps):
         for lo in range(0, n, B):
             m = min(B, n - lo)
