@@ -14,6 +14,7 @@ __all__ = [
     "schema_text",
     "DISSIPATION_FORMS",
     "HEAVY_TOP_CASIMIRS",
+    "SO4_CASIMIRS",
     "INITIAL_KINDS",
     "TIME_SCHEME_NAMES",
     "SDE_SCHEME_NAMES",
@@ -28,6 +29,8 @@ __all__ = [
 DISSIPATION_FORMS = ("casimir", "noise-matched")
 #: Casimirs of the heavy-top double bracket (:class:`fokker_planck.model.HeavyTop`)
 HEAVY_TOP_CASIMIRS = ("Pi.Gamma", "Gamma^2")
+#: Casimirs of the so(4) double bracket (:class:`fokker_planck.so4.SO4Model`): C2 = Π₁·Π₂, C1 = ½(|Π₁|² + |Π₂|²)
+SO4_CASIMIRS = ("C2", "C1")
 #: named initial densities (:meth:`fokker_planck.problem.FokkerPlanckProblem.initial`)
 INITIAL_KINDS = ("uniform", "von-mises-fisher")
 #: the keys of :data:`fokker_planck.timestepping.SCHEMES`
