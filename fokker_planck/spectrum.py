@@ -94,6 +94,8 @@ COARSE_LMAX = 8
 #: at most this many shift-invert runs per call
 MAX_RUNS = 12
 #: ε, the unit round-off of double precision
+#: seed of the Arnoldi start vector (results reproducible whatever ran before in the process)
+ARNOLDI_SEED = 20180101
 EPS = float(np.finfo(float).eps)
 #: the share of Re λ_k by which the map's slow eigenvalues are looked for beyond λ_k
 SELECTION_MARGIN = 0.1
@@ -242,7 +244,10 @@ def _nearest(Gp: sp.csc_matrix, shift: complex, count: int, tol: float, operator
     ncv = min(n - 1, max(2 * count + 1, 40))
     ok = True
     try:
-        mu, V = spla.eigs(op, k=count, which="LM", ncv=ncv, tol=0.01 * tol)  # residuals well inside tol
+        # a fixed start vector: ARPACK's own is drawn from a generator shared by the process, so the
+        # answer (within tol) would depend on what ran before
+        v0 = np.random.default_rng(ARNOLDI_SEED).standard_normal(n).astype(complex if cplx else float)
+        mu, V = spla.eigs(op, k=count, which="LM", ncv=ncv, tol=0.01 * tol, v0=v0)  # residuals well inside tol
     except spla.ArpackNoConvergence as exc:
         mu, V, ok = exc.eigenvalues, exc.eigenvectors, False
     lam = shift + 1.0 / mu
@@ -416,7 +421,7 @@ def _pencil(operator, W: np.ndarray, beta: float, extra: int) -> np.ndarray:
     """Eigenvalues of (-E + T) c = λ M c on a Gauss grid of extra degree ``extra`` (module docstring)."""
     L = operator.lmax
     model = operator.model
-    grid = SphereBasis(lmax=L, radius=model.casimir, extra_degree=extra)
+    grid = SphereBasis(lmax=L, radius=model.radius, extra_degree=extra)
     pts, wts = grid.points, grid.weights
     h = model.hamiltonian.value(pts)
     wpi = wts * np.exp(-beta * (h - h.min()))  # π dA up to 1/Z, ≤ 1: no overflow, no cancellation
