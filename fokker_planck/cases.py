@@ -9,7 +9,7 @@ rigid body, ...) is an error, decided by whether the key was given, not by its v
 
 Layout (all sections optional)::
 
-    [system]       kind, inertia, matrix, field, casimir, chi, mg, casimirs
+    [system]       kind, inertia, moments, matrix, field, radius, radii, chi, mg, casimir
     [noise]        sigma | vectors, eta
     [dissipation]  theta, form
     [initial]      kind, mean, kappa
@@ -33,7 +33,9 @@ import numpy as np
 
 from .errors import CaseError, FokkerPlanckError, SolverError
 from .model import Dissipation, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body
-from .options import BOOLEAN, LMAX_VALUE, MATRIX3, NON_NEGATIVE, NUMBER, POSITIVE, POSITIVE_INT, SCHEMA, TIMES, VECTOR3, VECTORS3, schema_text
+from .options import (BOOLEAN, LMAX_VALUE, MATRIX, MATRIX3, NON_NEGATIVE, NUMBER, POSITIVE, POSITIVE_INT, SCHEMA, TIMES, VECTOR, VECTOR3, VECTORS,
+                      VECTORS3, HEAVY_TOP_CASIMIRS, SO4_CASIMIRS, schema_text)
+from .systems import system_kind
 
 __all__ = ["CaseError", "Case", "Option", "load_case", "parse_case", "SCHEMA", "apply_overrides", "schema_text", "APPLIES_TO"]
 
@@ -96,6 +98,24 @@ def _check(where: str, value, expected):
         if not (isinstance(value, list) and len(value) >= 1):
             _fail(where, value, "a non-empty list of 3-vectors")
         return [_check(f"{where}[{i}]", row, VECTOR3) for i, row in enumerate(value)]
+    if expected == VECTOR:
+        if not (isinstance(value, list) and len(value) >= 1 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+            _fail(where, value, "a non-empty list of finite numbers")
+        return [float(v) for v in value]
+    if expected == MATRIX:
+        if not (isinstance(value, list) and len(value) >= 1):
+            _fail(where, value, "a matrix (list of rows)")
+        rows = [_check(f"{where}[{i}]", row, VECTOR) for i, row in enumerate(value)]
+        if any(len(r) != len(rows) for r in rows):
+            _fail(where, value, f"a square matrix ({len(rows)} rows of {len(rows)} numbers)")
+        return rows
+    if expected == VECTORS:
+        if not (isinstance(value, list) and len(value) >= 1):
+            _fail(where, value, "a non-empty list of vectors")
+        rows = [_check(f"{where}[{i}]", row, VECTOR) for i, row in enumerate(value)]
+        if any(len(r) != len(rows[0]) for r in rows):
+            _fail(where, value, "vectors of one length")
+        return rows
     if expected == TIMES:
         if not isinstance(value, list):
             _fail(where, value, "a list of positive times")
@@ -117,6 +137,9 @@ def _section(raw: dict, sec: str, source: str, options: dict) -> dict:
         _fail(f"{source}: [{sec}]", given, "a table")
     out = {}
     for key, val in given.items():
+        if (sec, key) == ("system", "casimir") and isinstance(val, (int, float)) and not isinstance(val, bool):
+            raise CaseError(f"{_where(source, options, sec, key)} = {val!r}: [system] casimir names the Casimir of the double bracket "
+                            f"(one of {', '.join(SCHEMA[sec][key][0])}); the sphere's radius c = |Π| is [system] radius")
         if key not in SCHEMA[sec]:
             raise CaseError(f"{source}: unknown key [{sec}] {key!r}; valid keys: {', '.join(SCHEMA[sec])}")
         out[key] = _check(_where(source, options, sec, key), val, SCHEMA[sec][key][0])
@@ -140,8 +163,13 @@ class Case:
     options: tuple = ()
 
     @property
+    def kind(self):
+        """The system's entry in :data:`fokker_planck.systems.SYSTEMS`."""
+        return system_kind(self.system)
+
+    @property
     def is_heavy_top(self) -> bool:
-        return isinstance(self.system, HeavyTop)
+        return self.kind.name == "heavy-top"
 
     def __getitem__(self, sec: str) -> dict:
         return self.sections[sec]
@@ -202,12 +230,14 @@ def _blame(exc: Exception, source: str, options: dict, raw: dict, sections: dict
 #: the keys that apply only to some systems: (section, key) -> the system kinds they apply to
 APPLIES_TO = {
     ("system", "inertia"): ("rigid-body", "heavy-top"),
-    ("system", "matrix"): ("quadratic",),
-    ("system", "field"): ("quadratic",),
-    ("system", "casimir"): ("rigid-body", "quadratic"),
+    ("system", "moments"): ("so4-rigid-body",),
+    ("system", "matrix"): ("quadratic", "so4-rigid-body"),
+    ("system", "field"): ("quadratic", "so4-rigid-body"),
+    ("system", "radius"): ("rigid-body", "quadratic"),
+    ("system", "radii"): ("so4-rigid-body",),
     ("system", "chi"): ("heavy-top",),
     ("system", "mg"): ("heavy-top",),
-    ("system", "casimirs"): ("heavy-top",),
+    ("system", "casimir"): ("heavy-top", "so4-rigid-body"),
     ("noise", "eta"): ("heavy-top",),
 }
 
@@ -224,16 +254,16 @@ def _check_applicable(raw: dict, sections: dict, source: str, options: dict) -> 
             where = _where(source, options, sec, key)
             raise CaseError(f"{where}: applies only to [system] kind = {' or '.join(_q(k) for k in kinds)}, not to kind = {_q(kind)}; remove it")
     init = sections["initial"]
-    if init["kind"] == "von-mises-fisher" and kind == "heavy-top":
-        raise CaseError(f"{_where(source, options, 'initial', 'kind')}: a von-mises-fisher start does not apply to kind = \"heavy-top\" "
-                        "(the heavy-top sampler starts uniform on its orbit); remove [initial]")
+    if init["kind"] == "von-mises-fisher" and kind in ("heavy-top", "so4-rigid-body"):
+        raise CaseError(f"{_where(source, options, 'initial', 'kind')}: a von-mises-fisher start does not apply to kind = {_q(kind)} "
+                        "(it starts uniform on its orbit); remove [initial]")
     for key in ("mean", "kappa"):
         if _given(raw, "initial", key) and init["kind"] != "von-mises-fisher":
             raise CaseError(f"{_where(source, options, 'initial', key)}: applies only to [initial] kind = \"von-mises-fisher\", not to kind = {_q(init['kind'])}")
 
 
-_SYSTEM_KEYS = (("system", "inertia"), ("system", "matrix"), ("system", "field"), ("system", "casimir"), ("system", "chi"), ("system", "mg"),
-                ("system", "casimirs"), ("noise", "sigma"), ("noise", "vectors"), ("noise", "eta"), ("dissipation", "theta"), ("dissipation", "form"))
+_SYSTEM_KEYS = (("system", "inertia"), ("system", "moments"), ("system", "matrix"), ("system", "field"), ("system", "radius"), ("system", "radii"),
+                ("system", "chi"), ("system", "mg"), ("system", "casimir"), ("noise", "sigma"), ("noise", "vectors"), ("noise", "eta"), ("dissipation", "theta"), ("dissipation", "form"))
 
 
 def _build_system(raw: dict, sections: dict, source: str, options: dict) -> Model | HeavyTop:
@@ -247,22 +277,41 @@ def _build_system(raw: dict, sections: dict, source: str, options: dict) -> Mode
             vec = np.array(vectors) if vectors is not None else (0.5 if sigma is None else sigma) * np.eye(3)
             eta = None if noise["eta"] is None else np.array(noise["eta"])
             if diss["form"] != "casimir":
-                raise CaseError(f"{source}: [dissipation] form = {diss['form']!r}: the heavy top takes its Casimir from [system] casimirs")
-            return HeavyTop(inertia=s["inertia"], chi=s["chi"], mg=s["mg"], sigma=vec, eta=eta, theta=diss["theta"], casimir=s["casimirs"])
+                raise CaseError(f"{source}: [dissipation] form = {diss['form']!r}: the heavy top takes its Casimir from [system] casimir")
+            if s["casimir"] in SO4_CASIMIRS:
+                raise CaseError(f"{_where(source, options, 'system', 'casimir')} = {s['casimir']!r}: expected one of {', '.join(HEAVY_TOP_CASIMIRS)} for the heavy top")
+            return HeavyTop(inertia=s["inertia"], chi=s["chi"], mg=s["mg"], sigma=vec, eta=eta, theta=diss["theta"], casimir=s["casimir"] or "Pi.Gamma")
+        if s["kind"] == "so4-rigid-body":
+            from .so4 import SO4Hamiltonian, SO4Model, SO4Noise, so4_rigid_body
+
+            if s["casimir"] in HEAVY_TOP_CASIMIRS:
+                raise CaseError(f"{_where(source, options, 'system', 'casimir')} = {s['casimir']!r}: expected one of {', '.join(SO4_CASIMIRS)} for the SO(4) rigid body")
+            if s["matrix"] is not None:
+                if _given(raw, "system", "moments"):
+                    raise CaseError(f"{source}: [system] has both moments and matrix; give one (moments: J = diag(λ); matrix: h = ½Π·AΠ + b·Π on R⁶)")
+                h = SO4Hamiltonian(matrix=s["matrix"], field=np.zeros(6) if s["field"] is None else s["field"])
+            else:
+                if s["field"] is not None:
+                    raise CaseError(f"{_where(source, options, 'system', 'field')}: applies only with [system] matrix (a quadratic h on R⁶)")
+                h = so4_rigid_body(s["moments"])
+            nz = SO4Noise(vectors=vectors) if vectors is not None else SO4Noise.isotropic(0.5 if sigma is None else sigma)
+            return SO4Model(hamiltonian=h, noise=nz, dissipation=Dissipation(diss["theta"], diss["form"]), radii=s["radii"], casimir=s["casimir"] or "C2")
         if s["kind"] == "rigid-body":
             h = rigid_body(s["inertia"])
         else:
             if s["matrix"] is None:
                 raise CaseError(f"{source}: [system] kind = \"quadratic\" needs matrix = [[..], [..], [..]]")
-            h = QuadraticHamiltonian(matrix=s["matrix"], field=s["field"])
+            h = QuadraticHamiltonian(matrix=s["matrix"], field=np.zeros(3) if s["field"] is None else s["field"])
         nz = Noise(vectors=vectors) if vectors is not None else Noise.isotropic(0.5 if sigma is None else sigma)
-        return Model(hamiltonian=h, noise=nz, dissipation=Dissipation(diss["theta"], diss["form"]), casimir=s["casimir"])
+        return Model(hamiltonian=h, noise=nz, dissipation=Dissipation(diss["theta"], diss["form"]), radius=s["radius"])
     except CaseError:
         raise
     except FokkerPlanckError as exc:
         if isinstance(exc, SolverError):
             raise
-        raise _blame(exc, source, options, raw, sections, _SYSTEM_KEYS) from None
+        kind = s["kind"]
+        keys = [k for k in _SYSTEM_KEYS if kind in APPLIES_TO.get(k, (kind,))]
+        raise _blame(exc, source, options, raw, sections, keys) from None
 
 
 def parse_case(raw: dict, *, source: str = "<case>", name: str | None = None, options: dict | None = None) -> Case:

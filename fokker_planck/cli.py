@@ -92,7 +92,7 @@ _OVERRIDES = {
     "method": ("solver", "method", "str"),
     "theta": ("dissipation", "theta", "float"),
     "sigma": ("noise", "sigma", "float"),
-    "casimir": ("system", "casimir", "float"),
+    "radius": ("system", "radius", "float"),
     "t_end": ("time", "t_end", "float"),
     "particles": ("monte-carlo", "particles", "int"),
     "mc_dt": ("monte-carlo", "dt", "float"),
@@ -169,20 +169,20 @@ def _parser() -> argparse.ArgumentParser:
     mode.add_argument("--steady", action="store_true", help="evolve until the steady-state criterion of [time] holds")
     mode.add_argument("--direct", action="store_true", help="solve for the steady state directly (sparse LU)")
     s.add_argument("--no-plot", action="store_true", help="skip the figures")
-    _add_overrides(s, ["lmax", "method", "theta", "sigma", "casimir", "t_end"])
+    _add_overrides(s, ["lmax", "method", "theta", "sigma", "radius", "t_end"])
     s.set_defaults(func="solve")
 
     s = sub.add_parser("spectrum", parents=[common], help="slowest eigenvalues and the relaxation time", epilog=EXAMPLES["spectrum"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
     s.add_argument("--k", type=int, default=6, help="number of eigenvalues (default 6)")
-    _add_overrides(s, ["lmax", "theta", "sigma", "casimir"])
+    _add_overrides(s, ["lmax", "theta", "sigma", "radius"])
     s.set_defaults(func="spectrum")
 
     s = sub.add_parser("sample", parents=[common], help="Monte Carlo sampling of the SDE", epilog=EXAMPLES["sample"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
     s.add_argument("--out", required=True, help=_OUT_HELP)
     s.add_argument("--force", action="store_true", help=_FORCE_HELP)
-    _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "theta", "sigma", "casimir", "mc_t_end"])
+    _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "theta", "sigma", "radius", "mc_t_end"])
     s.set_defaults(func="sample")
 
     s = sub.add_parser("validate", parents=[common], help="solver vs sampler vs exact law, with a report", epilog=EXAMPLES["validate"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)

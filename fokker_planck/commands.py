@@ -119,8 +119,9 @@ def _record_times(case: Case) -> np.ndarray:
 def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bool | None = None) -> dict:
     """The case parameters a run of ``command`` ("solve" or "sample") uses, by section.
 
-    [system]       kind and the keys of that kind (rigid-body: inertia, casimir; quadratic:
-                   matrix, field, casimir; heavy-top: inertia, chi, mg, casimirs).
+    [system]       kind and the keys of that kind (rigid-body: inertia, radius; quadratic:
+                   matrix, field, radius; heavy-top: inertia, chi, mg, casimir;
+                   so4-rigid-body: moments or matrix and field, radii, casimir).
     [noise]        vectors when given, else sigma (its default 0.5 filled in); eta for the
                    heavy top only (zeros when not given).
     [dissipation]  theta, and form for so(3) (the heavy top takes its Casimir from casimirs).
@@ -139,7 +140,15 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
     def applies(sec: str, key: str) -> bool:
         return kind in APPLIES_TO.get((sec, key), (kind,))
 
-    out: dict[str, dict] = {"system": {k: v for k, v in case["system"].items() if applies("system", k)}}
+    system = {k: v for k, v in case["system"].items() if applies("system", k)}
+    if kind == "so4-rigid-body":
+        for k in (("matrix", "field") if system["matrix"] is None else ("moments",)):
+            system.pop(k)
+    if system.get("field", 0) is None:
+        system["field"] = [0.0] * (6 if kind == "so4-rigid-body" else 3)
+    if "casimir" in system:
+        system["casimir"] = case.system.casimir
+    out: dict[str, dict] = {"system": system}
     noise = case["noise"]
     out["noise"] = {"vectors": noise["vectors"]} if noise["vectors"] is not None else {"sigma": 0.5 if noise["sigma"] is None else noise["sigma"]}
     if applies("noise", "eta"):
@@ -321,7 +330,7 @@ def cmd_sample(args) -> dict:
     init: Any = "uniform"
     try:
         if case["initial"]["kind"] == "von-mises-fisher":
-            init = VonMisesFisherInitial(mean=case["initial"]["mean"], kappa=case["initial"]["kappa"], radius=case.system.casimir)
+            init = VonMisesFisherInitial(mean=case["initial"]["mean"], kappa=case["initial"]["kappa"], radius=case.system.radius)
     except FokkerPlanckError as exc:
         raise case.blame(exc, ("initial", "mean"), ("initial", "kappa")) from None
     progress = _Progress("sample", None if not args.json else False)

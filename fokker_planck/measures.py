@@ -261,7 +261,7 @@ def exact_invariant_density(model: Model) -> GibbsDensity | None:
     beta = model.gibbs_beta
     if beta is None:
         return None
-    return GibbsDensity.build(hamiltonian=model.hamiltonian, beta=beta, radius=model.casimir)
+    return GibbsDensity.build(hamiltonian=model.hamiltonian, beta=beta, radius=model.radius)
 
 
 def uniform_coefficients(basis: SphereBasis) -> np.ndarray:

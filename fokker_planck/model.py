@@ -30,6 +30,7 @@ from .arguments import finite_array as _finite_array
 from .arguments import integer, real
 from .errors import InvalidParameterError, InvalidTypeError
 from .options import DISSIPATION_FORMS, HEAVY_TOP_CASIMIRS
+from .orbits import HeavyTopOrbit, Sphere
 
 __all__ = [
     "Hamiltonian",
@@ -228,21 +229,21 @@ class Dissipation:
 
 @dataclass(frozen=True)
 class Model:
-    """A stochastic Lie–Poisson system on S²_c: Hamiltonian, noise, dissipation, radius c."""
+    """A stochastic Lie–Poisson system on S²_c: Hamiltonian, noise, dissipation, radius c = |Π| (the Casimir is ½c²)."""
 
     hamiltonian: Hamiltonian
     noise: Noise
     dissipation: Dissipation = field(default_factory=Dissipation)
-    casimir: float = 1.0
+    radius: float = 1.0
 
     def __post_init__(self) -> None:
-        c = real("casimir (radius c = |Pi|)", self.casimir, minimum=0.0, strict=True)
+        c = real("radius c = |Pi|", self.radius, minimum=0.0, strict=True)
         if not RADIUS_RANGE[0] <= c <= RADIUS_RANGE[1]:
             raise InvalidParameterError(
-                f"casimir (radius c = |Pi|) = {self.casimir!r} is outside [{RADIUS_RANGE[0]:g}, {RADIUS_RANGE[1]:g}]: "
+                f"radius c = |Pi| = {self.radius!r} is outside [{RADIUS_RANGE[0]:g}, {RADIUS_RANGE[1]:g}]: "
                 "densities scale as 1/c² and moments as powers of c, which must stay finite, normal floats"
             )
-        object.__setattr__(self, "casimir", c)
+        object.__setattr__(self, "radius", c)
         if not isinstance(self.hamiltonian, Hamiltonian):
             raise InvalidTypeError(
                 f"hamiltonian must provide value, gradient, degree and quadratic_form, got {self.hamiltonian!r}"
@@ -251,6 +252,11 @@ class Model:
             raise InvalidTypeError(f"noise must be a Noise, got {self.noise!r}")
         if not isinstance(self.dissipation, Dissipation):
             raise InvalidTypeError(f"dissipation must be a Dissipation, got {self.dissipation!r}")
+
+    @property
+    def orbit(self) -> Sphere:
+        """The phase space S²_c (:mod:`fokker_planck.orbits`)."""
+        return Sphere(self.radius)
 
     # -- the rotation rate ω(Π) of the drift --------------------------------------
     def omega(self, Pi: np.ndarray) -> np.ndarray:
@@ -347,7 +353,7 @@ class Model:
             "hamiltonian": h.describe() if hasattr(h, "describe") else repr(h),
             "noise": self.noise.describe(),
             "dissipation": self.dissipation.describe(),
-            "casimir": self.casimir,
+            "radius": self.radius,
         }
 
 
@@ -400,6 +406,11 @@ class HeavyTop:
             object.__setattr__(self, name, v)
         object.__setattr__(self, "mg", mg)
         object.__setattr__(self, "theta", theta)
+
+    @property
+    def orbit(self) -> HeavyTopOrbit:
+        """The phase space in (Π, Γ) (:mod:`fokker_planck.orbits`; sampler only)."""
+        return HeavyTopOrbit()
 
     @property
     def inverse_inertia(self) -> np.ndarray:

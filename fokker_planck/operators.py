@@ -339,7 +339,7 @@ def check_omega_degree(model: Model) -> None:
     above :data:`ALIASING_TOL` of its coefficients beyond degree d is an InvalidParameterError.
     """
     d = max(model.omega_degree, 0)
-    probe = SphereBasis(lmax=d + 6, radius=model.casimir, extra_degree=0)
+    probe = SphereBasis(lmax=d + 6, radius=model.radius, extra_degree=0)
     w = model.omega(probe.points)
     total = tail = 0.0
     for j in range(3):
@@ -402,7 +402,7 @@ class FokkerPlanckOperator:
             require_memory(f"lmax = {lmax} ({(lmax + 1) ** 2} unknowns)", need,
                            hint=f"expected an lmax whose operator fits, e.g. lmax <= {max_lmax_for_memory()}")
         self.model = model
-        self.basis = SphereBasis(lmax=lmax, radius=model.casimir, extra_degree=max(model.omega_degree, 1))
+        self.basis = SphereBasis(lmax=lmax, radius=model.radius, extra_degree=max(model.omega_degree, 1))
         self.lmax = self.basis.lmax
         self.size = self.basis.size
         if model.omega_polynomial() is None:
@@ -450,7 +450,7 @@ class FokkerPlanckOperator:
         poly = self.model.omega_polynomial()
         if poly is None:
             return self._general_drift_matrix()
-        return _quadratic_drift_matrix(self.lmax, self.model.casimir, *poly)
+        return _quadratic_drift_matrix(self.lmax, self.model.radius, *poly)
 
     def _general_drift_matrix(self) -> sp.csr_matrix:
         """-Σ_j L_j M_{ω_j} for a polynomial ω of any degree d (a non-quadratic h), assembled exactly.
@@ -462,7 +462,7 @@ class FokkerPlanckOperator:
         """
         d = max(self.model.omega_degree, 0)
         alphas = [(a, b, k - a - b) for k in range(d + 1) for a in range(k + 1) for b in range(k - a + 1)]
-        probe = SphereBasis(lmax=d + 2, radius=self.model.casimir, extra_degree=0)
+        probe = SphereBasis(lmax=d + 2, radius=self.model.radius, extra_degree=0)
         n = probe.unit_points.reshape(-1, 3)
         V = np.stack([n[:, 0] ** a * n[:, 1] ** b * n[:, 2] ** c for a, b, c in alphas], axis=1)
         W = self.model.omega(probe.points).reshape(-1, 3)

@@ -22,7 +22,7 @@ __all__ = [
     "VALIDATION_KINDS",
     "OBSERVABLE_NAMES",
     "OUTPUT_MARKER",
-    "NUMBER", "POSITIVE", "NON_NEGATIVE", "POSITIVE_INT", "LMAX_VALUE", "BOOLEAN", "VECTOR3", "MATRIX3", "VECTORS3", "TIMES",
+    "NUMBER", "POSITIVE", "NON_NEGATIVE", "POSITIVE_INT", "LMAX_VALUE", "BOOLEAN", "VECTOR3", "MATRIX3", "VECTORS3", "VECTOR", "MATRIX", "VECTORS", "TIMES",
 ]
 
 #: forms of the double-bracket dissipation (:class:`fokker_planck.model.Dissipation`)
@@ -37,7 +37,7 @@ INITIAL_KINDS = ("uniform", "von-mises-fisher")
 TIME_SCHEME_NAMES = ("bdf2", "cnab2", "crank-nicolson", "imex-euler", "implicit-euler", "sbdf2")
 #: the keys of :data:`fokker_planck.sde.SDE_SCHEMES`
 SDE_SCHEME_NAMES = ("lie-trotter", "strang")
-SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top")
+SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body")
 VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top")
 #: the file that marks a directory as an output of this tool (:class:`fokker_planck.files.OutputDirectory`)
 OUTPUT_MARKER = ".fokker-planck-output"
@@ -57,23 +57,30 @@ BOOLEAN = "boolean"
 VECTOR3 = "3-vector"
 MATRIX3 = "3x3 matrix"
 VECTORS3 = "list of 3-vectors"
+VECTOR = "list of numbers"
+MATRIX = "matrix (list of rows)"
+VECTORS = "list of vectors"
 TIMES = "list of positive times"
 
 #: section -> key -> (expected, default, help)
 SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
     "system": {
-        "kind": (SYSTEM_KINDS, "rigid-body", "rigid-body: h = ½Π·I⁻¹Π; quadratic: h = ½Π·AΠ + b·Π; heavy-top (sampler only)"),
+        "kind": (SYSTEM_KINDS, "rigid-body", "rigid-body: h = ½Π·I⁻¹Π; quadratic: h = ½Π·AΠ + b·Π; heavy-top (sampler only); "
+                 "so4-rigid-body: Π = JΩ + ΩJ on S² × S² (or a quadratic h on R⁶ from matrix and field)"),
         "inertia": (VECTOR3, [1.0, 2.0, 3.0], "principal moments I (rigid-body, heavy-top)"),
-        "matrix": (MATRIX3, None, "symmetric A of a quadratic h"),
-        "field": (VECTOR3, [0.0, 0.0, 0.0], "linear term b of a quadratic h (Zeeman field)"),
-        "casimir": (POSITIVE, 1.0, "radius c = |Π| of the coadjoint sphere (so(3))"),
+        "moments": (VECTOR, [1.0, 2.0, 3.0, 4.0], "J = diag(λ₁, λ₂, λ₃, λ₄) of the SO(4) rigid body (so4-rigid-body)"),
+        "matrix": (MATRIX, None, "symmetric A of a quadratic h: 3x3 (quadratic) or 6x6 in (Π₁, Π₂) (so4-rigid-body, instead of moments)"),
+        "field": (VECTOR, None, "linear term b of a quadratic h: 3 (Zeeman field) or 6 numbers; default zero"),
+        "radius": (POSITIVE, 1.0, "radius c = |Π| of the coadjoint sphere S²_c (so(3); the Casimir is ½c²)"),
+        "radii": (VECTOR, [1.0, 1.0], "radii [r₊, r₋] = [|Π₁ + Π₂|, |Π₁ - Π₂|] of the orbit S² × S² (so4-rigid-body)"),
         "chi": (VECTOR3, [0.0, 0.0, 1.0], "centre of mass χ (heavy-top)"),
         "mg": (NUMBER, 1.0, "weight mg (heavy-top)"),
-        "casimirs": (HEAVY_TOP_CASIMIRS, "Pi.Gamma", "Casimir of the heavy-top double bracket"),
+        "casimir": (HEAVY_TOP_CASIMIRS + SO4_CASIMIRS, None, "Casimir of the double bracket: heavy-top Pi.Gamma (default) or Gamma^2; "
+                    "so4-rigid-body C2 = Π₁·Π₂ (default) or C1 = ½(|Π₁|² + |Π₂|²)"),
     },
     "noise": {
-        "sigma": (POSITIVE, None, "isotropic noise σ_i = σ e_i (default 0.5 when no vectors are given)"),
-        "vectors": (VECTORS3, None, "noise vectors σ_i, one per row"),
+        "sigma": (POSITIVE, None, "isotropic noise σ_i = σ e_i, i = 1..3 (1..6 for so4-rigid-body; default 0.5 when no vectors are given)"),
+        "vectors": (VECTORS, None, "noise vectors σ_i, one per row: 3-vectors (so(3), heavy-top) or 6-vectors in (Π₁, Π₂) (so4-rigid-body)"),
         "eta": (VECTORS3, None, "heavy-top Γ-noise vectors η_i (same count as σ_i)"),
     },
     "dissipation": {

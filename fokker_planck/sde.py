@@ -41,6 +41,8 @@ import numpy as np
 from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import HeavyTop, Model
+from .orbits import ORBIT_RTOL as _ORBIT_RTOL
+from .systems import system_kind
 from .resources import available_memory_bytes, format_bytes
 
 __all__ = [
@@ -63,7 +65,7 @@ __all__ = [
 #: particles per random stream (fixed: changing it changes the numbers drawn)
 STREAM_SIZE = 4096
 #: off-orbit tolerance for user initial states, relative to the radius
-ORBIT_RTOL = 1e-10
+ORBIT_RTOL = _ORBIT_RTOL
 #: largest dt·(precession rate) accepted: a drift rotation of at most 2 atan(1) = 90° per step
 PRECESSION_STEP_MAX = 2.0
 #: largest DriftRates.balance accepted, by weak order: where the invariant law's bias reaches
@@ -109,24 +111,12 @@ class SDEScheme:
     weak_order: int
     citation: str
     summary: str
-    #: names in :mod:`fokker_planck.sde_kernels` of the kernels for so(3) and the heavy top
-    kernel_names: tuple[str, str]
     max_relaxation_step: float
 
-    def kernel(self, dim: int) -> Callable:
-        """The compiled kernel for states of dimension 3 (so(3)) or 6 (heavy top); the first
-        call imports :mod:`fokker_planck.sde_kernels` (numba)."""
-        from . import sde_kernels
-
-        return getattr(sde_kernels, self.kernel_names[0 if dim == 3 else 1])
-
-    @property
-    def so3_kernel(self) -> Callable:
-        return self.kernel(3)
-
-    @property
-    def heavy_top_kernel(self) -> Callable:
-        return self.kernel(6)
+    def kernel(self, system) -> Callable:
+        """The compiled kernel of this scheme for ``system`` (from :data:`fokker_planck.systems.SYSTEMS`;
+        the first call imports the kernels' module, numba)."""
+        return system_kind(system).kernel(self.name)
 
 
 SDE_SCHEMES: dict[str, SDEScheme] = {
@@ -137,7 +127,6 @@ SDE_SCHEMES: dict[str, SDEScheme] = {
             weak_order=1,
             citation="H. F. Trotter, Proc. AMS 10 (1959) 545; the paper's split step (appendix 'Numerical scheme')",
             summary="Lie-Euler drift rotation (Cayley), then the noise rotation exp(-(sum_i sigma_i dW_i)^)",
-            kernel_names=("so3_lie_trotter", "heavy_top_lie_trotter"),
             max_relaxation_step=0.15,
         ),
         SDEScheme(
@@ -147,7 +136,6 @@ SDE_SCHEMES: dict[str, SDEScheme] = {
             "O. Rodrigues, J. Math. Pures Appl. 5 (1840) 380 (the exact single-axis rotations)",
             summary="half drift (Lie midpoint), exact single-axis noise rotations (Rodrigues) in random order, half drift; "
             "vectorised over blocks of particles, random numbers drawn per particle in step order",
-            kernel_names=("so3_strang", "heavy_top_strang"),
             max_relaxation_step=1.0,
         ),
     )
@@ -260,46 +248,52 @@ def _spectrum(M: np.ndarray) -> np.ndarray:
     return np.zeros(3) if s == 0 else s * np.linalg.eigvalsh(M / s)
 
 
-def drift_rates(system: Model | HeavyTop, *, momentum: float = 1.0, gamma: float = 1.0) -> DriftRates:
-    """The :class:`DriftRates` of ``system`` (a quadratic Model or a HeavyTop; ``momentum``,
-    ``gamma``: the scales |Π|, |Γ| of the heavy top's states)."""
-    if isinstance(system, Model):
-        qf = system.hamiltonian.quadratic_form()
-        if qf is None:
-            raise InvalidParameterError("the compiled sampler needs a quadratic Hamiltonian (QuadraticHamiltonian or rigid_body)")
-        A, b = (np.asarray(q, dtype=float) for q in qf)
-        a = _spectrum(A)
-        c, bn, theta = system.casimir, float(np.linalg.norm(b)), system.dissipation.theta
-        if system.dissipation.form == "casimir":
-            k, kname = theta, "θ"
-        else:
-            k, kname = theta * float(np.max(_spectrum(system.noise.covariance))), "θ|S|"
-        field_term = " + c|b|" if bn else ""
-        relaxation = k * (c * c * float(a[-1] - a[0]) + c * bn)
-        return DriftRates(
-            precession=c * float(np.max(np.abs(a))) + bn,
-            relaxation=relaxation,
-            mixing=float(np.trace(system.noise.covariance)) / 3.0 + relaxation,
-            precession_formula="|∇h| <= c|A|" + (" + |b|" if bn else ""),
-            relaxation_formula=f"{kname}(c²·gap(A){field_term})" if field_term else f"{kname}c²·gap(A)",
-        )
-    if isinstance(system, HeavyTop):
-        a = 1.0 / system.inertia
-        amax, gap = float(a.max()), float(a.max() - a.min())
-        mgx = abs(system.mg) * float(np.linalg.norm(system.chi))
-        P, G, theta = float(momentum), float(gamma), system.theta
-        relax = amax * G * G
-        formula = "θ a_max|Γ|²"
-        if system.casimir == "Pi.Gamma":
-            relax += gap * P * P + mgx * G * G
-            formula = "θ(a_max|Γ|² + gap(A)|Π|² + mg|χ||Γ|²)"
-        return DriftRates(
-            precession=amax * P + math.sqrt(mgx * amax * G),
-            relaxation=theta * relax,
-            precession_formula="a_max|Π| + (mg|χ| a_max|Γ|)^½",
-            relaxation_formula=formula,
-        )
-    raise InvalidTypeError(f"system must be a Model or a HeavyTop, got {system!r}")
+def drift_rates(system, **scales) -> DriftRates:
+    """The :class:`DriftRates` of ``system`` (its registry entry's rates; the heavy top takes the
+    scales ``momentum``, ``gamma`` of |Π|, |Γ| of its states)."""
+    return system_kind(system).rates(system, **scales)
+
+
+def so3_drift_rates(system: Model) -> DriftRates:
+    """:class:`DriftRates` of a quadratic so(3) model."""
+    qf = system.hamiltonian.quadratic_form()
+    if qf is None:
+        raise InvalidParameterError("the compiled sampler needs a quadratic Hamiltonian (QuadraticHamiltonian or rigid_body)")
+    A, b = (np.asarray(q, dtype=float) for q in qf)
+    a = _spectrum(A)
+    c, bn, theta = system.radius, float(np.linalg.norm(b)), system.dissipation.theta
+    if system.dissipation.form == "casimir":
+        k, kname = theta, "θ"
+    else:
+        k, kname = theta * float(np.max(_spectrum(system.noise.covariance))), "θ|S|"
+    field_term = " + c|b|" if bn else ""
+    relaxation = k * (c * c * float(a[-1] - a[0]) + c * bn)
+    return DriftRates(
+        precession=c * float(np.max(np.abs(a))) + bn,
+        relaxation=relaxation,
+        mixing=float(np.trace(system.noise.covariance)) / 3.0 + relaxation,
+        precession_formula="|∇h| <= c|A|" + (" + |b|" if bn else ""),
+        relaxation_formula=f"{kname}(c²·gap(A){field_term})" if field_term else f"{kname}c²·gap(A)",
+    )
+
+
+def heavy_top_drift_rates(system: HeavyTop, *, momentum: float = 1.0, gamma: float = 1.0) -> DriftRates:
+    """:class:`DriftRates` of the heavy top at the scales |Π| = ``momentum``, |Γ| = ``gamma``."""
+    a = 1.0 / system.inertia
+    amax, gap = float(a.max()), float(a.max() - a.min())
+    mgx = abs(system.mg) * float(np.linalg.norm(system.chi))
+    P, G, theta = float(momentum), float(gamma), system.theta
+    relax = amax * G * G
+    formula = "θ a_max|Γ|²"
+    if system.casimir == "Pi.Gamma":
+        relax += gap * P * P + mgx * G * G
+        formula = "θ(a_max|Γ|² + gap(A)|Π|² + mg|χ||Γ|²)"
+    return DriftRates(
+        precession=amax * P + math.sqrt(mgx * amax * G),
+        relaxation=theta * relax,
+        precession_formula="a_max|Π| + (mg|χ| a_max|Γ|)^½",
+        relaxation_formula=formula,
+    )
 
 
 # -- initial distributions ----------------------------------------------------------------
@@ -460,58 +454,46 @@ class SampleResult:
     message: str
 
 
-def _kernel_args(system):
-    if isinstance(system, Model):
-        coeffs = system.omega_coefficients()
-        if coeffs is None:
-            raise InvalidParameterError("the compiled sampler needs a quadratic Hamiltonian (QuadraticHamiltonian or rigid_body)")
-        A, b, Km = (np.ascontiguousarray(a, dtype=float) for a in coeffs)
-        return 3, (A, b, Km, np.ascontiguousarray(system.noise.vectors))
-    if isinstance(system, HeavyTop):
-        if system.sigma.shape[0] == 0:
-            sig = np.zeros((0, 3))
-        else:
-            sig = np.ascontiguousarray(system.sigma)
-        return 6, (
-            np.ascontiguousarray(system.inverse_inertia),
-            np.ascontiguousarray(system.mg * system.chi),
-            float(system.theta),
-            0 if system.casimir == "Pi.Gamma" else 1,
-            sig,
-            np.ascontiguousarray(system.eta),
-        )
-    raise InvalidTypeError(f"system must be a Model or a HeavyTop, got {system!r}")
+def so3_kernel_args(system: Model) -> tuple:
+    """(A, b, K, σ) of the so(3) kernels: ω = -g + K(g × Π), g = AΠ + b (:meth:`Model.omega_coefficients`)."""
+    coeffs = system.omega_coefficients()
+    if coeffs is None:
+        raise InvalidParameterError("the compiled sampler needs a quadratic Hamiltonian (QuadraticHamiltonian or rigid_body)")
+    A, b, Km = (np.ascontiguousarray(a, dtype=float) for a in coeffs)
+    return (A, b, Km, np.ascontiguousarray(system.noise.vectors))
+
+
+def heavy_top_kernel_args(system: HeavyTop) -> tuple:
+    """(I⁻¹, mgχ, θ, casimir code, σ, η) of the heavy-top kernels."""
+    sig = np.zeros((0, 3)) if system.sigma.shape[0] == 0 else np.ascontiguousarray(system.sigma)
+    return (
+        np.ascontiguousarray(system.inverse_inertia),
+        np.ascontiguousarray(system.mg * system.chi),
+        float(system.theta),
+        0 if system.casimir == "Pi.Gamma" else 1,
+        sig,
+        np.ascontiguousarray(system.eta),
+    )
+
+
+def _kernel_args(system) -> tuple[int, tuple]:
+    """(state dimension, the kernel's coefficient arrays) of ``system``."""
+    kind = system_kind(system)
+    return system.orbit.state_dim, kind.sampler_arguments(system)
 
 
 def _check_initial(system, X: np.ndarray, n: int) -> np.ndarray:
-    d = 3 if isinstance(system, Model) else 6
-    X = np.asarray(X, dtype=float)
-    if X.shape != (n, d):
-        raise InvalidTypeError(f"initial states must have shape ({n}, {d}), got {X.shape}")
-    if not np.all(np.isfinite(X)):
-        bad = np.argwhere(~np.isfinite(X))[0][0]
-        raise InvalidParameterError(f"initial state {bad} is not finite: {X[bad].tolist()}")
-    if isinstance(system, Model):
-        r = np.linalg.norm(X, axis=1)
-        off = np.abs(r - system.casimir) > ORBIT_RTOL * system.casimir
-        if np.any(off):
-            i = int(np.argmax(off))
-            raise InvalidParameterError(
-                f"initial state {i} has |Pi| = {r[i]!r}, off the orbit |Pi| = c = {system.casimir} (relative tolerance {ORBIT_RTOL:g})"
-            )
-    return X
+    return system.orbit.check_states(X, n)
 
 
 @dataclass(frozen=True)
 class _UniformInitial:
-    """Uniform on the orbit; heavy top: Γ uniform on the unit sphere and Π = Γ."""
+    """The orbit's uniform start (:meth:`fokker_planck.orbits.Orbit.uniform`)."""
 
-    dim: int
-    radius: float
+    orbit: object
 
     def __call__(self, rng, lo, hi):
-        G = uniform_on_sphere(rng, hi - lo, self.radius)
-        return G if self.dim == 3 else np.concatenate([G, G], axis=1)
+        return self.orbit.uniform(rng, hi - lo)
 
 
 @dataclass(frozen=True)
@@ -605,8 +587,8 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
     """Worker: run the given stream indices; returns (finals, snapshots, accumulators)."""
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
-    kernel = scheme.kernel(d)
-    monitor = _GrowthMonitor(system, scheme_name, dt, dt * sum(seg_steps)) if isinstance(system, HeavyTop) else None
+    kernel = scheme.kernel(system)
+    monitor = _GrowthMonitor(system, scheme_name, dt, dt * sum(seg_steps)) if system_kind(system).state_scaled_rates else None
     accs = [f() for f in acc_factories]
     finals, snaps = {}, {i: {} for i in snapshot_idx}
     for s in streams:
@@ -695,12 +677,12 @@ def sample(
     if isinstance(initial, str):
         if initial != "uniform":
             raise InvalidParameterError(f"initial must be 'uniform', an array or a callable, got {initial!r}")
-        init = _UniformInitial(d, system.casimir if d == 3 else 1.0)
+        init = _UniformInitial(system.orbit)
     elif callable(initial):
         init = _FunctionInitial(system, initial)
     else:
         init = _ArrayInitial(_check_initial(system, initial, particles))
-    if d == 6 and not isinstance(init, _UniformInitial):
+    if system_kind(system).state_scaled_rates and not isinstance(init, _UniformInitial):
         # the heavy top's rates scale with |Π| and |Γ|: take them from the states (stream 0 for a function)
         X0 = init.states if isinstance(init, _ArrayInitial) else init(np.random.Generator(np.random.SFC64(np.random.SeedSequence(int(seed), spawn_key=(0,)))), 0, min(particles, STREAM_SIZE))
         rates = drift_rates(system, momentum=float(np.max(np.linalg.norm(X0[:, :3], axis=1))), gamma=float(np.max(np.linalg.norm(X0[:, 3:], axis=1))))

@@ -44,6 +44,7 @@ from .arguments import real
 from .errors import InvalidParameterError, InvalidTypeError
 from .model import Dissipation
 from .options import SO4_CASIMIRS
+from .orbits import SpherePair
 
 __all__ = [
     "SO4Hamiltonian",
@@ -286,6 +287,11 @@ class SO4Model:
         if self.casimir not in SO4_CASIMIRS:
             raise InvalidParameterError(f"so(4) casimir must be one of {', '.join(SO4_CASIMIRS)}, got {self.casimir!r}")
         object.__setattr__(self, "radii", (float(r[0]), float(r[1])))
+
+    @property
+    def orbit(self) -> SpherePair:
+        """The phase space S²_{r₊} × S²_{r₋} (:mod:`fokker_planck.orbits`)."""
+        return SpherePair(self.radii)
 
     # -- the rotation rates (ω₊, ω₋) of the drift ----------------------------------
     def omega(self, Y: np.ndarray) -> np.ndarray:

@@ -81,9 +81,9 @@ def exact_reference(model: Model, *, degree: int, bins: BinGrid, lmax: int = 64)
     exact = exact_invariant_density(model)
     if exact is None:
         return None
-    basis = SphereBasis(lmax=lmax, radius=model.casimir, extra_degree=0)
+    basis = SphereBasis(lmax=lmax, radius=model.radius, extra_degree=0)
     x = basis.analysis(exact(basis.points))
-    return Reference(name="exact", x=x, lmax=lmax, radius=model.casimir, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
+    return Reference(name="exact", x=x, lmax=lmax, radius=model.radius, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
 
 
 def compare_samples(points: np.ndarray, ref: Reference, *, hamiltonian, degree: int, bins: BinGrid, label: str, seed: int) -> list[Check]:
@@ -225,7 +225,7 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None, t
             st = problem.steady_state()
             timings["solver_s"] = time.perf_counter() - ts
             x = st.coefficients
-            ref = Reference(name="solver", x=x, lmax=problem.lmax, radius=model.casimir, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
+            ref = Reference(name="solver", x=x, lmax=problem.lmax, radius=model.radius, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
             ref_exact = exact_reference(model, degree=degree, bins=bins)
             convergence = []
             if problem.exact is not None:
@@ -273,11 +273,11 @@ def validate_case(case: Case, *, mode: str = "quick", out: Path | None = None, t
                                 passed=bool(ev.converged), detail=ev.message))
             ts = time.perf_counter()
             r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=times[-1], seed=seed, scheme=mc["scheme"], snapshot_times=times,
-                       initial=VonMisesFisherInitial(mean=init["mean"], kappa=init["kappa"], radius=model.casimir), block=mc["block"], workers=mc["workers"])
+                       initial=VonMisesFisherInitial(mean=init["mean"], kappa=init["kappa"], radius=model.radius), block=mc["block"], workers=mc["workers"])
             timings["sampler_s"] = time.perf_counter() - ts
             for t, xt in zip(ev.times[1:], ev.snapshots[1:]):
                 pts = r.snapshots[min(r.snapshots, key=lambda s: abs(s - t))]
-                ref = Reference(name=f"solver at t = {t:g}", x=xt, lmax=problem.lmax, radius=model.casimir, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
+                ref = Reference(name=f"solver at t = {t:g}", x=xt, lmax=problem.lmax, radius=model.radius, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
                 checks += compare_samples(pts, ref, hamiltonian=model.hamiltonian, degree=degree, bins=bins, label=f"t = {t:g}", seed=seed)
             last_t = ev.times[-1]
             info.update(particles=r.particles_done, dt=r.dt, scheme=r.scheme, seed=seed, times=list(times), lmax=problem.lmax, initial=init)
@@ -329,7 +329,7 @@ def _energy_law_checks(model: Model, energies: np.ndarray, seed: int) -> list[Ch
     if np.any(b != 0) or np.any(A != np.diag(np.diag(A))) or model.dissipation.theta != 0:
         return []
     inertia = 1.0 / np.diag(A)
-    c = model.casimir
+    c = model.radius
     n = len(energies)
     grid = np.linspace(energies.min(), energies.max(), 4001)
     cdf = rigid_body_uniform_energy_cdf(grid, inertia, c)

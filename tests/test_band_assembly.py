@@ -92,8 +92,8 @@ def _models():
     magnet = fp.QuadraticHamiltonian(matrix=np.diag([0.0, 0.0, -3.0]), field=[0.0, 0.0, 0.5])
     return {
         "paper": fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5)),
-        "field anisotropic casimir c=1.5": fp.Model(hamiltonian=quad, noise=aniso, dissipation=fp.Dissipation(0.3), casimir=1.5),
-        "field two-vector noise-matched c=0.8": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.7, "noise-matched"), casimir=0.8),
+        "field anisotropic casimir c=1.5": fp.Model(hamiltonian=quad, noise=aniso, dissipation=fp.Dissipation(0.3), radius=1.5),
+        "field two-vector noise-matched c=0.8": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.7, "noise-matched"), radius=0.8),
         "field anisotropic noise-matched": fp.Model(hamiltonian=quad, noise=aniso, dissipation=fp.Dissipation(0.4, "noise-matched")),
         "rigid body without dissipation": fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=two),
         "magnet": fp.Model(hamiltonian=magnet, noise=fp.Noise.isotropic(1.0), dissipation=fp.Dissipation(1.0)),
@@ -114,7 +114,7 @@ def _same_pattern(a, b, tol: float = 0.0) -> bool:
 def test_band_drift_equals_former_complex_construction(name, lmax):
     model = MODELS[name]
     new = fp.FokkerPlanckOperator(model, lmax=lmax).drift_matrix
-    old = _former_complex_drift(lmax, model.casimir, *model.omega_polynomial())
+    old = _former_complex_drift(lmax, model.radius, *model.omega_polynomial())
     tol = 8 * EPS * (lmax + 2) * abs(old).max()
     assert abs(new - old).max() <= tol
     # the same stored entries (the symmetry blocks of the steady state read the pattern), but for

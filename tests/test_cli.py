@@ -111,7 +111,7 @@ def test_spectrum_and_sample(tmp_path, capsys):
     assert np.allclose(np.linalg.norm(z["points"], axis=1), 1.0, atol=1e-13)
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk["parameters"]) == {"system", "noise", "dissipation", "initial", "monte-carlo"}  # no [solver], [time], [validation]
-    assert on_disk["parameters"]["monte-carlo"]["particles"] == 5000 and on_disk["system"]["casimir"] == 1.0
+    assert on_disk["parameters"]["monte-carlo"]["particles"] == 5000 and on_disk["system"]["radius"] == 1.0
 
 
 def test_interrupted_solve_keeps_written_snapshots(tmp_path, monkeypatch, capsys):

@@ -283,7 +283,7 @@ def test_a_non_utf8_case_file_is_one_line(tmp_path, capsys):
         (["--lmax", "1"], "--lmax 1: "),
         (["--lmax", "x"], '--lmax x: expected an integer or "auto"'),
         (["--lmax", "99999999999999999999"], "--lmax 99999999999999999999: expected a positive integer below 2^63"),
-        (["--casimir", "-2"], "--casimir -2: expected a number > 0"),
+        (["--radius", "-2"], "--radius -2: expected a number > 0"),
     ],
 )
 def test_a_value_given_as_an_option_is_blamed_on_the_option(tmp_path, capsys, argv, message):
@@ -294,11 +294,11 @@ def test_a_value_given_as_an_option_is_blamed_on_the_option(tmp_path, capsys, ar
 
 
 def test_a_model_refusal_of_an_option_is_blamed_on_the_option(tmp_path, capsys):
-    with pytest.raises(InvalidParameterError, match="casimir"):
-        fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), casimir=1e-200)
+    with pytest.raises(InvalidParameterError, match="radius"):
+        fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), radius=1e-200)
     case = _write(tmp_path, SMALL)
-    assert main(_solve(case, tmp_path / "o", "--casimir", "1e-200")) == EXIT_BAD_INPUT
-    assert _one_line(capsys).startswith("fokker-planck: error: --casimir 1e-200: ")
+    assert main(_solve(case, tmp_path / "o", "--radius", "1e-200")) == EXIT_BAD_INPUT
+    assert _one_line(capsys).startswith("fokker-planck: error: --radius 1e-200: ")
     assert not (tmp_path / "o").exists()
 
 
@@ -334,7 +334,7 @@ def test_huge_sizes_are_refused_before_any_directory(tmp_path, monkeypatch, caps
         ("[system]\nkind = \"quadratic\"\nmatrix = [[1, 0, 0], [0, 2, 0], [0, 0, 3]]\ninertia = [1, 2, 3]\n", [], "[system] inertia: applies only"),
         ("[system]\nchi = [0, 0, 1]\n", [], "[system] chi: applies only to [system] kind = \"heavy-top\""),
         ("[system]\nmg = 2.0\n", [], "[system] mg: applies only"),
-        ("[system]\ncasimirs = \"Pi.Gamma\"\n", [], "[system] casimirs: applies only"),
+        ("[system]\ncasimir = \"Pi.Gamma\"\n", [], "[system] casimir: applies only"),
         ("[noise]\neta = [[1, 0, 0]]\n", [], "[noise] eta: applies only"),
         ("[initial]\nkappa = 3.0\n", [], "[initial] kappa: applies only to [initial] kind = \"von-mises-fisher\""),
         ("", ["--t-end", "5"], "--t-end 5: does not apply to --direct"),
@@ -350,8 +350,8 @@ def test_keys_that_do_not_apply_are_refused(tmp_path, capsys, text, extra, needl
 
 def test_heavy_top_refuses_casimir_and_a_von_mises_fisher_start(tmp_path, capsys):
     out = str(tmp_path / "o")
-    assert main(["sample", HEAVY, "--casimir", "2", "--particles", "10", "--out", out]) == EXIT_BAD_INPUT
-    assert "--casimir 2: applies only to [system] kind = \"rigid-body\" or \"quadratic\"" in _one_line(capsys)
+    assert main(["sample", HEAVY, "--radius", "2", "--particles", "10", "--out", out]) == EXIT_BAD_INPUT
+    assert "--radius 2: applies only to [system] kind = \"rigid-body\" or \"quadratic\"" in _one_line(capsys)
     text = Path(HEAVY).read_text() + '\n[initial]\nkind = "von-mises-fisher"\nmean = [0, 0, 1]\nkappa = 5.0\n'
     assert main(["sample", _write(tmp_path, text), "--particles", "10", "--out", out]) == EXIT_BAD_INPUT
     assert "does not apply to kind = \"heavy-top\"" in _one_line(capsys)

@@ -18,8 +18,8 @@ def _model(**kw):
 
 @pytest.mark.parametrize("c", [0.0, -1.0, math.nan, math.inf])
 def test_bad_radius(c):
-    with pytest.raises(fp.InvalidParameterError, match="casimir"):
-        _model(casimir=c)
+    with pytest.raises(fp.InvalidParameterError, match="radius"):
+        _model(radius=c)
 
 
 @pytest.mark.parametrize("theta", [-0.1, math.nan])

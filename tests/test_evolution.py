@@ -38,14 +38,14 @@ def _kubo_exact(basis, x0_grid, t, *, I1, I3, sigma3):
 
 def test_kubo_oscillator_exact_transient():
     I1, I3, s3 = 1.0, 2.5, 0.6
-    m = fp.Model(hamiltonian=fp.rigid_body([I1, I1, I3]), noise=fp.Noise(vectors=[[0.0, 0.0, s3]]), casimir=1.2)
+    m = fp.Model(hamiltonian=fp.rigid_body([I1, I1, I3]), noise=fp.Noise(vectors=[[0.0, 0.0, s3]]), radius=1.2)
     assert m.gibbs_beta is None  # one noise vector: not ergodic, no invariant law is claimed
     errs = {}
     for L in (16, 40):
         p = fp.FokkerPlanckProblem(m, lmax=L, tol=1e-6)  # the κ = 4 start has tail 1.6e-7 at lmax 16
         mean, kappa = [1.0, 0.0, 1.0], 4.0
         x0 = p.initial("von-mises-fisher", mean=mean, kappa=kappa)
-        vmf = fp.von_mises_fisher(mean=mean, kappa=kappa, radius=m.casimir)
+        vmf = fp.von_mises_fisher(mean=mean, kappa=kappa, radius=m.radius)
         r = p.evolve(x0, t_end=2.0, output_times=[0.25, 1.0, 2.0])
         worst = 0.0
         for t, x in zip(r.times[1:], r.snapshots[1:]):

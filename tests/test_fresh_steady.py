@@ -49,7 +49,7 @@ def test_grid_values_match_real_harmonics_and_synthesis(lmax, rng):
 def _former_drift(model, lmax):
     """The real-basis construction used before issue 13 (products in degree lmax + 2, truncated once)."""
     w0, W1, W2 = model.omega_polynomial()
-    c = model.casimir
+    c = model.radius
     K = lmax + 2
     R = _restriction_matrix(K, lmax)
     E = R.T.tocsr()
@@ -69,8 +69,8 @@ def _models():
     two = fp.Noise(vectors=[[0.8, 0.0, 0.1], [0.0, 0.5, 0.0]])
     return {
         "paper": fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5)),
-        "quadratic field casimir c=1.5": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.3), casimir=1.5),
-        "quadratic noise-matched": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.7, "noise-matched"), casimir=0.8),
+        "quadratic field casimir c=1.5": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.3), radius=1.5),
+        "quadratic noise-matched": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.7, "noise-matched"), radius=0.8),
         "magnet": fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.diag([0.0, 0.0, -3.0]), field=[0.0, 0.0, 0.5]), noise=fp.Noise.isotropic(1.0), dissipation=fp.Dissipation(1.0)),
     }
 

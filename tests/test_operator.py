@@ -17,8 +17,8 @@ def _models():
     two = fp.Noise(vectors=[[0.8, 0.0, 0.1], [0.0, 0.5, 0.0]])
     return {
         "rigid-body casimir": fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5)),
-        "quadratic anisotropic casimir c=1.5": fp.Model(hamiltonian=quad, noise=aniso, dissipation=fp.Dissipation(0.3), casimir=1.5),
-        "quadratic two-vector noise-matched": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.7, "noise-matched"), casimir=0.8),
+        "quadratic anisotropic casimir c=1.5": fp.Model(hamiltonian=quad, noise=aniso, dissipation=fp.Dissipation(0.3), radius=1.5),
+        "quadratic two-vector noise-matched": fp.Model(hamiltonian=quad, noise=two, dissipation=fp.Dissipation(0.7, "noise-matched"), radius=0.8),
         "rigid-body no dissipation": fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=two),
     }
 
@@ -56,7 +56,7 @@ def test_function_hamiltonian_assembles_like_quadratic(rng):
     quad = MODELS["quadratic anisotropic casimir c=1.5"]
     h = quad.hamiltonian
     user = fp.FunctionHamiltonian(value_fn=h.value, gradient_fn=h.gradient, degree=2)
-    m = fp.Model(hamiltonian=user, noise=quad.noise, dissipation=quad.dissipation, casimir=quad.casimir)
+    m = fp.Model(hamiltonian=user, noise=quad.noise, dissipation=quad.dissipation, radius=quad.radius)
     a = fp.FokkerPlanckOperator(quad, lmax=10).matrix
     b = fp.FokkerPlanckOperator(m, lmax=10).matrix
     assert abs(a - b).max() < ROUND_OFF * abs(a).max()
@@ -87,13 +87,13 @@ def test_steady_state_is_rotation_equivariant():
         hamiltonian=fp.QuadraticHamiltonian(matrix=R @ A @ R.T, field=R @ b),
         noise=fp.Noise(vectors=base.noise.vectors @ R.T),
         dissipation=base.dissipation,
-        casimir=base.casimir,
+        radius=base.radius,
     )
     p0 = fp.FokkerPlanckProblem(base, lmax=28)
     p1 = fp.FokkerPlanckProblem(rot, lmax=28)
     x0 = p0.steady_state().coefficients
     x1 = p1.steady_state().coefficients
-    pts = fp.sphere_quadrature(n=12, radius=base.casimir)[0]
+    pts = fp.sphere_quadrature(n=12, radius=base.radius)[0]
     v0 = p0.density(x0, pts)
     v1 = p1.density(x1, pts @ R.T)
     # both are spectrally converged at lmax 28 (coefficients below 1e-12 of the largest)

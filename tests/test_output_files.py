@@ -50,7 +50,7 @@ def _check_self_describing(z, case) -> None:
         assert np.array_equal(z[name], arr), name
     assert z["l"].shape == z["coefficients"].shape == ((lmax + 1) ** 2,)
     assert int(z["format_version"]) == 1
-    assert float(z["radius"]) == case.system.casimir
+    assert float(z["radius"]) == case.system.radius
     assert json.loads(str(z["parameters"])) == json.loads(json.dumps(case.system.describe()))
     norm = str(z["normalisation"])
     for needle in ("orthonormal", "Condon", "dA = 1"):
@@ -62,7 +62,7 @@ def _check_self_describing(z, case) -> None:
 
 
 def test_solution_file_carries_its_conventions(tmp_path, capsys):
-    case = _write(tmp_path, "[system]\ninertia = [1, 2, 3]\ncasimir = 2.0\n[dissipation]\ntheta = 0.5\n[solver]\nlmax = 10\ntol = 0.1\n")
+    case = _write(tmp_path, "[system]\ninertia = [1, 2, 3]\nradius = 2.0\n[dissipation]\ntheta = 0.5\n[solver]\nlmax = 10\ntol = 0.1\n")
     out = tmp_path / "run"
     assert main(["solve", case, "--direct", "--out", str(out), "--no-plot"]) == 0
     with np.load(out / "solution.npz", allow_pickle=False) as z:
@@ -88,9 +88,9 @@ def _case(text: str):
 @pytest.mark.parametrize(
     "text, system_keys",
     [
-        ("", {"kind", "inertia", "casimir"}),
-        ('[system]\nkind = "quadratic"\nmatrix = [[1, 0, 0], [0, 2, 0], [0, 0, 3]]\n', {"kind", "matrix", "field", "casimir"}),
-        ('[system]\nkind = "heavy-top"\n', {"kind", "inertia", "chi", "mg", "casimirs"}),
+        ("", {"kind", "inertia", "radius"}),
+        ('[system]\nkind = "quadratic"\nmatrix = [[1, 0, 0], [0, 2, 0], [0, 0, 3]]\n', {"kind", "matrix", "field", "radius"}),
+        ('[system]\nkind = "heavy-top"\n', {"kind", "inertia", "chi", "mg", "casimir"}),
     ],
 )
 def test_parameters_are_the_ones_the_system_uses(text, system_keys):
@@ -127,5 +127,5 @@ def test_solve_summary_lists_the_used_parameters_and_the_system(tmp_path, capsys
     assert main(["solve", case, "--direct", "--out", str(out), "--no-plot"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert set(s["parameters"]) == {"system", "noise", "dissipation", "solver"}
-    assert set(s["parameters"]["system"]) == {"kind", "matrix", "field", "casimir"}
+    assert set(s["parameters"]["system"]) == {"kind", "matrix", "field", "radius"}
     assert s["system"] == json.loads(json.dumps(load_case(case).system.describe()))

@@ -28,7 +28,7 @@ def _paper():
 
 @pytest.mark.parametrize("scheme", sorted(fp.SDE_SCHEMES))
 def test_so3_casimir_is_kept_over_a_million_steps(scheme):
-    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise(vectors=[[0.8, 0, 0], [0, 0.3, 0.2]]), dissipation=fp.Dissipation(0.5), casimir=1.7)
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise(vectors=[[0.8, 0, 0], [0, 0.3, 0.2]]), dissipation=fp.Dissipation(0.5), radius=1.7)
     X0 = fp.uniform_on_sphere(np.random.default_rng(0), 8, 1.7)
     r = fp.sample(m, particles=8, dt=0.01, t_end=1e4, seed=1, scheme=scheme, initial=X0)
     assert r.steps == 10**6

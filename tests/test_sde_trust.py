@@ -91,7 +91,7 @@ def test_validation_cases_are_accepted_at_their_steps():
 
 def test_drift_rates_of_the_paper_body():
     """Casimir form: λ = θc²·(a_max - a_min); noise-matched: θ|S| in place of θ; precession c|A| + |b|."""
-    r = sde.drift_rates(fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), casimir=2.0))
+    r = sde.drift_rates(fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), radius=2.0))
     assert r.relaxation == pytest.approx(0.5 * 4 * (1 - 1 / 3)) and r.precession == pytest.approx(2.0)
     nm = fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.diag([1, 0.5, 0.25]), field=[0, 0, 3]), noise=fp.Noise(vectors=[[0.8, 0, 0], [0, 0.4, 0.3]]),
                   dissipation=fp.Dissipation(1.0, "noise-matched"))
@@ -116,7 +116,7 @@ def test_rates_beyond_double_precision_are_refused(system):
 
 
 def test_a_rate_that_overflows_is_refused():
-    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(1e300), casimir=1e10)
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(1e300), radius=1e10)
     with pytest.raises(fp.InvalidParameterError, match="dissipation rate .* is inf in double precision"):
         fp.sample(m, particles=10, dt=0.01, t_end=1.0, seed=1)
 
@@ -177,7 +177,7 @@ def test_chunked_steps_are_bitwise_one_call(monkeypatch, scheme, kind):
     n, dt, steps, seed = sde.STREAM_SIZE + 7, 0.05, 40, 11
     d, args = sde._kernel_args(system)
     sch = fp.get_sde_scheme(scheme)
-    kernel = sch.so3_kernel if d == 3 else sch.heavy_top_kernel
+    kernel = sch.kernel(system)
     expect = []
     for s, (lo, hi) in enumerate([(0, sde.STREAM_SIZE), (sde.STREAM_SIZE, n)]):
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(s,))))

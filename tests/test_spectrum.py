@@ -18,7 +18,7 @@ from tests.conftest import mc_seed
 
 def quadratic(A, b=(0.0, 0.0, 0.0), *, noise=None, theta=0.0, form="casimir", c=1.0) -> fp.Model:
     return fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.asarray(A, float), field=b),
-                    noise=noise if noise is not None else fp.Noise.isotropic(1.0), dissipation=fp.Dissipation(theta, form), casimir=c)
+                    noise=noise if noise is not None else fp.Noise.isotropic(1.0), dissipation=fp.Dissipation(theta, form), radius=c)
 
 
 def magnet(barrier: float, field=(0.0, 0.0, 0.0), *, noise=None) -> fp.Model:

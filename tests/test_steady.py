@@ -73,7 +73,7 @@ def test_casimir_dissipation_with_anisotropic_noise_is_not_gibbs():
 
 def test_other_radius():
     """c = 2: the Gibbs law exp(-βh(Π)) on |Π| = 2, normalised with dA = c² dΩ."""
-    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.8), dissipation=fp.Dissipation(0.2), casimir=2.0)
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.8), dissipation=fp.Dissipation(0.2), radius=2.0)
     p = fp.FokkerPlanckProblem(m, lmax=40)
     r = p.steady_state()
     assert r.converged and r.error_vs_exact < 1e-11, r

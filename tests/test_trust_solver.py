@@ -20,7 +20,7 @@ from fokker_planck.resolution import check_resolution, degree_norms, predict_lma
 def magnet(K: float, *, theta: float = 1.0, sigma: float = 1.0, field=(0.0, 0.0, 0.0), radius: float = 1.0) -> fp.Model:
     """Uniaxial magnet h = -K Π₃² - b·Π... as h = ½Π·AΠ + b·Π with A = diag(0, 0, -2K); barrier βK (c = 1)."""
     h = fp.QuadraticHamiltonian(matrix=np.diag([0.0, 0.0, -2.0 * K]), field=field)
-    return fp.Model(hamiltonian=h, noise=fp.Noise.isotropic(sigma), dissipation=fp.Dissipation(theta), casimir=radius)
+    return fp.Model(hamiltonian=h, noise=fp.Noise.isotropic(sigma), dissipation=fp.Dissipation(theta), radius=radius)
 
 
 # -- resolution -------------------------------------------------------------------------
@@ -66,7 +66,7 @@ def test_ill_conditioned_high_barrier_steady_state_is_not_converged():
 
 def test_under_resolved_steady_state_is_not_converged():
     """c = 100 (β h spans ~10⁴): at lmax 32 most of the 'density' was negative, reported converged."""
-    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), casimir=100.0)
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), radius=100.0)
     p = fp.FokkerPlanckProblem(m, lmax=32)
     r = p.steady_state()
     P = p.density(r.coefficients)
@@ -109,7 +109,7 @@ def test_lmax_auto_for_peaked_magnets(K):
 def test_lmax_auto_refuses_when_no_degree_resolves(monkeypatch):
     monkeypatch.setattr(fp.problem, "AUTO_MAX", 64)  # the same path as at the real cap, faster
     with pytest.raises(fp.SolverError, match="no degree up to 64"):
-        m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), casimir=100.0)
+        m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), radius=100.0)
         fp.FokkerPlanckProblem(m, lmax="auto", tol=1e-10)
 
 
@@ -271,8 +271,8 @@ def test_huge_lmax_is_refused_with_the_memory_it_needs():
 
 @pytest.mark.parametrize("radius", [1e-200, 1e200])
 def test_radius_whose_powers_overflow_is_refused(radius):
-    with pytest.raises(fp.InvalidParameterError, match="casimir"):
-        fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), casimir=radius)
+    with pytest.raises(fp.InvalidParameterError, match="radius c"):
+        fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), radius=radius)
 
 
 # -- the exact Gibbs law -----------------------------------------------------------------------

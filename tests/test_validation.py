@@ -272,12 +272,12 @@ class _ItoMisread(fp.Model):
 
     def omega(self, Pi):
         Pi = np.asarray(Pi, dtype=float)
-        return super().omega(Pi) - np.cross(Pi, Pi @ self.noise.covariance) / (2 * self.casimir**2)
+        return super().omega(Pi) - np.cross(Pi, Pi @ self.noise.covariance) / (2 * self.radius**2)
 
     def omega_polynomial(self):
         w0, W1, W2 = super().omega_polynomial()
         eps = fp.model.LEVI_CIVITA
-        return w0, W1, W2 - np.einsum("jab,bd->jad", eps, self.noise.covariance) / (2 * self.casimir**2)
+        return w0, W1, W2 - np.einsum("jab,bd->jad", eps, self.noise.covariance) / (2 * self.radius**2)
 
 
 def test_validation_rejects_ito_noise_read_as_stratonovich():

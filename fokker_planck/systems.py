@@ -1,0 +1,103 @@
+"""The one registry of system kinds: the only place that tells systems apart by their class.
+
+Every other module asks :func:`system_kind` (or the system's ``orbit``) what it needs: the
+sampler's kernels and their arguments, the drift's rates that bound the step, whether the
+spectral solver applies.  Entries name their functions as ``"module:attribute"`` inside the
+package, resolved on first use, so reading the registry imports no numerics.
+
+=============  =======================  =====================  ============================
+name           model                    case-file kinds        orbit
+=============  =======================  =====================  ============================
+``so3``        model.Model              rigid-body, quadratic  Sphere (S²_c)
+``heavy-top``  model.HeavyTop           heavy-top              HeavyTopOrbit (sampler only)
+``so4``        so4.SO4Model             so4-rigid-body         SpherePair (S² × S²)
+=============  =======================  =====================  ============================
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+
+from .errors import InvalidTypeError
+
+__all__ = ["SystemKind", "SYSTEMS", "system_kind", "case_system_kind"]
+
+
+def _resolve(ref: str):
+    module, _, attr = ref.partition(":")
+    return getattr(importlib.import_module(f".{module}", __package__), attr)
+
+
+@dataclass(frozen=True)
+class SystemKind:
+    """One kind of system.
+
+    ``kernels``: SDE scheme name -> its compiled kernel; ``kernel_args``: system -> the
+    kernel's coefficient arrays; ``drift_rates``: (system, scales) -> :class:`~fokker_planck.sde.DriftRates`;
+    ``state_scaled_rates``: the rates grow with the states (checked again during a run);
+    ``spectral``: the Fokker–Planck solver applies; ``case_kinds``: its [system] kinds.
+    """
+
+    name: str
+    model: str
+    case_kinds: tuple[str, ...]
+    kernels: dict[str, str] = field(default_factory=dict)
+    kernel_args: str = ""
+    drift_rates: str = ""
+    state_scaled_rates: bool = False
+    spectral: bool = True
+
+    @property
+    def model_class(self) -> type:
+        return _resolve(self.model)
+
+    def kernel(self, scheme: str):
+        """The compiled kernel of ``scheme`` for this system (imports numba on first use)."""
+        return _resolve(self.kernels[scheme])
+
+    def sampler_arguments(self, system) -> tuple:
+        return _resolve(self.kernel_args)(system)
+
+    def rates(self, system, **scales):
+        return _resolve(self.drift_rates)(system, **scales)
+
+
+SYSTEMS: dict[str, SystemKind] = {
+    k.name: k
+    for k in (
+        SystemKind(
+            name="so3", model="model:Model", case_kinds=("rigid-body", "quadratic"),
+            kernels={"lie-trotter": "sde_kernels:so3_lie_trotter", "strang": "sde_kernels:so3_strang"},
+            kernel_args="sde:so3_kernel_args", drift_rates="sde:so3_drift_rates",
+        ),
+        SystemKind(
+            name="heavy-top", model="model:HeavyTop", case_kinds=("heavy-top",),
+            kernels={"lie-trotter": "sde_kernels:heavy_top_lie_trotter", "strang": "sde_kernels:heavy_top_strang"},
+            kernel_args="sde:heavy_top_kernel_args", drift_rates="sde:heavy_top_drift_rates",
+            state_scaled_rates=True, spectral=False,
+        ),
+        SystemKind(
+            name="so4", model="so4:SO4Model", case_kinds=("so4-rigid-body",),
+            kernels={"lie-trotter": "so4_kernels:so4_lie_trotter", "strang": "so4_kernels:so4_strang"},
+            kernel_args="so4_kernels:so4_kernel_args", drift_rates="so4_kernels:so4_drift_rates",
+        ),
+    )
+}
+
+
+def system_kind(system) -> SystemKind:
+    """The registry entry of ``system`` (InvalidTypeError for an object that is none of them)."""
+    for kind in SYSTEMS.values():
+        if isinstance(system, kind.model_class):
+            return kind
+    names = ", ".join(k.model.split(":")[1] for k in SYSTEMS.values())
+    raise InvalidTypeError(f"system must be one of {names}, got {system!r}")
+
+
+def case_system_kind(case_kind: str) -> SystemKind:
+    """The registry entry of a case file's [system] kind."""
+    for kind in SYSTEMS.values():
+        if case_kind in kind.case_kinds:
+            return kind
+    raise KeyError(case_kind)
