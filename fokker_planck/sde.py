@@ -296,6 +296,34 @@ def heavy_top_drift_rates(system: HeavyTop, *, momentum: float = 1.0, gamma: flo
     )
 
 
+def so4_drift_rates(system) -> DriftRates:
+    """:class:`DriftRates` of the SO(4) rigid body (:mod:`fokker_planck.so4`), sphere by sphere.
+
+    With Ω± = G Y + g, on sphere s the own block G_ss plays the role of A on S²_c and the other
+    sphere's G_st Π_t + g_s that of a field b (|b| ≤ |G_st| r_t + |g_s|); the so(3) bounds then
+    give precession max_s (r_s|G_ss| + |b_s|) and relaxation max_s k (r_s² gap(G_ss) + r_s|b_s|),
+    k = θ (Casimir form) or θ|S| (noise-matched, S the split covariance).
+    """
+    G, g = system.hamiltonian.split_form
+    r = system.radii
+    theta = system.dissipation.theta
+    S = system.noise.split_covariance
+    k = theta if system.dissipation.form == "casimir" else theta * float(np.max(_spectrum(S)))
+    prec, relax = 0.0, 0.0
+    for s_, (own, other) in enumerate(((slice(0, 3), slice(3, 6)), (slice(3, 6), slice(0, 3)))):
+        a = _spectrum(0.5 * (G[own, own] + G[own, own].T))
+        bn = float(np.linalg.norm(G[own, other], 2)) * r[1 - s_] + float(np.linalg.norm(g[own]))
+        prec = max(prec, r[s_] * float(np.max(np.abs(a))) + bn)
+        relax = max(relax, k * (r[s_] ** 2 * float(a[-1] - a[0]) + r[s_] * bn))
+    return DriftRates(
+        precession=prec,
+        relaxation=relax,
+        mixing=float(np.trace(S)) / 6.0 + relax,
+        precession_formula="max_s |Ω_s| <= r_s|G_ss| + |G_st| r_t + |g_s|",
+        relaxation_formula=("θ" if system.dissipation.form == "casimir" else "θ|S|") + " max_s (r_s²·gap(G_ss) + r_s(|G_st| r_t + |g_s|))",
+    )
+
+
 # -- initial distributions ----------------------------------------------------------------
 def uniform_on_sphere(rng: np.random.Generator, n: int, radius: float = 1.0) -> np.ndarray:
     """n points uniform on the sphere of the given radius, shape (n, 3)."""

@@ -80,7 +80,7 @@ SYSTEMS: dict[str, SystemKind] = {
         SystemKind(
             name="so4", model="so4:SO4Model", case_kinds=("so4-rigid-body",),
             kernels={"lie-trotter": "so4_kernels:so4_lie_trotter", "strang": "so4_kernels:so4_strang"},
-            kernel_args="so4_kernels:so4_kernel_args", drift_rates="so4_kernels:so4_drift_rates",
+            kernel_args="so4_kernels:so4_kernel_args", drift_rates="sde:so4_drift_rates",
         ),
     )
 }
