@@ -1,4 +1,4 @@
-"""The phase spaces the systems move on, as objects (docs/maths.md §1, §7, §8).
+"""The phase spaces the systems move on, as objects (docs/maths.md §1, §7, §14).
 
 Each system's model has an ``orbit``; everything that depends on the phase space (state
 shape, invariants to keep, uniform starts, spectral basis, quadrature, names of the

@@ -1,6 +1,6 @@
 """The stochastic SO(4) rigid body on the coadjoint orbits S²_{r₊} × S²_{r₋} of so(4)*.
 
-Coordinates (docs/maths.md §8; :mod:`fokker_planck.conventions`)
+Coordinates (docs/maths.md §14; :mod:`fokker_planck.conventions`)
     so(4) ≅ R⁶ ∋ (Π₁, Π₂), Π₁, Π₂ ∈ R³, with the bracket
 
         [(X₁, X₂), (Y₁, Y₂)] = (X₁ × Y₁ + X₂ × Y₂,  X₁ × Y₂ + X₂ × Y₁)
@@ -25,7 +25,7 @@ field, X_i h = ½ Σ_s (Π_s × σ_s^i)·Ω_s.  Every term is a rotation of its 
     ω_s = -Ω_s - θ Π_s × Ω_s                           (casimir),
     ω_s = -Ω_s + θ Σ_i (X_i h) σ_s^i                   (noise-matched).
 
-Invariant laws (docs/maths.md §8.3), densities against the product area measure
+Invariant laws (docs/maths.md §14.3), densities against the product area measure
 dA₊ dA₋: uniform for θ = 0 when the noise fields generate so(3) ⊕ so(3) (Lie algebra of
 dimension 6); Gibbs exp(-βh)/Z with β = 4θ/κ for the Casimir form when the split-coordinate
 noise covariance is κ 𝟙₆ (β = 2θ/σ² for σ_i = σ e_i in (Π₁, Π₂) coordinates), and β = 2θ
@@ -73,7 +73,7 @@ def vector_from_matrix(X) -> np.ndarray:
     Π₁ = (X₁₂, X₁₃, -X₂₃), Π₂ = (X₃₄, -X₂₄, -X₁₄): a signed relabelling of the entries that
     is an isometry (Σ_{i<j} X_ij Y_ij = Π₁·Π₁' + Π₂·Π₂'), maps the matrix commutator to the
     bracket of the module docstring, and the Pfaffian to C₂ = Π₁·Π₂.  (The paper's "X = (X₁, X₂)"
-    with X₁ = (x₁, x₂, x₃) does not satisfy its own bracket formula; docs/maths.md §8.1.)
+    with X₁ = (x₁, x₂, x₃) does not satisfy its own bracket formula; docs/maths.md §14.1.)
     """
     X = np.asarray(X, dtype=float)
     return np.stack([s * X[..., i, j] for i, j, s in _PAIRS], axis=-1)
@@ -160,7 +160,7 @@ def so4_rigid_body(moments) -> SO4Hamiltonian:
     """The SO(4) free rigid body: Π = JΩ + ΩJ with J = diag(λ₁, …, λ₄) (``moments``, shape (4,)).
 
     Π_ij = (λ_i + λ_j) Ω_ij, so h = ½ Σ_{i<j} Π_ij²/(λ_i + λ_j); every λ_i + λ_j must be > 0.
-    (The paper writes "J = diag(λ₁, …, λ₆)": J is 4 × 4, docs/maths.md §8.1.)
+    (The paper writes "J = diag(λ₁, …, λ₆)": J is 4 × 4, docs/maths.md §14.1.)
     """
     lam = _finite_array("moments (lambda_1..lambda_4)", moments, (4,))
     diag = []
@@ -338,7 +338,7 @@ class SO4Model:
     # -- the exact invariant law -------------------------------------------------------
     @property
     def gibbs_beta(self) -> float | None:
-        """β of the invariant law exp(-βh)/Z where docs/maths.md §8.3 gives it (0: uniform), else None."""
+        """β of the invariant law exp(-βh)/Z where docs/maths.md §14.3 gives it (0: uniform), else None."""
         if self.noise.lie_algebra_dimension < 6:
             return None
         theta = self.dissipation.theta
