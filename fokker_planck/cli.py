@@ -66,19 +66,41 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _duration(seconds: float) -> str:
+    """3 s, 2 min 05 s, 1 h 03 min."""
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
 class _Progress:
     """A one-line progress bar on stderr, only when stderr is a terminal."""
 
     def __init__(self, label: str, enabled: bool | None = None) -> None:
         self.label = label
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self._start = None
+        self._last = -1.0
 
     def __call__(self, done: float, total: float) -> None:
         if not self.enabled:
             return
+        import time
+
+        now = time.monotonic()
+        if self._start is None:
+            self._start = now
         frac = min(1.0, done / total) if total else 1.0
+        if frac < 1.0 and now - self._last < 0.2:  # at most 5 redraws a second
+            return
+        self._last = now
+        elapsed = now - self._start
+        eta = f", ETA {_duration(elapsed * (1 - frac) / frac)}" if 0 < frac < 1 and elapsed > 0.5 else ""
         bar = "#" * int(30 * frac)
-        print(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%", end="", file=sys.stderr, flush=True)
+        print(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}% elapsed {_duration(elapsed)}{eta}   ", end="", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         if self.enabled:

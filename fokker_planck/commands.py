@@ -322,7 +322,10 @@ _MC_KEYS = tuple(("monte-carlo", k) for k in ("particles", "dt", "t_end", "seed"
 
 
 def cmd_sample(args) -> dict:
-    from .sde import VonMisesFisherInitial, sample
+    from functools import partial
+
+    from .observables import StateObservables
+    from .sde import TimeAverage, VonMisesFisherInitial, sample
 
     case = _case(args.case, args)
     out = _output(args, [args.case])
@@ -333,26 +336,58 @@ def cmd_sample(args) -> dict:
             init = VonMisesFisherInitial(mean=case["initial"]["mean"], kappa=case["initial"]["kappa"], radius=case.system.radius)
     except FokkerPlanckError as exc:
         raise case.blame(exc, ("initial", "mean"), ("initial", "kappa")) from None
+    features = StateObservables(case.system)
+    burn_in = case.burn_in
+    averaging = burn_in < case.mc_t_end  # else only the final states and snapshots (said in the summary)
+    snapshot_times = [t for t in case["time"]["snapshots"] if t <= case.mc_t_end * (1 + 1e-12)]
+    off = [t for t in snapshot_times if abs(round(t / mc["dt"]) * mc["dt"] - t) > 1e-9 * max(t, mc["dt"])]
+    if off:
+        raise UsageError(f"{case.origin('time', 'snapshots')}: {off[0]:g} is not a whole number of steps of {case.origin('monte-carlo', 'dt')}; "
+                         "expected a step that divides every snapshot time (or remove the snapshots)")
     progress = _Progress("sample", None if not args.json else False)
     try:
-        r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init, block=mc["block"], workers=mc["workers"], progress=progress)
+        r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init,
+                   block=mc["block"], workers=mc["workers"], progress=progress, snapshot_times=snapshot_times,
+                   record_every=case["validation"]["record_every"],
+                   accumulators=[partial(TimeAverage, features, t_start=burn_in, name="observables")] if averaging else [])
     except SolverError:
         raise
     except FokkerPlanckError as exc:
-        raise case.blame(exc, *_MC_KEYS) from None
+        raise case.blame(exc, *_MC_KEYS, ("time", "snapshots"), ("validation", "record_every")) from None
     except MemoryError:
         raise case.blame(MemoryError("out of memory; use fewer particles or a smaller block"), *_MC_KEYS) from None
     finally:
         progress.close()
+    acc = r.accumulators[0] if averaging else None
+    averages = {}
+    if acc is not None and acc.particles >= 2:
+        se = np.sqrt(np.maximum(np.diag(acc.cov), 0.0))
+        ess = acc.effective_sample_size
+        averages = {name: {"mean": float(acc.mean[i]), "standard_error": float(se[i]), "effective_sample_size": float(ess[i])}
+                    for i, name in enumerate(features.names)}
     summary = {
         "case": case.name, "particles": r.particles_done, "steps": r.steps, "dt": r.dt, "time": r.t_end, "seed": r.seed, "scheme": r.scheme,
         "interrupted": r.interrupted, "wall_time_s": r.wall_time_s, "particle_steps_per_s": r.particle_steps_per_s, "message": r.message,
+        "time_averages": {"from_time": burn_in, "to_time": r.t_end, "record_every_steps": case["validation"]["record_every"],
+                          "particles": acc.particles if acc is not None else 0, "observables": averages,
+                          "note": "" if averaging else f"none: the burn-in {case.origin('monte-carlo', 'burn_in')} is not before t_end = {r.t_end:g}"},
+        "snapshot_times": sorted(r.snapshots),
         "parameters": run_parameters(case, command="sample"), "system": case.system.describe(), "provenance": provenance(),
     }
     with out as d:
-        write_npz(d / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme)
+        times = sorted(r.snapshots)
+        snaps = np.stack([r.snapshots[t] for t in times]) if times else np.zeros((0,) + r.final.shape)
+        write_npz(d / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme,
+                  coordinates=np.array(case.system.orbit.coordinate_names), snapshot_times=np.array(times, dtype=float), snapshots=snaps,
+                  format_version=1)
         write_json(d / "summary.json", summary)
-    summary["_text"] = f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out.target / 'samples.npz'}"
+    lines = [f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out.target / 'samples.npz'}"]
+    if not averaging:
+        lines.append(f"no time averages: {summary['time_averages']['note']}")
+    elif averages:
+        lines.append(f"time averages over t in [{burn_in:g}, {r.t_end:g}] ({acc.particles} particles; ± one standard error; ESS):")
+        lines += [f"  {name:<16} {v['mean']:+.6f} ± {v['standard_error']:.2g}   ESS {v['effective_sample_size']:.3g}" for name, v in averages.items()]
+    summary["_text"] = "\n".join(lines)
     if r.interrupted:
         summary["_status"] = EXIT_INTERRUPTED
     return summary

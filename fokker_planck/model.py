@@ -274,6 +274,10 @@ class Model:
                 w = w + theta * proj @ sig
         return w
 
+    def energy(self, Pi: np.ndarray) -> np.ndarray:
+        """h(Π) at states (..., 3) -> (...)."""
+        return self.hamiltonian.value(np.asarray(Pi, dtype=float))
+
     def drift(self, Pi: np.ndarray) -> np.ndarray:
         """Deterministic Stratonovich drift ω(Π) × Π, shape (..., 3)."""
         Pi = np.asarray(Pi, dtype=float)

@@ -582,13 +582,13 @@ def _stop_pool(ex: ProcessPoolExecutor) -> None:
         proc.join(timeout=1.0)
 
 
-def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, monitor=None):
+def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, monitor=None, tick=None):
     """Run ``nsteps`` steps of ``kernel`` on X in calls of about :data:`CHUNK_SECONDS`.
 
     Consecutive calls draw from ``rng`` in the order one call would, so the result is the
     same to the bit.  Between calls Python handles signals (Ctrl-C) and checks that the
     states are finite (SolverError otherwise).  Returns the chunk length adapted to the
-    measured speed, for the next call.
+    measured speed, for the next call.  ``tick(n)`` is told the particle-steps of each call.
     """
     done = 0
     while done < nsteps:
@@ -606,12 +606,14 @@ def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, mon
             )
         if monitor is not None:
             monitor(X, step0 + done)
+        if tick is not None:
+            tick(k * X.shape[0])
         if k == chunk:
             chunk = max(1, min(4 * chunk, int(chunk * CHUNK_SECONDS / max(elapsed, 1e-9))))
     return chunk
 
 
-def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories, hint):
+def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories, hint, tick=None):
     """Worker: run the given stream indices; returns (finals, snapshots, accumulators)."""
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
@@ -629,7 +631,7 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
             a.observe(X, 0.0)
         step = 0
         for k, (ns, t) in enumerate(zip(seg_steps, seg_times)):
-            chunk = _advance(kernel, X, ns, dt, args, rng, chunk, step0=step, where=lo, hint=hint, monitor=monitor)
+            chunk = _advance(kernel, X, ns, dt, args, rng, chunk, step0=step, where=lo, hint=hint, monitor=monitor, tick=tick)
             step += ns
             for a in accs:
                 a.observe(X, t)
@@ -684,7 +686,9 @@ def sample(
     ``snapshot_times`` are rounded to whole steps.  ``accumulators`` are factories of
     :class:`TimeAverage`, observed every ``record_every`` steps.  ``workers`` processes
     share the streams, ``block`` streams at a time; the numbers do not depend on either.
-    Ctrl-C returns the streams that finished (``interrupted=True``).
+    Ctrl-C returns the streams that finished (``interrupted=True``).  ``progress``: True for a
+    line on stderr, or ``f(done, total)`` called with particle-steps done and in all, about every
+    0.1 s within a stream (in this process) and when a stream or batch of streams finishes.
 
     Refused up front (InvalidParameterError): a dt beyond the drift's limits
     (:class:`DriftRates`, the message names a step that works), a step count beyond 2⁵³,
@@ -754,6 +758,23 @@ def sample(
     n_done = 0  # streams are absorbed in order: the finished particles are always a prefix
     interrupted = False
     t0 = time.perf_counter()
+    total_work = particles * nsteps
+
+    def report(done_work: int) -> None:
+        if callable(progress):
+            progress(done_work, total_work)
+        elif progress:
+            print(f"\rsampled {100 * done_work / total_work:5.1f}% ({n_done}/{particles} particles finished)", end="", file=sys.stderr, flush=True)
+
+    class _Tick:  # particle-steps of the running stream, on top of the finished prefix
+        def __init__(self, stream: int) -> None:
+            self.work = 0
+            self.size = (min(particles, (stream + 1) * STREAM_SIZE) - stream * STREAM_SIZE) * nsteps
+
+        def __call__(self, n: int) -> None:
+            self.work += n
+            if self.work < self.size:  # the stream's end is reported when it is absorbed
+                report(n_done * nsteps + self.work)
 
     def absorb(res, streams):
         nonlocal n_done
@@ -768,15 +789,12 @@ def sample(
         for mine, theirs in zip(accs_total, a):
             mine.merge(theirs)
         if progress:
-            if callable(progress):
-                progress(n_done, particles)
-            else:
-                print(f"\rsampled {n_done}/{particles} particles", end="", file=sys.stderr, flush=True)
+            report(n_done * nsteps)
 
     try:
         if workers == 1 or n_streams <= block:
             for st in range(n_streams):  # one stream at a time: an interrupt loses at most the running one
-                absorb(run([st]), [st])
+                absorb(run([st], tick=_Tick(st) if progress else None), [st])
         else:
             batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
             # workers ignore SIGINT: the parent alone decides, keeps the finished batches and stops the rest

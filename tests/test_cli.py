@@ -105,7 +105,9 @@ def test_spectrum_and_sample(tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     assert s["relaxation_time"] == pytest.approx(4.218, rel=1e-3) and len(s["eigenvalues"]) == 3
     out = tmp_path / "mc"
-    assert main(["sample", PAPER, "--particles", "5000", "--dt", "0.1", "--t-end", "1.0", "--seed", "4", "--out", str(out)]) == 0
+    assert main(["sample", PAPER, "--particles", "5000", "--dt", "0.1", "--t-end", "1.0", "--seed", "4", "--out", str(out)]) == 2
+    assert "snapshots = [0.25, 1.0, 4.0]: 0.25 is not a whole number of steps of --dt 0.1" in capsys.readouterr().err
+    assert main(["sample", PAPER, "--particles", "5000", "--dt", "0.05", "--t-end", "1.0", "--seed", "4", "--out", str(out)]) == 0
     z = np.load(out / "samples.npz")
     assert z["points"].shape == (5000, 3) and int(z["seed"]) == 4 and float(z["time"]) == pytest.approx(1.0)
     assert np.allclose(np.linalg.norm(z["points"], axis=1), 1.0, atol=1e-13)

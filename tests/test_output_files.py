@@ -129,3 +129,38 @@ def test_solve_summary_lists_the_used_parameters_and_the_system(tmp_path, capsys
     assert set(s["parameters"]) == {"system", "noise", "dissipation", "solver"}
     assert set(s["parameters"]["system"]) == {"kind", "matrix", "field", "radius"}
     assert s["system"] == json.loads(json.dumps(load_case(case).system.describe()))
+
+
+def test_sample_writes_time_averages_with_errors_snapshots_and_final_states(tmp_path):
+    """`sample` reports the time averages of the orbit's coordinates and of h after the burn-in,
+    with standard errors and effective sample sizes; the snapshots the case asks for are in
+    samples.npz.  Hypothesis test: under the exact Gibbs law (β = 2θ/σ² = 4) the sampled ⟨h⟩
+    lies within 4 standard errors plus twice Strang's bias at this step (< 0.1 %, the table of
+    sde.SDEScheme) of the exact value."""
+    from tests.conftest import mc_seed
+
+    seed = mc_seed(4)
+    case = _write(tmp_path, "[system]\ninertia = [1, 2, 3]\n[noise]\nsigma = 0.5\n[dissipation]\ntheta = 0.5\n"
+                  f"[time]\nsnapshots = [0.5, 1.0]\n[monte-carlo]\nparticles = 8192\ndt = 0.05\nt_end = 12.0\nburn_in = 6.0\nseed = {seed}\n")
+    out = tmp_path / "s"
+    assert main(["sample", case, "--out", str(out), "--json"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    ta = s["time_averages"]
+    assert ta["from_time"] == 6.0 and ta["to_time"] == 12.0 and ta["particles"] == 8192
+    names = list(ta["observables"])
+    assert names == ["Pi_1", "Pi_2", "Pi_3", "energy"]
+    import fokker_planck as fp
+
+    model = load_case(case).system
+    law = fp.exact_invariant_density(model)
+    exact_h = float(law.expectation(model.energy))
+    h = ta["observables"]["energy"]
+    assert h["effective_sample_size"] > 8192  # each path contributes more than one draw
+    assert abs(h["mean"] - exact_h) <= 4 * h["standard_error"] + 2e-3 * exact_h, (h, exact_h)
+    for k in ("Pi_1", "Pi_2", "Pi_3"):  # the law is symmetric under Π -> -Π
+        v = ta["observables"][k]
+        assert abs(v["mean"]) <= 4 * v["standard_error"]
+    with np.load(out / "samples.npz") as z:
+        assert list(z["snapshot_times"]) == [0.5, 1.0] and z["snapshots"].shape == (2, 8192, 3)
+        assert z["points"].shape == (8192, 3) and list(z["coordinates"]) == ["Pi_1", "Pi_2", "Pi_3"]
+        assert np.allclose(np.linalg.norm(z["snapshots"], axis=2), 1.0, rtol=1e-12)

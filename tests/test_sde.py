@@ -237,12 +237,17 @@ def test_interrupted_run_keeps_finished_streams():
     m = _paper()
     full = fp.sample(m, particles=3 * STREAM_SIZE, dt=0.1, t_end=0.5, seed=9, block=1)
 
-    def stop(done, total):
-        raise KeyboardInterrupt
+    calls = []
+
+    def stop(done, total):  # Ctrl-C as soon as the first of three streams is done
+        calls.append(done)
+        if done >= total // 3:
+            raise KeyboardInterrupt
 
     part = fp.sample(m, particles=3 * STREAM_SIZE, dt=0.1, t_end=0.5, seed=9, block=1, progress=stop)
     assert part.interrupted and part.particles_done == STREAM_SIZE
     assert np.array_equal(part.final, full.final[:STREAM_SIZE])
+    assert calls == sorted(calls) and calls[-1] == STREAM_SIZE * 5  # particle-steps, in order
 
 
 @pytest.mark.parametrize("scheme", sorted(fp.SDE_SCHEMES))
