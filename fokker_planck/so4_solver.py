@@ -267,7 +267,7 @@ def _check_unique(red: _Reduced, atol_scale: float, norm: float, counters: dict)
     z /= np.linalg.norm(z)
     grow = 0.0
     for _ in range(3):
-        y, ok, _ = red.solve(z, atol=1e-8, maxiter=20)
+        y, ok, _ = red.solve(z, atol=1e-8, maxiter=5)
         counters["uniqueness_iterations"] = counters.get("uniqueness_iterations", 0) + 1
         if not ok or not np.all(np.isfinite(y)):
             raise SolverError(_not_unique_message(red.op, "the deflated generator is singular (an inverse iteration did not converge)"))
@@ -432,10 +432,10 @@ def so4_relaxation_spectrum(operator: SO4Operator, *, k: int = 4, tol: float = 1
         nv = float(np.linalg.norm(v))
         if nv == 0:
             return np.zeros_like(v)
-        y, ok, _ = red.solve(v / nv, atol=inner_atol, maxiter=40)
+        y, ok, _ = red.solve(v / nv, atol=inner_atol, maxiter=40 if operator.model.noise.lie_algebra_dimension == 6 else 5)
         if not ok:
             failed[0] += 1
-            if failed[0] > 2:
+            if failed[0] > 2 or operator.model.noise.lie_algebra_dimension < 6:
                 raise SolverError(_not_unique_message(operator, "the inner solves of 𝓛'⁻¹ do not converge (𝓛' is singular to round-off)")
                                   if operator.model.noise.lie_algebra_dimension < 6 else
                                   f"the inner Krylov solves of shift-invert Arnoldi did not converge at lmax {operator.lmax}")
