@@ -240,8 +240,10 @@ class SO4Operator:
         self.plus = _clean(own[0])
         self.minus = _clean(own[1])
         self.coupling = [(A, B) for A, B in terms if A.nnz and B.nnz]
-        self._minusT = self.minus.T.tocsr()
-        self._coupT = [(A, B.T.tocsr()) for A, B in self.coupling]
+        terms = self.terms
+        self._T = len(terms)
+        self._A_stack = sp.vstack([A for A, _ in terms], format="csr")  # (T n, n)
+        self._B_hstack = sp.hstack([B for _, B in terms], format="csr")  # (n, T n)
 
     @property
     def terms(self) -> list[tuple[sp.csr_matrix, sp.csr_matrix]]:
@@ -251,17 +253,17 @@ class SO4Operator:
 
     # -- application -------------------------------------------------------------------
     def apply_matrix_form(self, X: np.ndarray) -> np.ndarray:
-        """Σ_t A_t X B_tᵀ for X of shape (n, n)."""
-        out = self.plus @ X
-        out += X @ self._minusT
-        for A, Bt in self._coupT:
-            out += (A @ X) @ Bt
-        return out
+        """Σ_t A_t X B_tᵀ for X of shape (n, n), as two sparse products with the stacked factors:
+        W = [A_1; …; A_T] X, then (Σ_t A_t X B_tᵀ)ᵀ = [B_1 … B_T] [(A_1X)ᵀ; …; (A_TX)ᵀ]."""
+        n = self.n
+        W = self._A_stack @ np.ascontiguousarray(X)
+        V = W.reshape(self._T, n, n).transpose(0, 2, 1).reshape(self._T * n, n)
+        return (self._B_hstack @ V).T
 
     def apply(self, x) -> np.ndarray:
         """𝓛x, matrix-free; x and the result of shape (size,)."""
         X = self.basis.matrix_form(x)
-        return self.apply_matrix_form(X).ravel()
+        return np.ascontiguousarray(self.apply_matrix_form(X)).ravel()
 
     @cached_property
     def matrix(self) -> sp.csr_matrix:

@@ -8,7 +8,8 @@ preconditioned by the Kronecker sum K = A₀ ⊗ 𝟙 + 𝟙 ⊗ B₀ of the unc
 K is inverted exactly, as a Sylvester equation A₀ Y + Y B₀ᵀ = R (Bartels–Stewart): the real
 Schur forms A = Z_A T_A Z_Aᵀ, Bᵀ = Z_B T_B Z_Bᵀ are computed once per sphere (O(n³), n = (lmax+1)²),
 then each application costs four products of n × n matrices and one quasi-triangular
-Sylvester solve (LAPACK trsyl), O(n³) = O(N^{3/2}) for N = n² unknowns.
+Sylvester solve (blocked back substitution, LAPACK trsyl on the diagonal blocks), O(n³) =
+O(N^{3/2}) for N = n² unknowns.
 
 Mass deflation.  Row B₀ ⊗ B₀ of 𝓛 vanishes, so with x = (x₀, x') (x₀ the l₊ = l₋ = 0 coefficient)
 𝓛 = [[0, 0], [g, 𝓛']] and the steady state with ∫P dA₊dA₋ = 1 is x₀ = 1/(4π r₊² r₋²),
@@ -80,13 +81,53 @@ class _Schur:
         return self._shifted[s]
 
 
+#: block size of the blocked Bartels–Stewart back substitution (LAPACK's trsyl is unblocked: level-2 speed)
+SYLVESTER_BLOCK = 56
+
+
+def _block_cuts(T: np.ndarray, b: int) -> list[int]:
+    """Block boundaries of a quasi-triangular T every ~b rows, never inside a 2 × 2 diagonal block."""
+    n = T.shape[0]
+    cuts, k = [0], b
+    while k < n:
+        if T[k, k - 1] != 0:
+            k += 1
+            if k >= n:
+                break
+        cuts.append(k)
+        k += b
+    cuts.append(n)
+    return cuts
+
+
+def _trsyl(TA: np.ndarray, TB: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Y with TA Y + Y TB = C for upper quasi-triangular TA, TB: blocked back substitution (bottom block row of
+    TA first, left block column of TB first; the updates are matrix products), trsyl on the diagonal blocks.
+    Falls back to one unblocked trsyl when a block needs scaling against overflow."""
+    ra, rb = _block_cuts(TA, SYLVESTER_BLOCK), _block_cuts(TB, SYLVESTER_BLOCK)
+    Y = np.array(C, dtype=float, order="C", copy=True)
+    for i in range(len(ra) - 2, -1, -1):
+        a0, a1 = ra[i], ra[i + 1]
+        if a1 < TA.shape[0]:
+            Y[a0:a1] -= TA[a0:a1, a1:] @ Y[a1:]
+        for j in range(len(rb) - 1):
+            b0, b1 = rb[j], rb[j + 1]
+            if b0 > 0:
+                Y[a0:a1, b0:b1] -= Y[a0:a1, :b0] @ TB[:b0, b0:b1]
+            y, scale, info = dtrsyl(TA[a0:a1, a0:a1], TB[b0:b1, b0:b1], Y[a0:a1, b0:b1])
+            if info < 0:
+                raise SolverError(f"LAPACK trsyl rejected argument {-info}")
+            if scale != 1.0:
+                y, scale, info = dtrsyl(TA, TB, C)
+                return y / scale
+            Y[a0:a1, b0:b1] = y
+    return Y
+
+
 def _sylvester(SA: _Schur, SB: _Schur, R: np.ndarray, p: float, q: float) -> np.ndarray:
     """Y with (A + p)Y + Y(Bᵀ + q) = R, for the Schur forms SA of A and SB of Bᵀ (Bartels–Stewart)."""
     C = SA.Z.T @ R @ SB.Z
-    Y, scale, info = dtrsyl(SA.shifted(p), SB.shifted(q), C)
-    if info < 0:
-        raise SolverError(f"LAPACK trsyl rejected argument {-info}")
-    return SA.Z @ (Y / scale) @ SB.Z.T
+    return SA.Z @ _trsyl(SA.shifted(p), SB.shifted(q), C) @ SB.Z.T
 
 
 class KroneckerSumPreconditioner:
@@ -402,10 +443,11 @@ SELECTION_MARGIN = 0.1
 
 
 def so4_relaxation_spectrum(operator: SO4Operator, *, k: int = 4, tol: float = 1e-8, coarse_lmax: int = 3,
-                            extra: int = 4) -> SO4SpectrumResult:
+                            extra: int = 2) -> SO4SpectrumResult:
     """The ``k`` nonzero eigenvalues of 𝓛 of largest real part, by shift-invert Arnoldi at 0 on the deflated 𝓛'.
 
-    Each Arnoldi step is one preconditioned GMRES solve 𝓛'⁻¹v (to a residual 10⁻³·tol relative);
+    Each Arnoldi step is one preconditioned GMRES solve 𝓛'⁻¹v (to a residual 0.1·tol relative; the residuals
+    reported are recomputed from the eigenpairs);
     ARPACK returns the k + ``extra`` eigenvalues nearest 0, of which the k of largest real part are
     kept.  Shift-invert selects by modulus, not by real part: a slow mode of large imaginary part could
     be missed, which the dense spectrum of the degree-``coarse_lmax`` Galerkin matrix (the map) checks
@@ -425,7 +467,7 @@ def so4_relaxation_spectrum(operator: SO4Operator, *, k: int = 4, tol: float = 1
     red = _Reduced(operator)
     norm = _one_norm(operator)
     failed, calls = [0], [0]
-    inner_atol = 1e-3 * tol
+    inner_atol = 0.1 * tol
 
     def inv(v):
         calls[0] += 1
@@ -442,10 +484,10 @@ def so4_relaxation_spectrum(operator: SO4Operator, *, k: int = 4, tol: float = 1
         return y * nv
 
     op = spla.LinearOperator((N, N), matvec=inv, dtype=float)
-    ncv = min(N - 1, max(2 * count + 1, 20))
+    ncv = min(N - 1, max(2 * count + 1, 16))
     arpack_ok = True
     try:
-        mu, V = spla.eigs(op, k=count, which="LM", ncv=ncv, tol=0.1 * tol, v0=np.random.default_rng(3).standard_normal(N))
+        mu, V = spla.eigs(op, k=count, which="LM", ncv=ncv, tol=tol, v0=np.random.default_rng(3).standard_normal(N))
     except spla.ArpackNoConvergence as exc:
         mu, V, arpack_ok = exc.eigenvalues, exc.eigenvectors, False
     if mu.size < k:
