@@ -64,6 +64,10 @@ def _next_degree(L: int, guesses, cap: int) -> int:
 class FokkerPlanckProblem:
     """The Fokker–Planck equation of ``model`` truncated at degree ``lmax``.
 
+    For an :class:`~fokker_planck.so4.SO4Model` this returns a
+    :class:`~fokker_planck.so4_problem.SO4Problem` (degree lmax on each sphere); a heavy top,
+    whose orbit is not compact, is refused (InvalidParameterError).
+
     Parameters (keyword-only after ``model``)
     ----------
     lmax:
@@ -73,6 +77,16 @@ class FokkerPlanckProblem:
         The tolerance of every result's ``converged``: residual, spectral tail, sign of
         the density (:mod:`fokker_planck.resolution`).
     """
+
+    def __new__(cls, model=None, **kwargs):
+        # one façade: a model of another system gets its own problem class (fokker_planck.systems)
+        if cls is FokkerPlanckProblem and not isinstance(model, Model):
+            from .systems import system_kind
+
+            other = system_kind(model).problem_class
+            if other is not cls:
+                return other(model, **kwargs)
+        return super().__new__(cls)
 
     def __init__(self, model: Model, *, lmax: int | Literal["auto"], tol: float = 1e-10) -> None:
         if not isinstance(model, Model):

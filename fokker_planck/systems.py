@@ -36,7 +36,8 @@ class SystemKind:
     ``kernels``: SDE scheme name -> its compiled kernel; ``kernel_args``: system -> the
     kernel's coefficient arrays; ``drift_rates``: (system, scales) -> :class:`~fokker_planck.sde.DriftRates`;
     ``state_scaled_rates``: the rates grow with the states (checked again during a run);
-    ``spectral``: the Fokker–Planck solver applies; ``case_kinds``: its [system] kinds.
+    ``spectral``: the Fokker–Planck solver applies; ``problem``: its problem class (what
+:class:`~fokker_planck.problem.FokkerPlanckProblem` builds); ``case_kinds``: its [system] kinds.
     """
 
     name: str
@@ -47,6 +48,7 @@ class SystemKind:
     drift_rates: str = ""
     state_scaled_rates: bool = False
     spectral: bool = True
+    problem: str = ""
 
     @property
     def model_class(self) -> type:
@@ -62,6 +64,15 @@ class SystemKind:
     def rates(self, system, **scales):
         return _resolve(self.drift_rates)(system, **scales)
 
+    @property
+    def problem_class(self) -> type:
+        """The Fokker–Planck problem class of this system (InvalidParameterError when it has none)."""
+        if not self.problem:
+            from .errors import InvalidParameterError
+
+            raise InvalidParameterError(f"the {self.name} system has no spectral Fokker–Planck solver (its orbit is not compact): sample it instead")
+        return _resolve(self.problem)
+
 
 SYSTEMS: dict[str, SystemKind] = {
     k.name: k
@@ -69,7 +80,7 @@ SYSTEMS: dict[str, SystemKind] = {
         SystemKind(
             name="so3", model="model:Model", case_kinds=("rigid-body", "quadratic"),
             kernels={"lie-trotter": "sde_kernels:so3_lie_trotter", "strang": "sde_kernels:so3_strang"},
-            kernel_args="sde:so3_kernel_args", drift_rates="sde:so3_drift_rates",
+            kernel_args="sde:so3_kernel_args", drift_rates="sde:so3_drift_rates", problem="problem:FokkerPlanckProblem",
         ),
         SystemKind(
             name="heavy-top", model="model:HeavyTop", case_kinds=("heavy-top",),
@@ -80,7 +91,7 @@ SYSTEMS: dict[str, SystemKind] = {
         SystemKind(
             name="so4", model="so4:SO4Model", case_kinds=("so4-rigid-body",),
             kernels={"lie-trotter": "so4_kernels:so4_lie_trotter", "strang": "so4_kernels:so4_strang"},
-            kernel_args="so4_kernels:so4_kernel_args", drift_rates="sde:so4_drift_rates",
+            kernel_args="so4_kernels:so4_kernel_args", drift_rates="sde:so4_drift_rates", problem="so4_problem:SO4Problem",
         ),
     )
 }

@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import os
 
+# one BLAS thread: the SO(4) solver's small dense Schur and LU calls are 30–40x slower when OpenBLAS
+# threads compete for 2 cores (set before numpy is imported; an explicit setting wins)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import numpy as np
 import pytest
 
