@@ -177,8 +177,8 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
 # -- commands -----------------------------------------------------------------------
 def cmd_solve(args) -> dict:
     case = _case(args.case, args)
-    if case.is_heavy_top:
-        raise UsageError(f"{case.source}: the spectral solver is for the so(3) sphere; kind = \"heavy-top\" works with 'sample' and 'validate'")
+    if not case.kind.spectral:
+        raise UsageError(f"{case.source}: kind = {case['system']['kind']!r} has no spectral solver (its orbit is not compact); it works with 'sample' and 'validate'")
     if args.direct:
         for dest in ("t_end", "method"):
             if getattr(args, dest) is not None:
@@ -187,6 +187,26 @@ def cmd_solve(args) -> dict:
     problem = _problem(case)
     tsec, init = case["time"], case["initial"]
     steady = bool(args.steady or tsec["steady"])
+    if case.kind.name == "so4":
+        from .so4_commands import solve_so4
+
+        with out as d:
+            summary = solve_so4(d, args, case, problem, steady, args.direct)
+            summary["parameters"] = run_parameters(case, command="solve", direct=args.direct, steady=steady)
+            write_json(d / "summary.json", summary)
+        if steady and not args.direct and not summary["reached_steady_state"]:
+            _not_converged(summary, f"the t_end cap ({case.origin('time', 't_end')}) was reached before the steady-state criterion; raise --t-end")
+        elif not summary["converged"]:
+            _not_converged(summary, f"{summary['mode']}: {summary['message']}")
+        err = summary.get("error_vs_exact")
+        summary["_text"] = (
+            f"{case.name}: {summary['mode']}" + ("" if summary["time"] is None else f" at t = {summary['time']:g}")
+            + f", lmax {problem.lmax} per sphere ({problem.basis.size} unknowns); mass {summary['mass']:.15g}; residual {summary['residual']:.3g}; "
+            + ("converged" if summary["converged"] else "NOT CONVERGED") + "; "
+            + ("error vs exact invariant law: n/a" if err is None else f"relative L2 error vs the {summary['exact_law']['law']} law: {err:.3e}")
+            + f"; <n+.n-> = {summary['observables']['mean_n_plus_dot_n_minus']:+.6f}; wrote {out.target}"
+        )
+        return summary
     if not args.direct:
         outs = _record_times(case)
         try:
@@ -294,9 +314,16 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
 
 def cmd_spectrum(args) -> dict:
     case = _case(args.case, args)
-    if case.is_heavy_top:
-        raise UsageError(f"{case.source}: the relaxation spectrum needs the so(3) spectral solver, not kind = \"heavy-top\"")
+    if not case.kind.spectral:
+        raise UsageError(f"{case.source}: the relaxation spectrum needs the spectral solver, which kind = {case['system']['kind']!r} does not have")
     problem = _problem(case)
+    if case.kind.name == "so4":
+        from .so4_commands import spectrum_so4
+
+        summary = spectrum_so4(case, problem, args.k)
+        if not summary["converged"]:
+            _not_converged(summary, f"relaxation spectrum: {summary['message']}")
+        return summary
     try:
         s = problem.spectrum(k=args.k)
     except SolverError:
@@ -445,6 +472,20 @@ def cmd_plot(args) -> dict:
     sol = d / "solution.npz"
     if not sol.is_file():
         raise UsageError(f"{str(d)!r} has no solution.npz; expected the output directory of 'fokker-planck solve'")
+    with np.load(sol, allow_pickle=False) as probe:
+        orbit = str(probe["orbit"]) if "orbit" in probe.files else "sphere"
+    if orbit == "sphere-pair":
+        from .so4_commands import figure_from_solution
+
+        z = _load_npz(sol, ("nlat", "nphi", "time", "marginal_plus_points", "marginal_plus_density", "marginal_minus_points",
+                            "marginal_minus_density", "correlation_u", "correlation_density"))
+        target = d / "solution.png"
+        foreign = foreign_files(d, [target])
+        if foreign:
+            raise UsageError(f"{str(foreign[0])!r} exists and fokker-planck did not write it; it is not overwritten (move it away first)")
+        made = [figure_from_solution(z, target, f"{d.name}, t = {float(z['time']):g}")]
+        record_files(d, made)
+        return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
     z = _load_npz(sol, ("points", "density", "nlat", "nphi", "time"))
     try:
         nlat, nphi = int(z["nlat"]), int(z["nphi"])

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_density", "plot_observables", "plot_density_pair", "save"]
+__all__ = ["plot_density", "plot_observables", "plot_density_pair", "plot_sphere_pair", "save"]
 
 
 def save(fig, path: Path) -> Path:
@@ -99,5 +99,26 @@ def plot_observables(history: dict, path: Path) -> Path:
     ax.set_ylabel("max |P - P∞| / max P∞")
     for a in axes[1]:
         a.set_xlabel("t")
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def plot_sphere_pair(marginals, u: np.ndarray, f_u: np.ndarray, path: Path, *, title: str = "") -> Path:
+    """An S² × S² density: its marginals on S²_{r₊} and S²_{r₋} (maps, each with its colour bar)
+    and the law f(u) of the correlation u = n₊·n₋ (uniform law: 1/2, dashed)."""
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for ax, (points, dens), name in zip(axes[:2], marginals, ("Π₊", "Π₋")):
+        im = _map(ax, points, dens, f"marginal on S²({name})")
+        ax.set_ylabel(f"cos ϑ = {name}₃/r")
+        fig.colorbar(im, ax=ax, fraction=0.046, label="marginal density (per unit area)")
+    ax = axes[2]
+    ax.plot(u, f_u, label="f(u)")
+    ax.axhline(0.5, ls="--", color="0.5", label="uniform law (1/2)")
+    ax.set_xlabel("u = n₊·n₋")
+    ax.set_ylabel("density of u")
+    ax.set_title("correlation of the two spheres")
+    ax.legend()
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     return save(fig, path)
