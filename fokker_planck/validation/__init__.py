@@ -31,16 +31,16 @@ from typing import Sequence
 
 import numpy as np
 
-from .basis import SphereBasis
-from .cases import Case
-from .errors import InvalidParameterError
-from .measures import exact_invariant_density, sphere_quadrature
-from .model import HeavyTop, Model
-from .problem import FokkerPlanckProblem
-from .files import write_json
-from .provenance import provenance
-from .sde import TimeAverage, VonMisesFisherInitial, sample
-from .statistics import (
+from ..basis import SphereBasis
+from ..cases import Case
+from ..errors import InvalidParameterError
+from ..measures import exact_invariant_density, sphere_quadrature
+from ..model import HeavyTop, Model
+from ..problem import FokkerPlanckProblem
+from ..files import write_json
+from ..provenance import provenance
+from ..sde import TimeAverage, VonMisesFisherInitial, sample
+from ..statistics import (
     BinGrid,
     Check,
     EnergyLaw,
@@ -150,7 +150,7 @@ def rigid_body_uniform_energy_cdf(E: np.ndarray, inertia, radius: float, nodes: 
 
 # -- figures ---------------------------------------------------------------------------
 def _figures(out: Path, tag: str, *, problem, x, law, points, ref_exact, energies, moment_checks, convergence):
-    from .plotting import plot_density_pair, save
+    from ..plotting import plot_density_pair, save
     import matplotlib.pyplot as plt
 
     figs = {}
@@ -481,7 +481,7 @@ def _heavy_top(case: Case, out: Path | None, tag: str) -> tuple[list[Check], dic
     if out is not None:
         import matplotlib.pyplot as plt
 
-        from .plotting import save
+        from ..plotting import save
 
         fig, ax = plt.subplots(figsize=(6.5, 4))
         shown = sorted(r.snapshots)
