@@ -47,6 +47,11 @@ def test_option_names_repeat_the_registries():
 
     assert set(options.TIME_SCHEME_NAMES) == set(SCHEMES)
     assert set(options.SDE_SCHEME_NAMES) == set(SDE_SCHEMES)
+    from fokker_planck.systems import SYSTEMS
+    from fokker_planck.validation import STRATEGIES
+
+    assert set(options.VALIDATION_KINDS) == set(STRATEGIES)
+    assert all(s.name == k and s.systems and set(s.systems) <= set(SYSTEMS) for k, s in STRATEGIES.items())
     from fokker_planck.evolution import observables
 
     p = fp.FokkerPlanckProblem(fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5)), lmax=4)

@@ -1,0 +1,230 @@
+"""One strategy per kind of validation ([validation] kind): what to run (solver, sampler) and
+which checks of :mod:`.checks` to apply.  :data:`STRATEGIES` is the registry, keyed by the
+names of :data:`fokker_planck.options.VALIDATION_KINDS`; a new kind is one new entry.
+
+=============  =========  =================================================================
+kind           systems    runs, and checks
+=============  =========  =================================================================
+invariant      so3        steady state: solver vs exact (deterministic), time-averaged
+                          sampler moments and bins vs solver and vs exact, KS of the
+                          energy of the final states
+energy-law     so3        as invariant, and the energy of the final states against the
+                          exact uniform-measure law of h (rigid body, θ = 0)
+transient      so3        from a von Mises–Fisher bump: at each time, iid samples vs the
+                          evolved density
+heavy-top      heavy-top  sampler only: Casimirs, the Γ-marginal (uniform at θ = 0; the
+                          paper's Gibbs claim with dissipation), the linear bound on |Π|
+                          (paper §6.3)
+=============  =========  =================================================================
+
+"systems" are names of :data:`fokker_planck.systems.SYSTEMS`.  :func:`strategy_for` picks a
+case's strategy: its kind's, if that applies to the case's system; else the system's only
+strategy if it has one (the heavy top: its case files may leave [validation] kind at the
+default); else an InvalidParameterError naming the [system] kinds the kind needs.
+
+A strategy's ``run(case, out, tag)`` returns an :class:`Outcome`; figures go to ``out``
+(none if None) as ``{tag}-*.png``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..cases import Case
+from ..errors import InvalidParameterError
+from ..model import HeavyTop, Model
+from ..problem import FokkerPlanckProblem
+from ..sde import TimeAverage, VonMisesFisherInitial, sample
+from ..statistics import BinGrid, Check, ks_energy, moment_features
+from ..systems import SYSTEMS
+from .checks import (
+    _energy_law_checks, _uniform_limit_claim, burn_in_check, casimirs_check, compare_samples, compare_time_averages, evolution_check,
+    gamma_marginal_claims, momentum_bound_check, solver_vs_exact_check, stationarity_check, steady_state_check,
+)
+from .figures import case_figures, momentum_figure
+from .references import Reference, exact_reference, heavy_top_gamma_laws
+
+__all__ = ["Outcome", "Strategy", "STRATEGIES", "strategy_for"]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a strategy made of a case: ``checks`` (not yet Holm-controlled), ``info`` (sample
+    sizes, seeds, solver settings: JSON-ready), ``figures`` (name -> file name in ``out``),
+    ``timings`` (seconds of the solver and the sampler, as ``solver_s``, ``sampler_s``)."""
+
+    checks: list[Check]
+    info: dict = field(default_factory=dict)
+    figures: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """One [validation] kind: ``systems`` it applies to (names of :data:`~fokker_planck.systems.SYSTEMS`)
+    and ``run(case, out, tag) -> Outcome``."""
+
+    name: str
+    systems: tuple[str, ...]
+    run: Callable[[Case, Path | None, str], Outcome]
+
+
+# -- so(3): the spectral solver against the sampler ----------------------------------------
+def _steady_state(case: Case, out: Path | None, tag: str, *, energy_law: bool) -> Outcome:
+    """The invariant law: solver steady state (and its convergence in lmax when the exact law
+    is known), time averages of the sampler after the burn-in, the energy of the final states."""
+    v, mc = case["validation"], case["monte-carlo"]
+    seed = mc["seed"]
+    timings: dict[str, float] = {}
+    checks: list[Check] = []
+    figures: dict = {}
+    info: dict = {}
+    model: Model = case.system
+    degree, bins = v["degree"], BinGrid(v["bins"])
+    problem = FokkerPlanckProblem(model, lmax=case["solver"]["lmax"])
+    ts = time.perf_counter()
+    st = problem.steady_state()
+    timings["solver_s"] = time.perf_counter() - ts
+    x = st.coefficients
+    ref = Reference(name="solver", x=x, lmax=problem.lmax, radius=model.radius, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
+    ref_exact = exact_reference(model, degree=degree, bins=bins)
+    convergence = []
+    if problem.exact is not None:
+        convergence = [(L, FokkerPlanckProblem(model, lmax=L).steady_state().error_vs_exact) for L in (4, 8, 12, 16, 24) if L < problem.lmax]
+        convergence.append((problem.lmax, st.error_vs_exact))
+        checks.append(solver_vs_exact_check(st, lmax=problem.lmax))
+    checks.append(steady_state_check(st))
+    checks.append(burn_in_check(case.burn_in, problem.spectrum(k=2)))
+    feats = moment_features(degree)
+    accs = [lambda: TimeAverage(feats, t_start=case.burn_in, name="moments"), lambda: TimeAverage(bins.one_hot, t_start=case.burn_in, name="bins")]
+    ts = time.perf_counter()
+    r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=seed, scheme=mc["scheme"], accumulators=accs,
+               record_every=v["record_every"], block=mc["block"], workers=mc["workers"])
+    timings["sampler_s"] = time.perf_counter() - ts
+    mom, occ = r.accumulators
+    for reference in [ref] + ([ref_exact] if ref_exact is not None else []):
+        checks += compare_time_averages(mom, occ, reference, degree=degree, label="sampler")
+    energies = model.hamiltonian.value(r.final)
+    checks.append(ks_energy("sampler final states: law of h vs solver (KS)", energies, ref.energy, seed=seed))
+    if energy_law:
+        checks += _energy_law_checks(model, energies, seed)
+    info.update(particles=r.particles_done, steps=r.steps, dt=r.dt, t_end=r.t_end, burn_in=case.burn_in, scheme=r.scheme, seed=seed,
+                effective_sample_size=float(np.min(mom.effective_sample_size)), lmax=problem.lmax, exact_law=None if problem.exact is None else problem.exact.describe())
+    if out is not None:
+        figures = case_figures(out, tag, problem=problem, x=x, law=ref.energy, points=r.final, ref_exact=ref_exact, energies=energies, moment_checks=checks, convergence=convergence)
+    return Outcome(checks=checks, info=info, figures=figures, timings=timings)
+
+
+def _invariant(case: Case, out: Path | None, tag: str) -> Outcome:
+    return _steady_state(case, out, tag, energy_law=False)
+
+
+def _energy_law(case: Case, out: Path | None, tag: str) -> Outcome:
+    return _steady_state(case, out, tag, energy_law=True)
+
+
+def _transient(case: Case, out: Path | None, tag: str) -> Outcome:
+    """From a von Mises–Fisher bump: the solver's evolution against iid samples at each output time."""
+    v, mc = case["validation"], case["monte-carlo"]
+    seed = mc["seed"]
+    timings: dict[str, float] = {}
+    checks: list[Check] = []
+    figures: dict = {}
+    info: dict = {}
+    model: Model = case.system
+    degree, bins = v["degree"], BinGrid(v["bins"])
+    problem = FokkerPlanckProblem(model, lmax=case["solver"]["lmax"])
+    init = case["initial"]
+    if init["kind"] != "von-mises-fisher":
+        raise InvalidParameterError(f"{case.source}: a transient validation needs [initial] kind = \"von-mises-fisher\"")
+    times = v["times"]
+    x0 = problem.initial("von-mises-fisher", mean=init["mean"], kappa=init["kappa"])
+    ts = time.perf_counter()
+    ev = problem.evolve(x0, t_end=times[-1], output_times=times)
+    timings["solver_s"] = time.perf_counter() - ts
+    checks.append(evolution_check(ev))
+    ts = time.perf_counter()
+    r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=times[-1], seed=seed, scheme=mc["scheme"], snapshot_times=times,
+               initial=VonMisesFisherInitial(mean=init["mean"], kappa=init["kappa"], radius=model.radius), block=mc["block"], workers=mc["workers"])
+    timings["sampler_s"] = time.perf_counter() - ts
+    for t, xt in zip(ev.times[1:], ev.snapshots[1:]):
+        pts = r.snapshots[min(r.snapshots, key=lambda s: abs(s - t))]
+        ref = Reference(name=f"solver at t = {t:g}", x=xt, lmax=problem.lmax, radius=model.radius, hamiltonian=model.hamiltonian, degree=degree, bins=bins)
+        checks += compare_samples(pts, ref, hamiltonian=model.hamiltonian, degree=degree, bins=bins, label=f"t = {t:g}", seed=seed)
+    last_t = ev.times[-1]
+    info.update(particles=r.particles_done, dt=r.dt, scheme=r.scheme, seed=seed, times=list(times), lmax=problem.lmax, initial=init)
+    if out is not None:
+        figures = case_figures(out, tag, problem=problem, x=ev.coefficients, law=ref.energy, points=r.snapshots[max(r.snapshots)], ref_exact=None,
+                               energies=model.hamiltonian.value(r.snapshots[max(r.snapshots)]), moment_checks=checks[-3:], convergence=None)
+        info["figure_time"] = last_t
+    return Outcome(checks=checks, info=info, figures=figures, timings=timings)
+
+
+# -- the heavy top: sampler only -------------------------------------------------------------
+def _heavy_top(case: Case, out: Path | None, tag: str) -> Outcome:
+    """Casimirs; at θ = 0 the uniform limit of the Γ-marginal and the §6.3 bound, else the
+    stationarity of h and the two Γ-marginal claims."""
+    ht: HeavyTop = case.system
+    mc, v = case["monte-carlo"], case["validation"]
+    degree = v["degree"]
+    t_end = case.mc_t_end
+    times = sorted({t for t in v["times"] if t < t_end} | {case.burn_in, t_end})
+    feats = moment_features(degree)
+    accs = [lambda: TimeAverage(lambda X: feats(X[:, 3:]), t_start=case.burn_in, name="gamma-moments"),
+            lambda: TimeAverage(lambda X: X[:, 3:], t_start=case.burn_in, name="gamma-mean")]
+    r = sample(ht, particles=mc["particles"], dt=mc["dt"], t_end=t_end, seed=mc["seed"], scheme=mc["scheme"], snapshot_times=times, accumulators=accs,
+               record_every=v["record_every"], block=mc["block"], workers=mc["workers"])
+    X = r.final
+    checks = [casimirs_check(ht, X)]
+    mom, gmean = r.accumulators
+    mean_gamma = np.round(gmean.mean, 4).tolist()
+    info: dict = {}
+    figures: dict = {}
+    if ht.theta == 0:
+        claim, trend = _uniform_limit_claim(r.snapshots, t_start=case.burn_in)
+        checks.append(claim)
+        info["gamma3_trend"] = trend
+        info["time_averaged_gamma"] = {"from": case.burn_in, "mean": mean_gamma}
+        if np.all(ht.eta == 0):
+            checks.append(momentum_bound_check(ht, r.snapshots))
+    else:
+        # stationarity of the sampled law between the end of the burn-in and t_end, so that
+        # the claim below is tested against an invariant law and not a transient
+        h0, h1 = ht.energy(r.snapshots[min(r.snapshots, key=lambda t: abs(t - case.burn_in))]), ht.energy(X)
+        checks.append(stationarity_check(h0, h1, t0=case.burn_in, t1=t_end))
+        checks += gamma_marginal_claims(mom, heavy_top_gamma_laws(ht), degree=degree, burn_in=case.burn_in, mean_gamma=mean_gamma)
+    info.update({"particles": r.particles_done, "dt": r.dt, "t_end": r.t_end, "scheme": r.scheme, "seed": mc["seed"], "burn_in": case.burn_in,
+                 "mean_abs_Pi_at": {f"{t:g}": float(np.mean(np.linalg.norm(Xt[:, :3], axis=1))) for t, Xt in r.snapshots.items()}})
+    if out is not None:
+        figures.update(momentum_figure(out, tag, name=case.name, ht=ht, snapshots=r.snapshots))
+    return Outcome(checks=checks, info=info, figures=figures)
+
+
+# -- the registry ------------------------------------------------------------------------------
+STRATEGIES: dict[str, Strategy] = {
+    s.name: s
+    for s in (
+        Strategy(name="invariant", systems=("so3",), run=_invariant),
+        Strategy(name="transient", systems=("so3",), run=_transient),
+        Strategy(name="energy-law", systems=("so3",), run=_energy_law),
+        Strategy(name="heavy-top", systems=("heavy-top",), run=_heavy_top),
+    )
+}
+
+
+def strategy_for(case: Case) -> Strategy:
+    """The strategy that validates ``case`` (the rule is in the module docstring)."""
+    kind, system = case["validation"]["kind"], case.kind.name
+    chosen = STRATEGIES[kind]
+    if system in chosen.systems:
+        return chosen
+    own = [s for s in STRATEGIES.values() if system in s.systems]
+    if len(own) == 1:
+        return own[0]
+    needs = " or ".join(f'"{k}"' for name in chosen.systems for k in SYSTEMS[name].case_kinds)
+    raise InvalidParameterError(f"{case.source}: [validation] kind = {kind!r} needs [system] kind = {needs}")
