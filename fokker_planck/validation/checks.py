@@ -234,3 +234,31 @@ def _uniform_limit_claim(snapshots: dict, *, t_start: float) -> tuple[Check, dic
     trend = {"times": times, "mean_gamma3": m.tolist(), "se_gamma3": np.sqrt(np.diag(cov)).tolist(), "mean_Pi2": P2.mean(0).tolist(),
              "fits": {"a + b u + c u^2, u = 1/<|Pi|^2>": asdict(f), "a + b u": asdict(first), "a + b/t": asdict(in_t)}}
     return claim, trend
+
+
+# -- S² × S² (the SO(4) rigid body) ---------------------------------------------------------
+def so4_steady_state_check(st) -> Check:
+    """An :class:`~fokker_planck.so4_solver.SO4SteadyStateResult`'s own ``converged`` (Krylov residual, tails, truncation)."""
+    worst = max([st.residual, *st.tails] + ([st.truncation_error] if st.truncation_error is not None else []))
+    return Check(name="solver steady state converged (residual, per-sphere tails, truncation error)", kind="deterministic", statistic=worst,
+                 dof=None, p_value=None, tolerance=st.tolerance, passed=bool(st.converged), detail=st.message)
+
+
+def so4_solver_vs_exact_check(st) -> Check:
+    """The SO(4) steady state against the exact law (relative L² error on S² × S²)."""
+    return Check(name="solver steady state vs exact law (relative L² error)", kind="deterministic", statistic=st.error_vs_exact, dof=None,
+                 p_value=None, tolerance=SOLVER_TOL, passed=bool(st.error_vs_exact < SOLVER_TOL), detail=f"lmax {st.lmax} per sphere, residual {st.residual:.2e}")
+
+
+def orbit_check(system, X: np.ndarray, *, tol: float = 1e-10) -> Check:
+    """The orbit's invariants (:meth:`fokker_planck.orbits.Orbit.invariants`) kept on the states X, relative to their values."""
+    orbit = system.orbit
+    want = np.array(orbit.invariant_values())
+    dev = float(np.max(np.abs(orbit.invariants(X) - want) / want))
+    return Check(name=f"orbit kept: {', '.join(orbit.invariant_names)} (max relative deviation)", kind="deterministic", statistic=dev,
+                 dof=None, p_value=None, tolerance=tol, passed=bool(dev < tol))
+
+
+def product_moment_check(name: str, mean: np.ndarray, cov: np.ndarray, expected: np.ndarray, *, degree: int) -> Check:
+    """Wald χ² of the sampled means of B_k(n₊)B_k'(n₋) (degree ≤ ``degree``) against their expectations."""
+    return wald_chi2(name, mean - expected, cov, detail=f"products of real harmonics of degree <= {degree} on each sphere")

@@ -15,6 +15,11 @@ transient      so3        from a von Mises–Fisher bump: at each time, iid samp
 heavy-top      heavy-top  sampler only: Casimirs, the Γ-marginal (uniform at θ = 0; the
                           paper's Gibbs claim with dissipation), the linear bound on |Π|
                           (paper §6.3)
+invariant      so4        steady state on S² × S²: solver vs exact (when known), time-averaged
+                          products B_k(n₊)B_k'(n₋) of the sampler vs solver and vs exact (Wald
+                          χ²), the orbit kept, the law of n₊·n₋ (figure)
+transient      so4        from the uniform law: at each time, iid samples' products of
+                          harmonics vs the SDIRK3-evolved density
 =============  =========  =================================================================
 
 "systems" are names of :data:`fokker_planck.systems.SYSTEMS`.  :func:`strategy_for` picks a
@@ -30,6 +35,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
@@ -42,11 +48,13 @@ from ..problem import FokkerPlanckProblem
 from ..sde import TimeAverage, VonMisesFisherInitial, sample
 from ..statistics import BinGrid, Check, ks_energy, moment_features
 from ..systems import SYSTEMS
+from ..observables import ProductHarmonicFeatures
 from .checks import (
+    orbit_check, product_moment_check, so4_solver_vs_exact_check, so4_steady_state_check,
     _energy_law_checks, _uniform_limit_claim, burn_in_check, casimirs_check, compare_samples, compare_time_averages, evolution_check,
     gamma_marginal_claims, momentum_bound_check, solver_vs_exact_check, stationarity_check, steady_state_check,
 )
-from .figures import case_figures, momentum_figure
+from .figures import case_figures, momentum_figure, so4_figures
 from .references import Reference, exact_reference, heavy_top_gamma_laws
 
 __all__ = ["Outcome", "Strategy", "STRATEGIES", "strategy_for"]
@@ -66,12 +74,18 @@ class Outcome:
 
 @dataclass(frozen=True)
 class Strategy:
-    """One [validation] kind: ``systems`` it applies to (names of :data:`~fokker_planck.systems.SYSTEMS`)
-    and ``run(case, out, tag) -> Outcome``."""
+    """One [validation] kind: ``runs`` maps each system it applies to (names of
+    :data:`~fokker_planck.systems.SYSTEMS`) to its ``run(case, out, tag) -> Outcome``."""
 
     name: str
-    systems: tuple[str, ...]
-    run: Callable[[Case, Path | None, str], Outcome]
+    runs: dict[str, Callable[[Case, Path | None, str], Outcome]]
+
+    @property
+    def systems(self) -> tuple[str, ...]:
+        return tuple(self.runs)
+
+    def run(self, case: Case, out: Path | None, tag: str) -> Outcome:
+        return self.runs[case.kind.name](case, out, tag)
 
 
 # -- so(3): the spectral solver against the sampler ----------------------------------------
@@ -205,14 +219,95 @@ def _heavy_top(case: Case, out: Path | None, tag: str) -> Outcome:
     return Outcome(checks=checks, info=info, figures=figures)
 
 
+# -- S² × S²: the SO(4) rigid body ----------------------------------------------------------------
+def _so4_features(case: Case):
+    return ProductHarmonicFeatures(degree=case["validation"]["degree"], radii=case.system.radii)
+
+
+def _so4_invariant(case: Case, out: Path | None, tag: str) -> Outcome:
+    """The invariant law on S² × S²: the solver's steady state against the exact law (when known) and the
+    sampler's time averages of B_k(n₊)B_k'(n₋) after the burn-in against both."""
+    from ..so4_operator import gibbs_coefficients
+
+    v, mc = case["validation"], case["monte-carlo"]
+    seed, model = mc["seed"], case.system
+    timings: dict[str, float] = {}
+    problem = FokkerPlanckProblem(model, lmax=case["solver"]["lmax"], tol=case["solver"]["tol"])
+    ts = time.perf_counter()
+    st = problem.steady_state()
+    timings["solver_s"] = time.perf_counter() - ts
+    checks: list[Check] = [so4_steady_state_check(st)]
+    if st.error_vs_exact is not None:
+        checks.append(so4_solver_vs_exact_check(st))
+    spec = problem.spectrum(k=1)
+    checks.append(burn_in_check(case.burn_in, spec))
+    feats = _so4_features(case)
+    ts = time.perf_counter()
+    r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=seed, scheme=mc["scheme"],
+               accumulators=[partial(TimeAverage, feats, t_start=case.burn_in, name="product-moments")],
+               record_every=v["record_every"], block=mc["block"], workers=mc["workers"])
+    timings["sampler_s"] = time.perf_counter() - ts
+    mom = r.accumulators[0]
+    checks.append(orbit_check(model, r.final))
+    X = problem.basis.matrix_form(st.coefficients)
+    checks.append(product_moment_check("sampler time averages vs solver: products of harmonics (Wald χ²)", mom.mean, mom.cov,
+                                       feats.expectations(X), degree=feats.degree))
+    if model.gibbs_beta is not None:
+        Xe = problem.basis.matrix_form(gibbs_coefficients(model, problem.lmax + 4))
+        checks.append(product_moment_check("sampler time averages vs exact law: products of harmonics (Wald χ²)", mom.mean, mom.cov,
+                                           feats.expectations(Xe), degree=feats.degree))
+    info = {"particles": r.particles_done, "steps": r.steps, "dt": r.dt, "t_end": r.t_end, "burn_in": case.burn_in, "scheme": r.scheme, "seed": seed,
+            "effective_sample_size": float(np.min(mom.effective_sample_size)), "lmax": problem.lmax, "features": feats.size,
+            "exact_law": None if model.gibbs_beta is None else {"law": "uniform" if model.gibbs_beta == 0 else "gibbs", "beta": model.gibbs_beta},
+            "mean_n_plus_dot_n_minus_solver": problem.observables(st.coefficients)["mean_n_plus_dot_n_minus"]}
+    figures = so4_figures(out, tag, problem=problem, x=st.coefficients, points=r.final, name=case.name) if out is not None else {}
+    return Outcome(checks=checks, info=info, figures=figures, timings=timings)
+
+
+def _so4_transient(case: Case, out: Path | None, tag: str) -> Outcome:
+    """From the uniform law: the SDIRK3 evolution against iid samples at each of [validation] times."""
+    v, mc = case["validation"], case["monte-carlo"]
+    seed, model = mc["seed"], case.system
+    times = v["times"]
+    problem = FokkerPlanckProblem(model, lmax=case["solver"]["lmax"], tol=case["solver"]["tol"])
+    feats = _so4_features(case)
+    timings: dict[str, float] = {}
+    checks: list[Check] = []
+    ts = time.perf_counter()
+    x, t, states = problem.initial(), 0.0, {}
+    ok = True
+    for t_next in times:
+        seg = problem.evolve(x, t_end=t_next - t, dt=case["solver"]["dt"])
+        x, t, ok = seg.coefficients[-1], t_next, ok and seg.converged
+        states[t_next] = x
+    timings["solver_s"] = time.perf_counter() - ts
+    checks.append(Check(name="solver evolution converged (every SDIRK3 stage's Krylov solve)", kind="deterministic", statistic=float(not ok),
+                        dof=None, p_value=None, tolerance=0.0, passed=ok, detail=seg.message))
+    ts = time.perf_counter()
+    r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=times[-1], seed=seed, scheme=mc["scheme"], snapshot_times=times,
+               block=mc["block"], workers=mc["workers"])
+    timings["sampler_s"] = time.perf_counter() - ts
+    for t_k, xt in states.items():
+        pts = r.snapshots[min(r.snapshots, key=lambda s: abs(s - t_k))]
+        f = feats(pts)
+        cov = np.cov(f, rowvar=False) / f.shape[0]
+        checks.append(product_moment_check(f"t = {t_k:g}: iid samples vs solver, products of harmonics (Wald χ²)", f.mean(axis=0), cov,
+                                           feats.expectations(problem.basis.matrix_form(xt)), degree=feats.degree))
+    checks.append(orbit_check(model, r.final))
+    info = {"particles": r.particles_done, "dt": r.dt, "scheme": r.scheme, "seed": seed, "times": list(times), "lmax": problem.lmax,
+            "solver_dt": case["solver"]["dt"]}
+    figures = so4_figures(out, tag, problem=problem, x=x, points=r.final, name=f"{case.name}, t = {times[-1]:g}") if out is not None else {}
+    return Outcome(checks=checks, info=info, figures=figures, timings=timings)
+
+
 # -- the registry ------------------------------------------------------------------------------
 STRATEGIES: dict[str, Strategy] = {
     s.name: s
     for s in (
-        Strategy(name="invariant", systems=("so3",), run=_invariant),
-        Strategy(name="transient", systems=("so3",), run=_transient),
-        Strategy(name="energy-law", systems=("so3",), run=_energy_law),
-        Strategy(name="heavy-top", systems=("heavy-top",), run=_heavy_top),
+        Strategy(name="invariant", runs={"so3": _invariant, "so4": _so4_invariant}),
+        Strategy(name="transient", runs={"so3": _transient, "so4": _so4_transient}),
+        Strategy(name="energy-law", runs={"so3": _energy_law}),
+        Strategy(name="heavy-top", runs={"heavy-top": _heavy_top}),
     )
 }
 
