@@ -64,7 +64,8 @@ __all__ = ["so4_kernel_args", "so4_lie_trotter", "so4_strang", "so4_omega"]
 
 def so4_kernel_args(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(G, g, K, σ) of ``model`` (an :class:`~fokker_planck.so4.SO4Model`), shapes (6, 6), (6,),
-    (6, 6), (k, 6), C-contiguous float64: the arguments after ``dt`` (and before ``rng``) of
+    (6, 6), (k, 6), C-contiguous writable float64 copies (a read-only array would be another
+    numba type, compiled again): the arguments after ``dt`` (and before ``rng``) of
     :func:`so4_lie_trotter` and :func:`so4_strang` (module docstring for ω = -Ω + K r)."""
     from .so4 import SO4Model
 
@@ -76,7 +77,7 @@ def so4_kernel_args(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
         K = theta * np.eye(6)
     else:
         K = 0.5 * theta * np.asarray(model.noise.split_covariance)
-    return tuple(np.ascontiguousarray(a, dtype=float) for a in (G, g, K, model.noise.split_vectors))
+    return tuple(np.array(a, dtype=float, order="C", copy=True) for a in (G, g, K, model.noise.split_vectors))
 
 
 @njit(cache=True, inline="always")

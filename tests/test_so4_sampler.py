@@ -52,7 +52,7 @@ def sphere_grid(n: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
     return pts.reshape(-1, 3), np.outer(w * radius * radius, np.full(2 * n, np.pi / n)).ravel()
 
 
-def gibbs_expectation(model: SO4Model, beta: float, features, n: int = 24) -> np.ndarray:
+def gibbs_expectation(model: SO4Model, beta: float, features, n: int = 16) -> np.ndarray:
     """E[features(Y)] (F,) under exp(-βh) dA₊ dA₋ / Z, by the product of :func:`sphere_grid` on both
     spheres ((2n²)² points; exact for polynomials of degree < 2n per sphere in cos θ, spectral
     for the entire exp(-βh))."""
@@ -65,12 +65,15 @@ def gibbs_expectation(model: SO4Model, beta: float, features, n: int = 24) -> np
 
 
 def features(model: SO4Model):
-    """(n₊ (3), n₋ (3), n₊·n₋, h) at states (N, 6): the unit vectors n_s = Π_s / r_s."""
+    """(n₊ (3), n₋ (3), n₊·n₋, h) at states (N, 6): the unit vectors n_s = Π_s / r_s, and
+    h = ¼ Y·GY + ½ g·Y (since 2∂h/∂Y = GY + g, :meth:`SO4Hamiltonian.split_form`)."""
     rp, rm = model.radii
+    G, g = model.hamiltonian.split_form
 
     def f(Y):
         npl, nmi = Y[:, :3] / rp, Y[:, 3:] / rm
-        return np.column_stack([npl, nmi, np.sum(npl * nmi, axis=1), model.energy(Y)])
+        h = 0.25 * np.sum((Y @ G) * Y, axis=1) + 0.5 * (Y @ g)
+        return np.column_stack([npl, nmi, np.sum(npl * nmi, axis=1), h])
 
     return f
 
@@ -222,7 +225,7 @@ def test_uniform_law_for_theta_zero(scheme):
     m = uniform_model()
     N = 16384
     Y0 = np.tile([0, 0, RADII[0], RADII[1], 0, 0], (N, 1)).astype(float)
-    mu, se = time_averages(m, scheme, dt=0.1, Y0=Y0, t_burn=20.0, t_avg=20.0, seed=mc_seed(21), feats=features(m))
+    mu, se = time_averages(m, scheme, dt=0.1, Y0=Y0, t_burn=20.0, t_avg=20.0, seed=mc_seed(21), feats=features(m), every=5)
     z = mu[:7] / se[:7]
     assert np.all(np.abs(z) < stats.norm.isf(ALPHA / 14)), z
 
@@ -236,11 +239,13 @@ def test_gibbs_law_for_the_casimir_form(scheme, dt):
     assert m.gibbs_beta == pytest.approx(8.0)
     f = features(m)
     exact = gibbs_expectation(m, m.gibbs_beta, f)
-    assert np.allclose(exact, gibbs_expectation(m, m.gibbs_beta, f, n=32), rtol=0, atol=1e-13)  # quadrature converged
+    assert np.allclose(exact, gibbs_expectation(m, m.gibbs_beta, f, n=20), rtol=0, atol=1e-13)  # quadrature converged
+    Y = uniform_states(np.random.default_rng(0), 5, RADII)
+    assert np.allclose(f(Y)[:, 7], m.energy(Y), rtol=1e-14, atol=0)
     assert exact[6] < -0.2  # far from the uniform law's 0
     N = 8192 if scheme == "lie_trotter" else 32768  # Lie–Trotter's allowance is its bias bound, not the noise
     Y0 = uniform_states(np.random.default_rng(mc_seed(5)), N, RADII)
-    mu, se = time_averages(m, scheme, dt=dt, Y0=Y0, t_burn=10.0, t_avg=30.0, seed=mc_seed(22), feats=f, every=max(1, round(0.1 / dt)))
+    mu, se = time_averages(m, scheme, dt=dt, Y0=Y0, t_burn=10.0, t_avg=30.0, seed=mc_seed(22), feats=f, every=max(1, round(0.5 / dt)))
     C, p = BIAS_BOUND[scheme]
     zc = stats.norm.isf(ALPHA / 4)
     bound = C * dt**p
