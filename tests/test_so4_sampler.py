@@ -288,3 +288,18 @@ def test_weak_order_from_the_stationary_energy(scheme, dts):
     assert np.all(np.abs(bias / se) > 5), bias / se  # the bias is resolved, else the fit means nothing
     slope, spread = fitted_order(dts, bias, se)
     assert abs(slope - order) < 0.15 + 3 * spread, (slope, spread)
+
+
+# -- the sampler's dispatch (fokker_planck.systems) -------------------------------------------
+@pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
+def test_sample_runs_the_so4_kernels(scheme):
+    """fp.sample on an SO4Model: stream 0's uniform start and steps are the kernel's, to the bit."""
+    import fokker_planck as fp
+    from fokker_planck import so4_kernels as K
+
+    m = gibbs_model()
+    r = fp.sample(m, particles=300, dt=0.1, t_end=2.0, seed=9, scheme=scheme)
+    rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence(9, spawn_key=(0,))))
+    Y = np.ascontiguousarray(m.orbit.uniform(rng, 300))
+    getattr(K, f"so4_{scheme.replace('-', '_')}")(Y, 20, 0.1, *K.so4_kernel_args(m), rng)
+    assert np.array_equal(r.final, Y)
