@@ -31,10 +31,12 @@ are reused):
 
 Random numbers are drawn from the ``numpy.random.Generator`` passed in, per particle in
 step order: Lie–Trotter k normals ΔW_i/√dt per particle; Strang one uniform (the order:
-forward when below ½) then the k normals, in the order they act.  Strang sweeps blocks
-of :data:`~fokker_planck.sde_kernels.LANES` particles in vectorised loops after drawing
-the block's numbers, which changes no bit of the result.  Neither does splitting the
-steps over several calls.
+forward when below ½) then the k normals, in the order they act.  Both kernels sweep
+blocks of :data:`~fokker_planck.sde_kernels.LANES` particles (a structure of arrays) in
+vectorised loops after drawing the block's numbers; splitting the steps over several
+calls changes no bit of the result.  The rotation angles use series (tan x / x for
+Lie–Trotter's Cayley form, sin and versine for Strang's Rodrigues form) with the exact
+functions for the rare angles beyond their range, decided when the numbers are drawn.
 """
 
 from __future__ import annotations

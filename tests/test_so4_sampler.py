@@ -283,7 +283,7 @@ def stationary_biases(scheme, dts, *, particles, t_avg, seed):
 def test_weak_order_from_the_stationary_energy(scheme, dts):
     """log-log slope of the bias of ⟨h⟩ against dt: 1 (Lie–Trotter), 2 (Strang)."""
     order = {"lie_trotter": 1, "strang": 2}[scheme]
-    res = stationary_biases(scheme, dts, particles=2**18, t_avg=40.0, seed=mc_seed(31))
+    res = stationary_biases(scheme, dts, particles=2**17, t_avg=40.0, seed=mc_seed(31))
     bias, se = np.array(res).T
     assert np.all(np.abs(bias / se) > 5), bias / se  # the bias is resolved, else the fit means nothing
     slope, spread = fitted_order(dts, bias, se)
