@@ -92,3 +92,31 @@ def momentum_figure(out: Path, tag: str, *, name: str, ht: HeavyTop, snapshots: 
     ax.set_title(f"{name}: law of |Π|² against time")
     ax.legend(fontsize=8)
     return {"momentum": save(fig, out / f"{tag}-momentum.png").name}
+
+
+def so4_figures(out: Path, tag: str, *, problem, x, points, name: str) -> dict:
+    """S² × S²: the solver's marginals against the sampler's histograms on each sphere (192
+    equal-area bins) and the law of u = n₊·n₋, solver (14.8) against the sampler's histogram."""
+    from ..plotting import plot_density_pair, save
+    import matplotlib.pyplot as plt
+
+    figs = {}
+    bg = BinGrid(192)
+    for (grid_pts, marg), s, sl in zip(problem.marginal_grids(x), ("plus", "minus"), (slice(0, 3), slice(3, 6))):
+        r = problem.model.radii[0 if s == "plus" else 1]
+        counts = np.bincount(bg.index(points[:, sl]), minlength=bg.nbins)
+        hist = (counts / len(points) / (4 * math.pi * r**2 / bg.nbins))[bg.index(grid_pts.reshape(-1, 3))].reshape(marg.shape)
+        figs[f"marginal_{s}"] = plot_density_pair(grid_pts, marg, hist, out / f"{tag}-marginal-{s}.png",
+                                                  titles=(f"solver marginal on S²(Π_{s})", f"sampler histogram ({len(points)} samples, 192 bins)"))
+    u = np.sum(points[:, :3] * points[:, 3:], axis=1) / (problem.model.radii[0] * problem.model.radii[1])
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    ax.hist(u, bins=40, range=(-1, 1), density=True, alpha=0.45, label=f"sampler ({len(u)})")
+    grid = np.linspace(-1, 1, 201)
+    ax.plot(grid, problem.correlation_law(x, grid), "k-", lw=1.2, label="solver (exact from the coefficients)")
+    ax.axhline(0.5, ls="--", color="0.5", lw=0.8, label="uniform law")
+    ax.set_xlabel("u = n₊·n₋")
+    ax.set_ylabel("density of u")
+    ax.set_title(name)
+    ax.legend()
+    figs["correlation"] = save(fig, out / f"{tag}-correlation.png")
+    return {k: str(v.name) for k, v in figs.items()}

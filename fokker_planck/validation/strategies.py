@@ -253,7 +253,7 @@ def _so4_invariant(case: Case, out: Path | None, tag: str) -> Outcome:
     checks.append(product_moment_check("sampler time averages vs solver: products of harmonics (Wald χ²)", mom.mean, mom.cov,
                                        feats.expectations(X), degree=feats.degree))
     if model.gibbs_beta is not None:
-        Xe = problem.basis.matrix_form(gibbs_coefficients(model, problem.lmax + 4))
+        Xe = problem.basis.matrix_form(gibbs_coefficients(model, problem.lmax))
         checks.append(product_moment_check("sampler time averages vs exact law: products of harmonics (Wald χ²)", mom.mean, mom.cov,
                                            feats.expectations(Xe), degree=feats.degree))
     info = {"particles": r.particles_done, "steps": r.steps, "dt": r.dt, "t_end": r.t_end, "burn_in": case.burn_in, "scheme": r.scheme, "seed": seed,
