@@ -1,0 +1,837 @@
+"""Magnetic nanoparticles: Brown's equation in SI units, mapped onto the package's Model.
+
+A single-domain particle of volume V [m³] and saturation magnetisation M_s [A/m] has the
+moment μ m, μ = M_s V [A m²], |m| = 1, and the energy (J; constants dropped)
+
+    E(m) = V e_a(m) - μ B·m,        B the applied field [T],
+
+with the anisotropy energy density e_a [J/m³] one of
+
+    uniaxial   e_a = -K₁ (m·u)²                                  (K₁ > 0: easy axis u),
+    cubic      e_a = K₁ (α₁²α₂² + α₂²α₃² + α₃²α₁²) + K₂ α₁²α₂²α₃²,  α_i = m·a_i (crystal axes a_i),
+    tensor     e_a = m·𝒦m                                         (𝒦 symmetric [J/m³]).
+
+The stochastic Landau–Lifshitz–Gilbert equation (Brown 1963), Stratonovich, with the
+effective field B_eff = -(1/μ) ∇_m E [T], damping α and gyromagnetic ratio γ [rad/(s T)],
+
+    dm/dt = -γ m × (B_eff + b) + α m × dm/dt,   ⟨b_i(t) b_j(s)⟩ = 2 (αkT/(γμ)) δ_ij δ(t - s),
+
+in the Landau–Lifshitz form dm/dt = -γ' [m × (B_eff + b) + α m × (m × (B_eff + b))],
+γ' = γ/(1 + α²), has Brown's Fokker–Planck equation for the density W(m) on the unit sphere
+
+    ∂W/∂t = -div_S(v W) + (1/(2τ_N)) Δ_S W,   v = -γ'[m × B_eff + α m × (m × B_eff)],
+    τ_N = μ (1 + α²) / (2 α γ k T)                           (the free-diffusion time),
+
+whose invariant law is exp(-E/kT).  On S²_c with Π = c m, isotropic noise σ and Casimir
+dissipation θ, the package's model (docs/maths.md §3–§5) is the same equation when
+
+    α = θ c,    h(Π) = κ E(Π/c),  κ = σ²/(2θ k T)  (so βh = E/kT, β = 2θ/σ²),
+    t = σ² τ_N t'   (t' the model's time: τ_N = 1/σ² in model time),
+
+derived with signs in docs/maths.md §15.  :meth:`Magnet.model` gives the model for any c
+and σ (default 1: the time unit is τ_N, θ = α); :meth:`Magnet.from_model` inverts it.
+
+What magnet users compute (:class:`MagnetProblem`), with A = m·e for a probe direction e:
+
+* ⟨m⟩ from the steady state (compared with the Gibbs law's, by adaptive cubature);
+* the slowest eigenvalues λ_k [1/s] and the relaxation time 1/|Re λ₁| [s];
+* the integral relaxation time τ_int = ∫₀^∞ C(t)/C(0) dt, C(t) = ⟨δA(t) δA(0)⟩ at equilibrium,
+
+      τ_int = -⟨A, 𝓛⁻¹(δA P∞)⟩ / var(A)     (𝓛⁻¹ on densities of zero mass),
+
+  and the effective time τ_ef = -C(0)/C'(0) = var(A) / -⟨A, 𝓛(δA P∞)⟩;
+* the linear susceptibility to a probe field B₁ e cos ωt.  In reduced units ξ₁ = μB₁/kT
+  (δE = -kT ξ₁ A), the fluctuation–dissipation form of the resolvent
+
+      χ̃(ω) = var(A) - iω ⟨A, (iω - 𝓛)⁻¹ (δA P∞)⟩,     χ = χ′ - iχ″,
+
+  which follows from 𝓛₁P∞ = β𝓛(δh P∞) (the perturbed law is Gibbs at the same β; §15), and
+  equals the direct ⟨A, (iω - 𝓛)⁻¹ 𝓛₁P∞⟩ (``method="direct"``).  χ̃(0) = var(A); in SI the
+  particle's volume susceptibility is χ = μ₀ M_s² V / (kT) · χ̃ (dimensionless, M per H).
+
+Precision at high barriers.  The slow modes (λ ≈ e^{-barrier} of the fast rates) make 𝓛
+ill-conditioned: a direct solve is wrong along them by ε‖𝓛‖/|λ|.  When some eigenvalues
+of the block that carries δA P∞ are below ε‖𝓛‖₁/tol, the solve is split: the slow
+invariant subspaces (right V, left W, block inverse iteration) carry the part
+V (WᵀV)⁻¹ (iω - Rᵀ)⁻¹ Wᵀ r, with the p × p matrix R of 𝓛* on the backward functions f_i of
+W computed without cancellation from the Dirichlet form, R = M⁻¹(-E + T) (docs/maths.md §9.3;
+two quadrature grids, their agreement the reported precision); the rest is the direct solve
+projected by I - V(WᵀV)⁻¹Wᵀ, which removes the rounding along the slow modes.
+
+The compiled Monte Carlo sampler takes quadratic h only: uniaxial and tensor anisotropy.
+Cubic anisotropy (quartic or sextic h) runs in the spectral solver (the exact monomial
+assembly of :meth:`FokkerPlanckOperator._general_drift_matrix`); ``fp.sample`` refuses it
+with an InvalidParameterError.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Literal
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+import scipy.sparse.linalg as spla
+
+from .arguments import finite_array, integer, real
+from .errors import InvalidParameterError, InvalidTypeError, SolverError
+from .model import Dissipation, FunctionHamiltonian, Model, Noise, QuadraticHamiltonian
+
+__all__ = [
+    "ELECTRON_GYROMAGNETIC_RATIO",
+    "BOLTZMANN",
+    "MU_0",
+    "UniaxialAnisotropy",
+    "CubicAnisotropy",
+    "TensorAnisotropy",
+    "Magnet",
+    "MagnetModel",
+    "MagnetProblem",
+    "MagnetisationResult",
+    "RelaxationResult",
+    "SusceptibilityResult",
+]
+
+#: γ of the free electron [rad/(s T)] (CODATA 2018)
+ELECTRON_GYROMAGNETIC_RATIO = 1.76085963023e11
+#: Boltzmann's constant [J/K] (exact, SI 2019)
+BOLTZMANN = 1.380649e-23
+#: the vacuum permeability [T m/A] (CODATA 2018)
+MU_0 = 1.25663706212e-6
+EPS = float(np.finfo(float).eps)
+
+
+def _unit(name: str, v) -> np.ndarray:
+    u = finite_array(name, v, (3,))
+    n = float(np.linalg.norm(u))
+    if n == 0:
+        raise InvalidParameterError(f"{name} must be a non-zero 3-vector, got {u.tolist()}")
+    return u / n
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+# -- anisotropy ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class UniaxialAnisotropy:
+    """e_a(m) = -K₁ (m·u)² [J/m³]: K₁ > 0 an easy axis u, K₁ < 0 an easy plane ⟂ u."""
+
+    k1: float
+    axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "k1", real("uniaxial anisotropy K1 [J/m^3]", self.k1))
+        object.__setattr__(self, "axis", _frozen(_unit("uniaxial anisotropy axis", self.axis)))
+
+    degree = 2
+
+    @property
+    def tensor(self) -> np.ndarray:
+        """𝒦 with e_a = m·𝒦m, shape (3, 3) [J/m³]."""
+        return -self.k1 * np.outer(self.axis, self.axis)
+
+    def energy_density(self, m: np.ndarray) -> np.ndarray:
+        return -self.k1 * (np.asarray(m) @ self.axis) ** 2
+
+    def gradient(self, m: np.ndarray) -> np.ndarray:
+        """∇_m e_a (..., 3) of the polynomial extension."""
+        return -2.0 * self.k1 * (np.asarray(m) @ self.axis)[..., None] * self.axis
+
+    def describe(self) -> dict:
+        return {"kind": "uniaxial", "k1": self.k1, "axis": self.axis.tolist()}
+
+
+@dataclass(frozen=True)
+class CubicAnisotropy:
+    """e_a = K₁(α₁²α₂² + α₂²α₃² + α₃²α₁²) + K₂ α₁²α₂²α₃², α_i = m·a_i, with the crystal axes a_i the rows
+    of ``axes`` (orthonormal).  K₁ > 0: easy axes ⟨100⟩ (iron); K₁ < 0: easy axes ⟨111⟩ (magnetite).
+    A polynomial of degree 4 (6 with K₂ ≠ 0)."""
+
+    k1: float
+    k2: float = 0.0
+    axes: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "k1", real("cubic anisotropy K1 [J/m^3]", self.k1))
+        object.__setattr__(self, "k2", real("cubic anisotropy K2 [J/m^3]", self.k2))
+        R = finite_array("cubic anisotropy axes", self.axes, (3, 3))
+        if not np.allclose(R @ R.T, np.eye(3), rtol=0, atol=1e-12):
+            raise InvalidParameterError(f"cubic anisotropy axes must be three orthonormal rows, got {R.tolist()}")
+        object.__setattr__(self, "axes", _frozen(R))
+
+    @property
+    def degree(self) -> int:
+        return 6 if self.k2 != 0 else (4 if self.k1 != 0 else 0)
+
+    tensor = None  # not quadratic
+
+    def energy_density(self, m: np.ndarray) -> np.ndarray:
+        a = np.asarray(m) @ self.axes.T
+        s = a * a
+        return self.k1 * (s[..., 0] * s[..., 1] + s[..., 1] * s[..., 2] + s[..., 2] * s[..., 0]) + self.k2 * s[..., 0] * s[..., 1] * s[..., 2]
+
+    def gradient(self, m: np.ndarray) -> np.ndarray:
+        a = np.asarray(m) @ self.axes.T
+        s = a * a
+        tot = s[..., 0] + s[..., 1] + s[..., 2]
+        prod = s[..., 0] * s[..., 1] * s[..., 2]
+        # ∂/∂α_i: K₁ 2α_i (Σ_j α_j² - α_i²) + K₂ 2α_i Π_{j≠i} α_j²
+        others = np.stack([s[..., 1] * s[..., 2], s[..., 0] * s[..., 2], s[..., 0] * s[..., 1]], axis=-1)
+        g = 2.0 * a * (self.k1 * (tot[..., None] - s) + self.k2 * others)
+        del prod
+        return g @ self.axes
+
+    def describe(self) -> dict:
+        return {"kind": "cubic", "k1": self.k1, "k2": self.k2, "axes": self.axes.tolist()}
+
+
+@dataclass(frozen=True)
+class TensorAnisotropy:
+    """e_a(m) = m·𝒦m [J/m³] with 𝒦 symmetric (3, 3): any quadratic (biaxial) anisotropy."""
+
+    tensor: np.ndarray
+
+    def __post_init__(self) -> None:
+        K = finite_array("anisotropy tensor [J/m^3]", self.tensor, (3, 3))
+        if not np.allclose(K, K.T, rtol=0, atol=1e-14 * max(1.0, float(np.abs(K).max()))):
+            raise InvalidParameterError(f"anisotropy tensor must be symmetric, got {K.tolist()}")
+        object.__setattr__(self, "tensor", _frozen(0.5 * (K + K.T)))
+
+    degree = 2
+
+    def energy_density(self, m: np.ndarray) -> np.ndarray:
+        m = np.asarray(m)
+        return np.einsum("...i,ij,...j->...", m, self.tensor, m)
+
+    def gradient(self, m: np.ndarray) -> np.ndarray:
+        return 2.0 * np.asarray(m) @ self.tensor
+
+    def describe(self) -> dict:
+        return {"kind": "tensor", "tensor": self.tensor.tolist()}
+
+
+_ANISOTROPIES = (UniaxialAnisotropy, CubicAnisotropy, TensorAnisotropy)
+
+
+# -- the magnet and its model --------------------------------------------------------------
+@dataclass(frozen=True)
+class Magnet:
+    """A single-domain particle in SI units (module docstring).  Keyword-only.
+
+    anisotropy: :class:`UniaxialAnisotropy`, :class:`CubicAnisotropy` or :class:`TensorAnisotropy`;
+    volume V [m³] > 0; saturation_magnetisation M_s [A/m] > 0; temperature T [K] > 0;
+    damping α > 0 (Gilbert); field B [T] (3,), static; gyromagnetic_ratio γ [rad/(s T)] > 0.
+    """
+
+    anisotropy: UniaxialAnisotropy | CubicAnisotropy | TensorAnisotropy
+    volume: float
+    saturation_magnetisation: float
+    temperature: float
+    damping: float
+    field: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gyromagnetic_ratio: float = ELECTRON_GYROMAGNETIC_RATIO
+
+    def __init__(self, *, anisotropy, volume, saturation_magnetisation, temperature, damping, field=(0.0, 0.0, 0.0),
+                 gyromagnetic_ratio=ELECTRON_GYROMAGNETIC_RATIO) -> None:
+        if not isinstance(anisotropy, _ANISOTROPIES):
+            raise InvalidTypeError(f"anisotropy must be a UniaxialAnisotropy, CubicAnisotropy or TensorAnisotropy, got {anisotropy!r}")
+        set_ = object.__setattr__
+        set_(self, "anisotropy", anisotropy)
+        set_(self, "volume", real("volume V [m^3]", volume, minimum=0.0, strict=True))
+        set_(self, "saturation_magnetisation", real("saturation magnetisation M_s [A/m]", saturation_magnetisation, minimum=0.0, strict=True))
+        set_(self, "temperature", real("temperature T [K]", temperature, minimum=0.0, strict=True))
+        set_(self, "damping", real("Gilbert damping alpha", damping, minimum=0.0, strict=True))
+        set_(self, "field", _frozen(finite_array("applied field B [T]", field, (3,))))
+        set_(self, "gyromagnetic_ratio", real("gyromagnetic ratio gamma [rad/(s T)]", gyromagnetic_ratio, minimum=0.0, strict=True))
+
+    # -- derived SI quantities
+    @property
+    def moment(self) -> float:
+        """μ = M_s V [A m²]."""
+        return self.saturation_magnetisation * self.volume
+
+    @property
+    def thermal_energy(self) -> float:
+        """kT [J]."""
+        return BOLTZMANN * self.temperature
+
+    @property
+    def neel_time(self) -> float:
+        """τ_N = μ(1 + α²)/(2αγkT) [s], the free-diffusion time of Brown's equation."""
+        a = self.damping
+        return self.moment * (1 + a * a) / (2 * a * self.gyromagnetic_ratio * self.thermal_energy)
+
+    @property
+    def anisotropy_kT(self) -> float:
+        """|K₁|V/kT for uniaxial or cubic anisotropy (the zero-field barrier of a uniaxial one), else ‖𝒦‖₂V/kT."""
+        a = self.anisotropy
+        k = abs(a.k1) if hasattr(a, "k1") else float(np.linalg.norm(a.tensor, 2))
+        return k * self.volume / self.thermal_energy
+
+    @property
+    def zeeman_kT(self) -> float:
+        """ξ = μ|B|/kT."""
+        return self.moment * float(np.linalg.norm(self.field)) / self.thermal_energy
+
+    def energy(self, m) -> np.ndarray:
+        """E(m) [J] for unit vectors m (..., 3)."""
+        m = np.asarray(m, dtype=float)
+        return self.volume * self.anisotropy.energy_density(m) - self.moment * (m @ self.field)
+
+    def effective_field(self, m) -> np.ndarray:
+        """B_eff = -(1/μ)∇_m E [T], (..., 3) (its component along m does not act)."""
+        m = np.asarray(m, dtype=float)
+        return -(self.volume / self.moment) * self.anisotropy.gradient(m) + self.field
+
+    def llg_rate(self, m) -> np.ndarray:
+        """Deterministic dm/dt [1/s] of the Landau–Lifshitz form, -γ'[m × B_eff + α m × (m × B_eff)]."""
+        m = np.asarray(m, dtype=float)
+        a = self.damping
+        B = self.effective_field(m)
+        mxB = np.cross(m, B)
+        return -self.gyromagnetic_ratio / (1 + a * a) * (mxB + a * np.cross(m, mxB))
+
+    # -- the model
+    def model(self, *, radius: float = 1.0, sigma: float = 1.0) -> "MagnetModel":
+        """The package's model on S²_c of this magnet: α = θc, h(Π) = κE(Π/c), κ = σ²/(2θkT), time unit σ²τ_N.
+
+        ``radius`` c and ``sigma`` σ are free (the mapping has this gauge); with the defaults
+        θ = α, β = 2α and the model's time is measured in τ_N.
+        """
+        c = real("radius c", radius, minimum=0.0, strict=True)
+        s = real("sigma", sigma, minimum=0.0, strict=True)
+        theta = self.damping / c
+        kappa = s * s / (2 * theta * self.thermal_energy)  # h per joule
+        an = self.anisotropy
+        Bvec = np.array(self.field)
+        lin = -kappa * self.moment * Bvec / c  # b of h: -κμ B·Π/c
+        if an.tensor is not None:
+            A = 2 * kappa * self.volume * np.asarray(an.tensor) / (c * c)  # ½ΠᵀAΠ = κV (Π/c)·𝒦(Π/c)
+            h = QuadraticHamiltonian(matrix=A, field=lin)
+        else:
+            V = self.volume
+
+            def value(Pi, an=an, V=V, kappa=kappa, c=c, lin=lin):
+                Pi = np.asarray(Pi, dtype=float)
+                return kappa * V * an.energy_density(Pi / c) + Pi @ lin
+
+            def gradient(Pi, an=an, V=V, kappa=kappa, c=c, lin=lin):
+                Pi = np.asarray(Pi, dtype=float)
+                return (kappa * V / c) * an.gradient(Pi / c) + lin
+
+            h = FunctionHamiltonian(value_fn=value, gradient_fn=gradient, degree=max(an.degree, 1))
+        model = Model(hamiltonian=h, noise=Noise.isotropic(s), dissipation=Dissipation(theta=theta), radius=c)
+        return MagnetModel(magnet=self, model=model, time_unit=s * s * self.neel_time, energy_unit=1.0 / kappa)
+
+    @classmethod
+    def from_model(cls, model: Model, *, time_unit: float, temperature: float, volume: float, saturation_magnetisation: float) -> "Magnet":
+        """The magnet whose :meth:`model` is ``model`` with time unit ``time_unit`` [s] (the inverse map).
+
+        Needs a quadratic h (the anisotropy comes back as a :class:`TensorAnisotropy`), Casimir
+        dissipation θ > 0 and isotropic noise.  γ follows from the time unit: γ = σ²μ(1 + α²)/(2αkT τ).
+        """
+        if not isinstance(model, Model):
+            raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
+        qf = model.hamiltonian.quadratic_form()
+        sigma = model.noise.isotropic_sigma
+        theta = model.dissipation.theta
+        if qf is None or sigma is None or model.dissipation.form != "casimir" or not theta > 0:
+            raise InvalidParameterError("a magnet's model has a quadratic h, isotropic noise and Casimir dissipation theta > 0; "
+                                        f"got {model.describe()}")
+        tau = real("time_unit [s]", time_unit, minimum=0.0, strict=True)
+        T = real("temperature T [K]", temperature, minimum=0.0, strict=True)
+        V = real("volume V [m^3]", volume, minimum=0.0, strict=True)
+        Ms = real("saturation magnetisation M_s [A/m]", saturation_magnetisation, minimum=0.0, strict=True)
+        c = model.radius
+        alpha = theta * c
+        kT = BOLTZMANN * T
+        kappa = sigma * sigma / (2 * theta * kT)
+        mu = Ms * V
+        A, b = (np.asarray(q, dtype=float) for q in qf)
+        gamma = sigma * sigma * mu * (1 + alpha * alpha) / (2 * alpha * kT * tau)
+        return cls(anisotropy=TensorAnisotropy(tensor=c * c * A / (2 * kappa * V)), volume=V, saturation_magnetisation=Ms,
+                   temperature=T, damping=alpha, field=-c * b / (kappa * mu), gyromagnetic_ratio=gamma)
+
+    def describe(self) -> dict:
+        return {"kind": "magnet", "anisotropy": self.anisotropy.describe(), "volume_m3": self.volume,
+                "saturation_magnetisation_A_per_m": self.saturation_magnetisation, "temperature_K": self.temperature,
+                "damping": self.damping, "field_T": self.field.tolist(), "gyromagnetic_ratio_rad_per_s_T": self.gyromagnetic_ratio,
+                "neel_time_s": self.neel_time, "anisotropy_kT": self.anisotropy_kT, "zeeman_kT": self.zeeman_kT}
+
+
+@dataclass(frozen=True)
+class MagnetModel:
+    """A magnet's dimensionless model: ``model`` (h, σ, θ, c), its time unit [s] (σ²τ_N: model time t' = t/time_unit)
+    and energy unit [J] (E = energy_unit · h(c m))."""
+
+    magnet: Magnet
+    model: Model
+    time_unit: float
+    energy_unit: float
+
+    @property
+    def neel_time_model(self) -> float:
+        """τ_N in model time: 1/σ²."""
+        return self.magnet.neel_time / self.time_unit
+
+    def describe(self) -> dict:
+        return {"model": self.model.describe(), "time_unit_s": self.time_unit, "energy_unit_J": self.energy_unit,
+                "neel_time_model": self.neel_time_model, "gibbs_beta": self.model.gibbs_beta}
+
+
+# -- results -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MagnetisationResult:
+    """⟨m⟩ (3,) from the steady state, and from the Gibbs law by adaptive cubature (``gibbs``);
+    ``error`` = |⟨m⟩ - gibbs|; ``converged``: the steady state converged and error ≤ tolerance."""
+
+    mean: np.ndarray
+    gibbs: np.ndarray
+    error: float
+    converged: bool
+    tolerance: float
+    lmax: int
+    wall_time_s: float
+    message: str
+
+
+@dataclass(frozen=True)
+class RelaxationResult:
+    """Relaxation of A = m·``direction``: times in seconds and in τ_N (``*_reduced``).
+
+    ``eigenvalues`` [1/s] (k,) the slowest nonzero eigenvalues of 𝓛 (:meth:`FokkerPlanckProblem.spectrum`;
+    none with k = 0); ``relaxation_time`` = 1/|Re λ₁| [s] (nan with k = 0); ``block_eigenvalues`` [1/s] (p,) the
+    precision-limited slow eigenvalues of the block of 𝓛 that A reads (Dirichlet form; module docstring); ``integral_time`` τ_int and ``effective_time`` τ_ef [s] of A;
+    ``variance`` var(A) at equilibrium; ``slow_modes`` p, the precision-limited modes split off (module
+    docstring); ``errors`` the estimated relative errors {"spectrum", "integral_time", "effective_time"}.
+    ``converged``: spectrum, steady state and the τ_int solve all right to ``tolerance``.
+    """
+
+    direction: np.ndarray
+    eigenvalues: np.ndarray
+    relaxation_time: float
+    block_eigenvalues: np.ndarray
+    integral_time: float
+    effective_time: float
+    eigenvalues_reduced: np.ndarray
+    integral_time_reduced: float
+    effective_time_reduced: float
+    variance: float
+    slow_modes: int
+    errors: dict
+    converged: bool
+    tolerance: float
+    lmax: int
+    wall_time_s: float
+    message: str
+
+
+@dataclass(frozen=True)
+class SusceptibilityResult:
+    """χ(ω) = χ′ - iχ″ of A = m·``direction`` to a probe field along it, at angular ``frequencies`` ω [rad/s].
+
+    ``reduced`` (n,) complex: the response of ⟨A⟩ per unit ξ₁ = μB₁/kT (χ̃(0) = var A); ``volume`` (n,) complex:
+    μ₀M_s²V/(kT)·χ̃, the particle's dimensionless volume susceptibility; ``static`` = var(A) from the steady state;
+    ``reduced_frequencies`` ωτ_N.  ``converged``: steady state and every solve right to ``tolerance``.
+    """
+
+    direction: np.ndarray
+    frequencies: np.ndarray
+    reduced_frequencies: np.ndarray
+    reduced: np.ndarray
+    volume: np.ndarray
+    static: float
+    method: str
+    slow_modes: int
+    error: float
+    converged: bool
+    tolerance: float
+    lmax: int
+    wall_time_s: float
+    message: str
+
+
+# -- the problem ------------------------------------------------------------------------------
+class MagnetProblem:
+    """Brown's equation for ``magnet`` truncated at ``lmax`` (or "auto"), results to ``tol``.
+
+    ``radius`` and ``sigma`` choose the model's gauge (:meth:`Magnet.model`); results in SI do not depend on it.
+    ``problem`` is the underlying :class:`~fokker_planck.problem.FokkerPlanckProblem`.
+    """
+
+    def __init__(self, magnet: Magnet, *, lmax: int | Literal["auto"] = "auto", tol: float = 1e-10, radius: float = 1.0, sigma: float = 1.0) -> None:
+        from .problem import FokkerPlanckProblem
+
+        if not isinstance(magnet, Magnet):
+            raise InvalidTypeError(f"magnet must be a fokker_planck.magnets.Magnet, got {magnet!r}")
+        self.magnet = magnet
+        self.mapping = magnet.model(radius=radius, sigma=sigma)
+        self.problem = FokkerPlanckProblem(self.mapping.model, lmax=lmax, tol=tol)
+        self.tol = self.problem.tol
+        self.lmax = self.problem.lmax
+
+    # -- helpers
+    def _direction(self, direction) -> np.ndarray:
+        if direction is not None:
+            return _unit("direction", direction)
+        B = np.asarray(self.magnet.field)
+        if np.any(B != 0):
+            return B / np.linalg.norm(B)
+        an = self.magnet.anisotropy
+        if isinstance(an, UniaxialAnisotropy):
+            return np.array(an.axis)
+        return np.array([0.0, 0.0, 1.0])
+
+    @cached_property
+    def _mass_free(self):
+        """(G' csr, ‖G'‖₁): the generator without its mass row and column."""
+        G = self.problem.operator.matrix
+        Gp = G[1:, 1:].tocsr()
+        return Gp, float(abs(Gp).sum(axis=0).max())
+
+    def magnetisation(self) -> MagnetisationResult:
+        """⟨m⟩ = ∫ m P∞ dA from the steady state, with the Gibbs law's value for comparison."""
+        t0 = time.perf_counter()
+        st = self.problem.steady_state()
+        x = st.coefficients
+        c = self.mapping.model.radius
+        mean = np.array([c * c * (_unit_coefficients(self.lmax, e) @ x) for e in np.eye(3)])
+        gibbs = np.asarray(self.problem.exact.expectation(lambda p: p / c), dtype=float)
+        err = float(np.linalg.norm(mean - gibbs))
+        ok = bool(st.converged and err <= self.tol)
+        msg = st.message if ok else "; ".join(p for p in [None if st.converged else st.message,
+                                                        None if err <= self.tol else f"<m> differs from the Gibbs law's by {err:.2g} > {self.tol:g}"] if p)
+        return MagnetisationResult(mean=_frozen(mean), gibbs=_frozen(gibbs), error=err, converged=ok, tolerance=self.tol, lmax=self.lmax,
+                                   wall_time_s=time.perf_counter() - t0, message=msg)
+
+    def _correlation(self, e: np.ndarray) -> "_Correlation":
+        cache = self.__dict__.setdefault("_corr", {})
+        key = tuple(np.round(e, 15))
+        if key not in cache:
+            cache[key] = _Correlation(self, e)
+        return cache[key]
+
+    def relaxation(self, *, direction=None, k: int = 4) -> RelaxationResult:
+        """λ₁…λ_k, 1/|Re λ₁|, τ_int and τ_ef of m·``direction`` (default: the field's direction, else the
+        uniaxial axis, else e₃); module docstring.  ``k = 0`` skips the spectrum (its certified selection by
+        real part is the costly part at low damping, where precession makes the slow modes oscillate)."""
+        t0 = time.perf_counter()
+        e = self._direction(direction)
+        k = integer("k", k, minimum=0)
+        spec = self.problem.spectrum(k=k) if k else None
+        cor = self._correlation(e)
+        u, _, err_int, notes = cor.solve(0.0)
+        tint = cor.inner(u) / cor.var
+        teff, err_eff = cor.effective_time()
+        tau = self.mapping.time_unit
+        tn = self.mapping.neel_time_model
+        lam = np.asarray(spec.eigenvalues) if spec is not None else np.zeros(0, complex)
+        problems = list(notes)
+        if spec is not None and not spec.converged:
+            problems.append("spectrum: " + spec.message)
+        if not cor.steady.converged:
+            problems.append("steady state: " + cor.steady.message)
+        if not err_int <= self.tol:
+            problems.append(f"tau_int estimated relative error {err_int:.2g} > {self.tol:g}")
+        if not err_eff <= self.tol:
+            problems.append(f"tau_ef: generator and Dirichlet form differ by {err_eff:.2g} > {self.tol:g}")
+        ok = not problems
+        return RelaxationResult(
+            direction=_frozen(e), eigenvalues=lam / tau, relaxation_time=spec.relaxation_time * tau if spec is not None else math.nan,
+            block_eigenvalues=cor.slow_eigenvalues / tau,
+            integral_time=tint * tau, effective_time=teff * tau, eigenvalues_reduced=lam * tn,
+            integral_time_reduced=tint / tn, effective_time_reduced=teff / tn, variance=cor.var, slow_modes=cor.p,
+            errors={"spectrum": float(np.max(spec.errors)) if spec is not None else math.nan, "integral_time": err_int, "effective_time": err_eff},
+            converged=ok, tolerance=self.tol, lmax=self.lmax, wall_time_s=time.perf_counter() - t0,
+            message=("tau_int by a direct solve" + (f" with {cor.p} slow mode(s) split off" if cor.p else "") + ", tau_ef from the generator")
+            if ok else "NOT CONVERGED: " + "; ".join(problems))
+
+    def susceptibility(self, frequencies, *, direction=None, method: Literal["fdt", "direct"] = "fdt") -> SusceptibilityResult:
+        """χ(ω) at angular frequencies ω [rad/s] (n,) ≥ 0 of m·``direction`` to a probe field along it.
+
+        ``method="fdt"``: var(A) - iω⟨A, (iω - 𝓛)⁻¹ δA P∞⟩ with the slow modes split off (module docstring);
+        ``"direct"``: ⟨A, (iω - 𝓛)⁻¹ 𝓛₁ P∞⟩ with 𝓛₁ the generator's derivative in the probe field (no split:
+        at high barriers and ω below the slowest rate it is not precise, and says so).
+        """
+        t0 = time.perf_counter()
+        w = finite_array("frequencies [rad/s]", frequencies)
+        if w.ndim != 1 or w.size == 0 or np.any(w < 0):
+            raise InvalidParameterError(f"frequencies must be a non-empty 1-d array of angular frequencies >= 0 [rad/s], got {frequencies!r}")
+        if method not in ("fdt", "direct"):
+            raise InvalidParameterError(f"method must be 'fdt' or 'direct', got {method!r}")
+        e = self._direction(direction)
+        cor = self._correlation(e)
+        tau = self.mapping.time_unit
+        wm = w * tau  # model frequencies
+        out = np.empty(w.size, complex)
+        worst = 0.0
+        notes: list[str] = []
+        if method == "fdt":
+            for i, om in enumerate(wm):
+                if om == 0:
+                    out[i] = cor.var
+                    continue
+                u, Gu, err, nt = cor.solve(om)
+                low = cor.var - 1j * om * cor.inner(u)  # no cancellation while |χ| ≳ var/2 (low frequencies)
+                out[i] = low if abs(low) >= 0.5 * cor.var else -cor.inner(Gu)  # (high frequencies)
+                worst = max(worst, 2 * err)
+                notes.extend(n for n in nt if n not in notes)
+        else:
+            r1 = cor.direct_rhs()
+            for i, om in enumerate(wm):
+                y = cor.plain_solve(om, r1)
+                out[i] = cor.inner(y)
+            if cor.p:
+                worst = EPS * cor.gnorm / max(cor.slowest, 1e-300)
+                notes.append(f"{cor.p} precision-limited slow mode(s): the direct resolvent errs by about {worst:.2g} (relative) below their rate")
+        mag = self.magnet
+        scale = MU_0 * mag.saturation_magnetisation**2 * mag.volume / mag.thermal_energy
+        problems = list(notes)
+        if not cor.steady.converged:
+            problems.append("steady state: " + cor.steady.message)
+        if not worst <= self.tol:
+            problems.append(f"estimated relative error {worst:.2g} > {self.tol:g}")
+        ok = not problems
+        return SusceptibilityResult(
+            direction=_frozen(e), frequencies=_frozen(w), reduced_frequencies=_frozen(w * mag.neel_time), reduced=out, volume=scale * out,
+            static=cor.var, method=method, slow_modes=cor.p, error=worst, converged=ok, tolerance=self.tol, lmax=self.lmax,
+            wall_time_s=time.perf_counter() - t0,
+            message=(f"resolvent solves on a block of {cor.n_block} unknowns" + (f", {cor.p} slow mode(s) split off" if cor.p else "")) if ok
+            else "NOT CONVERGED: " + "; ".join(problems))
+
+
+# -- linear algebra of the correlation and response ---------------------------------------------
+_SQRT_4PI_3 = math.sqrt(4.0 * math.pi / 3.0)
+
+
+def _unit_coefficients(lmax: int, e: np.ndarray) -> np.ndarray:
+    """Real coefficients (size,) of e·n: n₃ = √(4π/3) B₁₀, n₁ = -√(4π/3) C₁₁, n₂ = -√(4π/3) S₁₁ (Condon–Shortley)."""
+    from .basis import SpectralLayout
+
+    lay = SpectralLayout(lmax)
+    a = np.zeros(lay.size)
+    a[int(lay.index(1, 0, 0))] = _SQRT_4PI_3 * e[2]
+    a[int(lay.index(1, 1, 0))] = -_SQRT_4PI_3 * e[0]
+    a[int(lay.index(1, 1, 1))] = -_SQRT_4PI_3 * e[1]
+    return a
+
+
+class _Correlation:
+    """δA P∞, its block of 𝓛', the slow invariant subspaces and the solves (module docstring)."""
+
+    #: at most this many slow modes are looked for
+    MAX_SLOW = 16
+
+    def __init__(self, mp: MagnetProblem, e: np.ndarray) -> None:
+        from .operators import coordinate_multipliers
+
+        self.mp = mp
+        op = mp.problem.operator
+        self.op = op
+        self.model = op.model
+        self.c = self.model.radius
+        L = op.lmax
+        self.steady = mp.problem.steady_state()
+        x = self.steady.coefficients
+        c2 = self.c * self.c
+        self.a = _unit_coefficients(L, e)
+        mean = c2 * float(self.a @ x)
+        M = coordinate_multipliers(L)
+        r = sum(e[j] * (M[j] @ x) for j in range(3) if e[j] != 0) - mean * x
+        r[0] = 0.0  # the mass of δA P∞ (zero to round-off)
+        self.e, self.r, self.mean = e, r, mean
+        self.var = c2 * float(self.a @ r)
+        Gp, self.gnorm = mp._mass_free
+        # the blocks of 𝓛' that δA P∞ reaches (connected components of its sparsity graph)
+        ncomp, labels = csgraph.connected_components(Gp, directed=True, connection="weak")
+        support = np.flatnonzero(self.a[1:] != 0)  # only the blocks that A reads matter
+        keep = np.isin(labels, np.unique(labels[support]))
+        self.idx = np.flatnonzero(keep)  # indices into x' (x without its l = 0 coefficient)
+        self.n_block = int(self.idx.size)
+        self.G = Gp[self.idx][:, self.idx].tocsc()
+        self.lu = spla.splu(self.G, permc_spec="COLAMD")
+        self.rb = r[1:][self.idx]
+        self.ab = self.a[1:][self.idx]
+        self._slow()
+
+    def inner(self, y: np.ndarray):
+        """⟨A, y⟩ = c² a·y for a block vector y of zero mass (float for real y, complex for complex y)."""
+        v = self.c * self.c * (self.ab @ y)
+        return complex(v) if np.iscomplexobj(y) else float(v)
+
+    # -- slow subspaces
+    def _slow(self) -> None:
+        n = self.n_block
+        thr = EPS * self.gnorm / self.mp.tol
+        self.p, self.slowest = 0, math.inf
+        self.slow_eigenvalues = np.zeros(0, complex)
+        if n < 3:
+            return
+        q = min(n - 1, 8)
+        while True:
+            Q = _block_inverse(lambda v: self.lu.solve(v), n, q, seed=1, iters=8)
+            H = Q.T @ (self.G @ Q)
+            mu = sla.eigvals(H)
+            small = np.abs(mu) < thr
+            p = int(small.sum())
+            if p < q or q >= min(n - 1, self.MAX_SLOW):
+                break
+            q = min(n - 1, 2 * q)
+        self.slowest = float(np.min(np.abs(mu)))
+        if p == 0:
+            return
+        if p >= q:
+            raise SolverError(f"more than {q} precision-limited slow modes in the probe's block: not handled")
+        beta = self.model.gibbs_beta
+        if beta is None:
+            raise SolverError("precision-limited slow modes and no Gibbs law: the Dirichlet form is not available")
+        self.p = p
+        self.V = _block_inverse(lambda v: self.lu.solve(v), n, p, seed=2, iters=60, converge=True)
+        self.W = _block_inverse(lambda v: self.lu.solve(v, trans="T"), n, p, seed=3, iters=60, converge=True)
+        if self.V is None or self.W is None:
+            raise SolverError(f"the {p} slow modes did not separate from the rest under inverse iteration")
+        self.WV = self.W.T @ self.V
+        Rs = [self._dirichlet(extra) for extra in self._grids(beta)]
+        self.R = Rs[1]
+        self.R_error = float(np.linalg.norm(Rs[1] - Rs[0]) / np.linalg.norm(Rs[1]))
+        self.slowest = float(np.min(np.abs(np.linalg.eigvals(self.R))))
+        self.fast_floor = float(np.sort(np.abs(mu))[p])  # the slowest rate left to the direct solve
+        ev = np.linalg.eigvals(self.R)
+        self.slow_eigenvalues = ev[np.lexsort((ev.imag, -ev.real))]
+
+    def _grids(self, beta: float) -> tuple[int, int]:
+        h = self.op.energy_grid
+        spread = beta * float(h.max() - h.min())
+        base = 2 * int(math.ceil(spread)) + 32
+        return base, base + 32 + self.op.lmax // 2
+
+    def _dirichlet(self, extra: int) -> np.ndarray:
+        """R = M⁻¹(-E + T) on the backward functions of W, on a Gauss grid of extra degree ``extra``."""
+        from .basis import SphereBasis
+        from .operators import rotation_generators
+
+        L = self.op.lmax
+        grid = SphereBasis(lmax=L, radius=self.c, extra_degree=extra)
+        pts, wts = grid.points, _grid_weights(grid)  # (values by grid_values and weights by Gauss–Legendre: no SHTns planning)
+        h = self.model.hamiltonian.value(pts)
+        beta = self.model.gibbs_beta
+        wpi = wts * np.exp(-beta * (h - h.min()))
+        gens = rotation_generators(L)
+        grad = self.model.hamiltonian.gradient(pts)
+        S = self.model.noise.covariance
+        F, LF = [], []
+        for j in range(self.p):
+            w = np.zeros(grid.size)
+            w[1:][self.idx] = self.W[:, j]
+            f = grid.grid_values(w)
+            F.append(f - np.sum(wpi * f) / np.sum(wpi))
+            LF.append([grid.grid_values(g @ w) for g in gens])
+        p = self.p
+        M, E, T = np.empty((p, p)), np.empty((p, p)), np.empty((p, p))
+        X = [-sum(grad[..., b] * LF[j][b] for b in range(3)) for j in range(p)]  # X_h·∇f = -Σ_b ∂_b h L_b f
+        for i in range(p):
+            for j in range(p):
+                M[i, j] = np.sum(wpi * F[i] * F[j])
+                # E(f, g) = ½ Σ_i ∫ (A_i f)(A_i g) π dA = ½ Σ_ab S_ab ∫ (L_a f)(L_b g) π dA
+                E[i, j] = 0.5 * sum(S[a, b] * np.sum(wpi * LF[i][a] * LF[j][b]) for a in range(3) for b in range(3) if S[a, b] != 0)
+                T[i, j] = np.sum(wpi * F[i] * X[j])
+        return np.linalg.solve(M, -E + T)
+
+    # -- solves
+    def plain_solve(self, om: float, rhs: np.ndarray) -> np.ndarray:
+        """(iω - 𝓛')⁻¹ rhs on the block, a direct sparse LU (no split of the slow modes)."""
+        if om == 0:
+            return -self.lu.solve(rhs)
+        A = (1j * om) * sp.identity(self.n_block, format="csc") - self.G
+        return spla.splu(A.tocsc(), permc_spec="COLAMD").solve(rhs.astype(complex))
+
+    def solve(self, om: float) -> tuple[np.ndarray, np.ndarray, float, list]:
+        """u = (iω - 𝓛')⁻¹ (δA P∞) on the block and 𝓛'u, so τ_int = ⟨A, u(0)⟩/var and
+        χ̃ = var - iω⟨A, u⟩ = -⟨A, 𝓛'u⟩; with the relative error estimate and notes (the spectral tail of u
+        against √tol).  The slow part of 𝓛'u is V(WᵀV)⁻¹Rᵀ(iω - Rᵀ)⁻¹Wᵀr, without the ill-conditioned product."""
+        r = self.rb
+        notes: list[str] = []
+        if self.p == 0:
+            u = self.plain_solve(om, r)
+            Gu = self.G @ u
+            err = EPS * self.gnorm / max(abs(complex(-self.slowest, om)), 1e-300) if math.isfinite(self.slowest) else EPS
+        else:
+            V, W, WV = self.V, self.W, self.WV
+
+            def project(v):
+                return v - V @ np.linalg.solve(WV, W.T @ v)
+
+            uf = project(self.plain_solve(om, project(r)))  # the fast part, its rounding along the slow modes removed
+            RT = self.R.T
+            s_ = np.linalg.solve(1j * om * np.eye(self.p) - RT if om else -RT, W.T @ r)  # (iω - Rᵀ)⁻¹ Wᵀ r
+            u = uf + V @ np.linalg.solve(WV, s_)
+            Gu = self.G @ uf + V @ np.linalg.solve(WV, RT @ s_)
+            err = max(self.R_error, EPS * self.gnorm / self.fast_floor)
+        tail = self.tail(u)
+        if not tail <= math.sqrt(self.mp.tol):
+            notes.append(f"the response density is under-resolved at lmax {self.op.lmax}: spectral tail {tail:.2g} > sqrt(tol) = {math.sqrt(self.mp.tol):.2g}")
+        return u, Gu, float(err), notes
+
+    def tail(self, u: np.ndarray) -> float:
+        from .resolution import spectral_tail
+
+        full = np.zeros(self.op.size, dtype=u.dtype)
+        full[1:][self.idx] = u
+        return spectral_tail(full, self.op.lmax)
+
+    def effective_time(self) -> tuple[float, float]:
+        """τ_ef = var / -⟨A, 𝓛(δA P∞)⟩ (model time) and the relative difference to the Dirichlet form
+        ½Σ S_ab ∫ (L_a A)(L_b A) P∞ dA of the same derivative (evaluated on the steady state by quadrature)."""
+        d = -self.inner(self.G @ self.rb)
+        # Dirichlet form: for A = e·n, L_a A = e·(e_a × n) = (n × e)_a
+        from .basis import SphereBasis
+
+        grid = SphereBasis(lmax=self.op.lmax, radius=self.c, extra_degree=4)
+        P = grid.grid_values(self.steady.coefficients)
+        n = grid.unit_points
+        nxe = np.cross(n, self.e)
+        S = self.model.noise.covariance
+        dq = 0.5 * float(np.sum(_grid_weights(grid) * P * np.einsum("...a,ab,...b->...", nxe, S, nxe)))
+        return self.var / d, abs(d - dq) / abs(dq)
+
+    def direct_rhs(self) -> np.ndarray:
+        """𝓛₁P∞ on the block: the drift of h₁ = -(σ²/2θ) e·Π/c (the probe per unit ξ₁ = μB₁/kT) applied to P∞."""
+        from .operators import FokkerPlanckOperator
+
+        m = self.model
+        sig2 = float(np.trace(m.noise.covariance)) / 3.0
+        h1 = QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=-(sig2 / (2 * m.dissipation.theta)) * self.e / self.c)
+        probe = Model(hamiltonian=h1, noise=m.noise, dissipation=m.dissipation, radius=m.radius)
+        D1 = FokkerPlanckOperator(probe, lmax=self.op.lmax).drift_matrix
+        r1 = D1 @ self.steady.coefficients
+        return r1[1:][self.idx]
+
+
+def _grid_weights(grid) -> np.ndarray:
+    """Area weights (nlat, nphi) of a SphereBasis grid (Gauss–Legendre in cos ϑ, uniform in φ), without SHTns."""
+    x, w = np.polynomial.legendre.leggauss(grid.nlat)
+    if not np.allclose(x[::-1], grid.cos_theta, rtol=0, atol=1e-12):
+        raise AssertionError("the grid is not the Gauss–Legendre grid")
+    return np.outer(w[::-1], np.full(grid.nphi, 2.0 * np.pi / grid.nphi)) * grid.radius**2
+
+
+def _block_inverse(solve, n: int, q: int, *, seed: int, iters: int, converge: bool = False) -> np.ndarray | None:
+    """Orthonormal (n, q) basis of the dominant invariant subspace of the inverse (block inverse iteration)."""
+    Q = np.linalg.qr(np.random.default_rng(seed).standard_normal((n, q)))[0]
+    for _ in range(iters):
+        Z = np.column_stack([solve(np.ascontiguousarray(Q[:, j])) for j in range(q)])
+        Qn = np.linalg.qr(Z)[0]
+        change = float(np.linalg.norm(Qn - Q @ (Q.T @ Qn)))
+        Q = Qn
+        if converge and change < 1e-14 * math.sqrt(q):
+            return Q
+    return None if converge else Q
