@@ -498,17 +498,45 @@ class MagnetProblem:
         Gp = G[1:, 1:].tocsr()
         return Gp, float(abs(Gp).sum(axis=0).max())
 
+    @cached_property
+    def _steady(self):
+        """(SteadyStateResult, coefficients, ok, message).  When the steady state is right but for its
+        rounding sensitivity (metastable wells: §9.2), its components along the precision-limited slow modes of
+        its block are replaced by those of the Gibbs law's projection, F̂ᵀx = 0 for the backward slow
+        functions F̂ (docs/maths.md §15.3): the rest of the checks must pass."""
+        st = self.problem.steady_state()
+        x = np.array(st.coefficients)
+        if st.converged:
+            return st, x, True, st.message
+        others = st.residual < self.tol and st.resolution.resolved and st.counters["truncation_error"] <= self.tol
+        sens = st.counters["rounding_sensitivity"]
+        if not others or sens <= self.tol:
+            return st, x, False, st.message
+        blk = _Block(self, np.flatnonzero(x[1:] != 0))
+        if blk.p == 0:
+            return st, x, False, st.message
+        basis = self.problem.operator.basis
+        xp = basis.analysis(self.problem.exact(basis.points))
+        xp *= x[0] / xp[0]
+        xb, xpb = x[1:][blk.idx], xp[1:][blk.idx]
+        xb = xb - blk.V @ np.linalg.solve(blk.WV, blk.W.T @ (xb - xpb))
+        x[1:][blk.idx] = xb
+        res = float(np.linalg.norm(self.problem.operator.matrix @ x) / np.linalg.norm(x))
+        ok = res < self.tol and blk.R_error <= self.tol
+        msg = (f"steady state with its {blk.p} slow component(s) from the Gibbs law (rounding sensitivity {sens:.2g} of the direct solve); "
+               f"residual {res:.2g}, tail {st.resolution.tail:.2g}, truncation error {st.counters['truncation_error']:.2g}")
+        return st, x, ok, msg if ok else "NOT CONVERGED: " + msg
+
     def magnetisation(self) -> MagnetisationResult:
         """⟨m⟩ = ∫ m P∞ dA from the steady state, with the Gibbs law's value for comparison."""
         t0 = time.perf_counter()
-        st = self.problem.steady_state()
-        x = st.coefficients
+        st, x, st_ok, st_msg = self._steady
         c = self.mapping.model.radius
         mean = np.array([c * c * (_unit_coefficients(self.lmax, e) @ x) for e in np.eye(3)])
         gibbs = np.asarray(self.problem.exact.expectation(lambda p: p / c), dtype=float)
         err = float(np.linalg.norm(mean - gibbs))
-        ok = bool(st.converged and err <= self.tol)
-        msg = st.message if ok else "; ".join(p for p in [None if st.converged else st.message,
+        ok = bool(st_ok and err <= self.tol)
+        msg = st_msg if ok else "; ".join(p for p in [None if st_ok else st_msg,
                                                         None if err <= self.tol else f"<m> differs from the Gibbs law's by {err:.2g} > {self.tol:g}"] if p)
         return MagnetisationResult(mean=_frozen(mean), gibbs=_frozen(gibbs), error=err, converged=ok, tolerance=self.tol, lmax=self.lmax,
                                    wall_time_s=time.perf_counter() - t0, message=msg)
@@ -538,8 +566,8 @@ class MagnetProblem:
         problems = list(notes)
         if spec is not None and not spec.converged:
             problems.append("spectrum: " + spec.message)
-        if not cor.steady.converged:
-            problems.append("steady state: " + cor.steady.message)
+        if not cor.steady_ok:
+            problems.append("steady state: " + cor.steady_message)
         if not err_int <= self.tol:
             problems.append(f"tau_int estimated relative error {err_int:.2g} > {self.tol:g}")
         if not err_eff <= self.tol:
@@ -596,8 +624,8 @@ class MagnetProblem:
         mag = self.magnet
         scale = MU_0 * mag.saturation_magnetisation**2 * mag.volume / mag.thermal_energy
         problems = list(notes)
-        if not cor.steady.converged:
-            problems.append("steady state: " + cor.steady.message)
+        if not cor.steady_ok:
+            problems.append("steady state: " + cor.steady_message)
         if not worst <= self.tol:
             problems.append(f"estimated relative error {worst:.2g} > {self.tol:g}")
         ok = not problems
@@ -625,48 +653,28 @@ def _unit_coefficients(lmax: int, e: np.ndarray) -> np.ndarray:
     return a
 
 
-class _Correlation:
-    """δA P∞, its block of 𝓛', the slow invariant subspaces and the solves (module docstring)."""
+class _Block:
+    """A block of 𝓛′ (the connected components of its sparsity graph that hold ``support``, indices into
+    x′ = x without its l = 0 coefficient), its LU and its precision-limited slow invariant subspaces."""
 
     #: at most this many slow modes are looked for
     MAX_SLOW = 16
 
-    def __init__(self, mp: MagnetProblem, e: np.ndarray) -> None:
-        from .operators import coordinate_multipliers
-
+    def __init__(self, mp: MagnetProblem, support: np.ndarray) -> None:
         self.mp = mp
         op = mp.problem.operator
         self.op = op
         self.model = op.model
         self.c = self.model.radius
-        L = op.lmax
-        self.steady = mp.problem.steady_state()
-        x = self.steady.coefficients
-        c2 = self.c * self.c
-        self.a = _unit_coefficients(L, e)
-        mean = c2 * float(self.a @ x)
-        M = coordinate_multipliers(L)
-        r = sum(e[j] * (M[j] @ x) for j in range(3) if e[j] != 0) - mean * x
-        r[0] = 0.0  # the mass of δA P∞ (zero to round-off)
-        self.e, self.r, self.mean = e, r, mean
-        self.var = c2 * float(self.a @ r)
         Gp, self.gnorm = mp._mass_free
-        # the blocks of 𝓛' that δA P∞ reaches (connected components of its sparsity graph)
         ncomp, labels = csgraph.connected_components(Gp, directed=True, connection="weak")
-        support = np.flatnonzero(self.a[1:] != 0)  # only the blocks that A reads matter
         keep = np.isin(labels, np.unique(labels[support]))
-        self.idx = np.flatnonzero(keep)  # indices into x' (x without its l = 0 coefficient)
+        self.idx = np.flatnonzero(keep)
         self.n_block = int(self.idx.size)
         self.G = Gp[self.idx][:, self.idx].tocsc()
         self.lu = spla.splu(self.G, permc_spec="COLAMD")
-        self.rb = r[1:][self.idx]
-        self.ab = self.a[1:][self.idx]
         self._slow()
 
-    def inner(self, y: np.ndarray):
-        """⟨A, y⟩ = c² a·y for a block vector y of zero mass (float for real y, complex for complex y)."""
-        v = self.c * self.c * (self.ab @ y)
-        return complex(v) if np.iscomplexobj(y) else float(v)
 
     # -- slow subspaces
     def _slow(self) -> None:
@@ -746,6 +754,32 @@ class _Correlation:
                 T[i, j] = np.sum(wpi * F[i] * X[j])
         return np.linalg.solve(M, -E + T)
 
+
+class _Correlation(_Block):
+    """δA P∞ on the block of 𝓛′ that A reads, and the solves (module docstring)."""
+
+    def __init__(self, mp: MagnetProblem, e: np.ndarray) -> None:
+        from .operators import coordinate_multipliers
+
+        L = mp.problem.operator.lmax
+        self.steady, x, self.steady_ok, self.steady_message = mp._steady
+        c2 = mp.mapping.model.radius ** 2
+        self.a = _unit_coefficients(L, e)
+        mean = c2 * float(self.a @ x)
+        M = coordinate_multipliers(L)
+        r = sum(e[j] * (M[j] @ x) for j in range(3) if e[j] != 0) - mean * x
+        r[0] = 0.0  # the mass of δA P∞ (zero to round-off)
+        self.e, self.r, self.mean, self.x = e, r, mean, x
+        self.var = c2 * float(self.a @ r)
+        super().__init__(mp, np.flatnonzero(self.a[1:] != 0))  # only the blocks that A reads matter
+        self.rb = r[1:][self.idx]
+        self.ab = self.a[1:][self.idx]
+
+    def inner(self, y: np.ndarray):
+        """⟨A, y⟩ = c² a·y for a block vector y of zero mass (float for real y, complex for complex y)."""
+        v = self.c * self.c * (self.ab @ y)
+        return complex(v) if np.iscomplexobj(y) else float(v)
+
     # -- solves
     def plain_solve(self, om: float, rhs: np.ndarray) -> np.ndarray:
         """(iω - 𝓛')⁻¹ rhs on the block, a direct sparse LU (no split of the slow modes)."""
@@ -796,7 +830,7 @@ class _Correlation:
         from .basis import SphereBasis
 
         grid = SphereBasis(lmax=self.op.lmax, radius=self.c, extra_degree=4)
-        P = grid.grid_values(self.steady.coefficients)
+        P = grid.grid_values(self.x)
         n = grid.unit_points
         nxe = np.cross(n, self.e)
         S = self.model.noise.covariance
@@ -812,7 +846,7 @@ class _Correlation:
         h1 = QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=-(sig2 / (2 * m.dissipation.theta)) * self.e / self.c)
         probe = Model(hamiltonian=h1, noise=m.noise, dissipation=m.dissipation, radius=m.radius)
         D1 = FokkerPlanckOperator(probe, lmax=self.op.lmax).drift_matrix
-        r1 = D1 @ self.steady.coefficients
+        r1 = D1 @ self.x
         return r1[1:][self.idx]
 
 

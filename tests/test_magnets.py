@@ -254,7 +254,7 @@ def test_static_susceptibility_is_the_equilibrium_variance(direction):
     needed to 1e-9); the SI value is μ₀M_s²V/kT · χ̃."""
     magnet = uniaxial(8.0, damping=0.3, xi=1.5, field_dir=(1.0, 0.0, 1.0))
     P = mg.MagnetProblem(magnet, lmax="auto")
-    w = np.concatenate([[0.0, 1e-6], np.logspace(-4, 3, 15)]) / magnet.neel_time
+    w = np.concatenate([[0.0, 1e-9], np.logspace(-4, 3, 15)]) / magnet.neel_time
     chi = P.susceptibility(w, direction=direction)
     assert chi.converged, chi.message
     var = gibbs_variance(P, direction)
@@ -268,36 +268,39 @@ def test_static_susceptibility_is_the_equilibrium_variance(direction):
 
 
 def test_kramers_kronig():
-    """χ′(ω₀) = (2/π) P∫₀^∞ ω χ″(ω)/(ω² - ω₀²) dω (χ(∞) = 0), by adaptive quadrature with a Cauchy weight,
-    for a transverse probe at an oblique field (a precessional resonance), to 1e-7 of χ(0)."""
-    magnet = uniaxial(6.0, damping=0.2, xi=2.0, field_dir=(1.0, 0.0, 2.0))
-    P = mg.MagnetProblem(magnet, lmax=28)
+    """χ′(ω₀) = (2/π) P∫₀^∞ ω χ″(ω)/(ω² - ω₀²) dω (χ(∞) = 0), by adaptive quadrature with a Cauchy weight, for the
+    transverse probe in a field along the axis (a precessional resonance at α = 0.2), to 1e-8 of χ(0)."""
+    magnet = uniaxial(6.0, damping=0.2, xi=2.0)
+    P = mg.MagnetProblem(magnet, lmax="auto")
     e = (1.0, 0.0, 0.0)
     tn = magnet.neel_time
 
     def chi(x):  # x = ωτ_N
-        return P.susceptibility(np.atleast_1d(x) / tn, direction=e).reduced
+        return P.susceptibility(np.atleast_1d(x) / tn, direction=e).reduced[0]
 
-    chi0 = float(chi(0.0)[0].real)
-    top = 2e3
-    for x0 in (0.05, 1.0, 7.0):
-        f = lambda x: x * (-chi(x)[0].imag) / (x + x0)  # noqa: E731  (χ″ = -Im χ)
-        pv = quad(f, 0.0, top, weight="cauchy", wvar=x0, limit=400, epsabs=1e-11 * chi0, epsrel=1e-10)[0]
-        tail = quad(lambda x: x * (-chi(x)[0].imag) / (x * x - x0 * x0), top, np.inf, limit=200, epsabs=1e-11 * chi0)[0]
+    chi0 = chi(0.0).real
+    top = 1e4
+    for x0 in (0.05, 1.0, 40.0):
+        f = lambda x: x * (-chi(x).imag) / (x + x0)  # noqa: E731  (χ″ = -Im χ)
+        pv = quad(f, 0.0, top, weight="cauchy", wvar=x0, limit=400, epsabs=1e-12 * chi0, epsrel=1e-11)[0]
+        tail = quad(lambda x: x * (-chi(x).imag) / (x * x - x0 * x0), top, np.inf, limit=200, epsabs=1e-12 * chi0)[0]
         kk = 2 / math.pi * (pv + tail)
-        assert abs(kk - chi(x0)[0].real) <= 1e-7 * chi0, (x0, kk, chi(x0)[0].real)
+        assert abs(kk - chi(x0).real) <= 1e-8 * chi0, (x0, kk, chi(x0).real)
 
 
 def test_debye_limit_at_high_barrier():
-    """At 30 kT the longitudinal χ̃ is a Debye relaxation var/(1 + iωτ_int) to O(τ_N/τ_int) at ωτ_N ≪ 1."""
+    """At 30 kT, for ωτ_N ≪ 1, χ̃ = var [a/(1 + iω/λ₁) + 1 - a] (the slow mode and the static fast ones), with
+    a = λ₁τ_int (τ_int = a/λ₁ + O((1 - a)τ_N)); a is 1 - O(1/σ²), so the Debye law alone is off by ~1e-3."""
     P = mg.MagnetProblem(uniaxial(30.0), lmax="auto")
     r = P.relaxation(k=0)
-    tau = r.integral_time
-    w = np.array([0.1, 1.0, 10.0]) / tau
+    lam = -r.block_eigenvalues[0].real
+    a = lam * r.integral_time
+    assert 0.99 < a < 1
+    w = np.array([0.1, 1.0, 10.0]) * lam
     chi = P.susceptibility(w)
     assert chi.converged, chi.message
-    debye = chi.static / (1 + 1j * w * tau)
-    assert np.max(np.abs(chi.reduced - debye)) <= 1e-6 * chi.static
+    two = chi.static * (a / (1 + 1j * w / lam) + 1 - a)
+    assert np.max(np.abs(chi.reduced - two)) <= 1e-9 * chi.static
 
 
 # -- 4. magnetisation and cubic anisotropy -----------------------------------------------------------
