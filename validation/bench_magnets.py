@@ -1,0 +1,106 @@
+"""Benchmark of the magnet layer (issue 11 targets): a magnetisation curve, τ_int and λ₁ at 40 kT, χ(ω).
+
+Prints its figures and writes them, with the machine and versions, to
+validation/results/benchmarks-magnets.json.  Run:  .venv/bin/python validation/bench_magnets.py
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import quad
+
+from fokker_planck import magnets as mg
+from fokker_planck.files import write_json
+from fokker_planck.provenance import provenance
+
+OUT = Path(__file__).resolve().parent / "results" / "benchmarks-magnets.json"
+T, MS, K1 = 300.0, 4.8e5, 1e4
+KT = mg.BOLTZMANN * T
+
+
+def uniaxial(barrier, *, damping=1.0, xi=0.0, direction=(0.0, 0.0, 1.0)):
+    V = barrier * KT / K1
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    return mg.Magnet(anisotropy=mg.UniaxialAnisotropy(k1=K1), volume=V, saturation_magnetisation=MS, temperature=T, damping=damping,
+                     field=xi * KT / (MS * V) * d)
+
+
+def tau_int_exact(s):
+    """docs/maths.md §15.4, zero field."""
+    kw = dict(epsabs=0.0, epsrel=1e-13, limit=400)
+    num = quad(lambda z: (-math.expm1(-s * (1 - z * z))) ** 2 * math.exp(-s * z * z) / (1 - z * z), 0, 1, **kw)[0]
+    den = quad(lambda z: z * z * math.exp(-s * (1 - z * z)), 0, 1, **kw)[0]
+    return math.exp(s) * num / (2 * s * s * den)
+
+
+def timed(fn, repeats=3):
+    best, out = math.inf, None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def main() -> dict:
+    res: dict = {"provenance": provenance()}
+
+    # 1. magnetisation curve: 50 fields at 20 kT, field at 30° to the easy axis, steady states to 1e-10
+    direction = (math.sin(math.pi / 6), 0.0, math.cos(math.pi / 6))
+    xis = np.linspace(0.0, 10.0, 50)
+    L = mg.MagnetProblem(uniaxial(20.0, xi=xis[-1], direction=direction), lmax="auto").lmax  # the most peaked law fixes lmax
+
+    def curve():
+        return [mg.MagnetProblem(uniaxial(20.0, xi=x, direction=direction), lmax=L).magnetisation() for x in xis]
+
+    t, rs = timed(curve, repeats=1)
+    res["magnetisation_curve_20kT"] = {"fields": 50, "lmax": L, "wall_s": t, "target_s": 5.0, "all_converged": all(r.converged for r in rs),
+                                       "max_error_vs_gibbs": max(r.error for r in rs),
+                                       "m_along_field_at_xi_10": float(rs[-1].mean @ np.asarray(direction))}
+
+    # 2. τ_int and λ₁ at 40 kT to 1e-6
+    for damping in (1.0, 0.1):
+        m = uniaxial(40.0, damping=damping)
+        t_int, r = timed(lambda: mg.MagnetProblem(m, lmax="auto").relaxation(k=0))
+        t_spec, rs_ = timed(lambda: mg.MagnetProblem(m, lmax="auto").relaxation(k=1), repeats=1)
+        ex = tau_int_exact(40.0)
+        res[f"relaxation_40kT_alpha_{damping:g}"] = {
+            "lmax": r.lmax, "tau_int_reduced": r.integral_time_reduced, "tau_int_exact": ex, "tau_int_relative_difference": r.integral_time_reduced / ex - 1,
+            "tau_int_and_block_lambda1_wall_s": t_int, "block_lambda1_reduced": float(-r.block_eigenvalues[0].real * m.neel_time),
+            "spectrum_lambda1_reduced": float(-rs_.eigenvalues_reduced[0].real), "with_certified_spectrum_wall_s": t_spec, "target_s": 0.5,
+            "converged": bool(r.converged and rs_.converged)}
+
+    # 3. χ(ω) at 200 frequencies
+    w = np.logspace(-12, 3, 200)
+    for name, m, e in (("longitudinal 20 kT, zero field", uniaxial(20.0), (0, 0, 1)),
+                       ("oblique probe, 20 kT, field at 30 deg", uniaxial(20.0, damping=0.1, xi=2.0, direction=direction), (1.0, 0.0, 1.0))):
+        P = mg.MagnetProblem(m, lmax="auto")
+        P.relaxation(k=0, direction=e)  # the steady state and the slow split, set up once
+        t, chi = timed(lambda: P.susceptibility(w / m.neel_time, direction=e))
+        t_setup, _ = timed(lambda: mg.MagnetProblem(m, lmax="auto").susceptibility(w / m.neel_time, direction=e), repeats=1)
+        res[f"susceptibility {name}"] = {"frequencies": 200, "lmax": P.lmax, "block_unknowns": P._correlation(np.asarray(e, float) / np.linalg.norm(e)).n_block,
+                                         "wall_s": t, "wall_s_with_setup": t_setup, "target_s": 2.0, "converged": chi.converged,
+                                         "static_minus_chi_at_lowest": float(abs(chi.reduced[0] - chi.static) / chi.static)}
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    write_json(OUT, res)
+    return res
+
+
+if __name__ == "__main__":
+    r = main()
+    c = r["magnetisation_curve_20kT"]
+    print(f"magnetisation curve, 50 fields at 20 kT (lmax {c['lmax']}): {c['wall_s']:.2f} s (target 5 s), converged {c['all_converged']}, "
+          f"max |<m> - Gibbs| {c['max_error_vs_gibbs']:.2g}")
+    for a in ("1", "0.1"):
+        v = r[f"relaxation_40kT_alpha_{a}"]
+        print(f"40 kT, alpha {a}: tau_int/tau_N = {v['tau_int_reduced']:.15g} (exact {v['tau_int_exact']:.15g}, rel. diff {v['tau_int_relative_difference']:.1e}); "
+              f"tau_int + block lambda_1 {v['tau_int_and_block_lambda1_wall_s']:.2f} s (target 0.5 s); with the certified spectrum {v['with_certified_spectrum_wall_s']:.2f} s; "
+              f"lambda_1 tau_N block {v['block_lambda1_reduced']:.12g}, spectrum {v['spectrum_lambda1_reduced']:.12g}")
+    for k, v in r.items():
+        if k.startswith("susceptibility"):
+            print(f"{k}: 200 frequencies {v['wall_s']:.2f} s ({v['wall_s_with_setup']:.2f} s with set-up; target 2 s), block {v['block_unknowns']} unknowns, converged {v['converged']}")
+    print(f"wrote {OUT}")
