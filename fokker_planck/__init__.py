@@ -1,7 +1,9 @@
 """fokker_planck: noise and double-bracket dissipation on coadjoint orbits.
 
 Spectral (SHTns) Fokker–Planck solver and structure-preserving Monte Carlo sampler for
-stochastic Lie–Poisson systems on the coadjoint spheres of so(3).  The mathematics,
+stochastic Lie–Poisson systems on coadjoint orbits: the spheres of so(3) (rigid body,
+magnets in physical units: :mod:`fokker_planck.magnets`), S² × S² of so(4) (the SO(4) rigid
+body: :mod:`fokker_planck.so4`), and the heavy top (sampler only).  The mathematics,
 signs and factors follow ``docs/maths.md``; conventions are in
 :mod:`fokker_planck.conventions`.
 
@@ -41,6 +43,13 @@ _LAZY = {
     "SpectrumResult": "spectrum", "relaxation_spectrum": "spectrum",
     "SteadyStateResult": "steady", "steady_state": "steady",
     "SCHEMES": "timestepping", "get_scheme": "timestepping",
+    "SO4Hamiltonian": "so4", "SO4Model": "so4", "SO4Noise": "so4", "so4_rigid_body": "so4",
+    "SO4Problem": "so4_problem", "ProductBasis": "product_basis", "SO4Operator": "so4_operator",
+    "Orbit": "orbits", "Sphere": "orbits", "SpherePair": "orbits", "HeavyTopOrbit": "orbits",
+    "SYSTEMS": "systems", "system_kind": "systems",
+    "StateObservables": "observables",
+    "Magnet": "magnets", "MagnetModel": "magnets", "MagnetProblem": "magnets", "UniaxialAnisotropy": "magnets",
+    "CubicAnisotropy": "magnets", "TensorAnisotropy": "magnets",
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]
@@ -75,3 +84,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
     from .spectrum import SpectrumResult, relaxation_spectrum  # noqa: F401
     from .steady import SteadyStateResult, steady_state  # noqa: F401
     from .timestepping import SCHEMES, get_scheme  # noqa: F401
+    from .so4 import SO4Hamiltonian, SO4Model, SO4Noise, so4_rigid_body  # noqa: F401
+    from .so4_problem import SO4Problem  # noqa: F401
+    from .product_basis import ProductBasis  # noqa: F401
+    from .so4_operator import SO4Operator  # noqa: F401
+    from .orbits import HeavyTopOrbit, Orbit, Sphere, SpherePair  # noqa: F401
+    from .systems import SYSTEMS, system_kind  # noqa: F401
+    from .observables import StateObservables  # noqa: F401
+    from .magnets import CubicAnisotropy, Magnet, MagnetModel, MagnetProblem, TensorAnisotropy, UniaxialAnisotropy  # noqa: F401
