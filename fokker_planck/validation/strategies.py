@@ -220,6 +220,10 @@ def _heavy_top(case: Case, out: Path | None, tag: str) -> Outcome:
 
 
 # -- S² × S²: the SO(4) rigid body ----------------------------------------------------------------
+#: the degree per sphere of the relaxation time behind the burn-in check (its slowest mode is smooth)
+BURN_IN_LMAX = 10
+
+
 def _so4_features(case: Case):
     return ProductHarmonicFeatures(degree=case["validation"]["degree"], radii=case.system.radii)
 
@@ -239,7 +243,8 @@ def _so4_invariant(case: Case, out: Path | None, tag: str) -> Outcome:
     checks: list[Check] = [so4_steady_state_check(st)]
     if st.error_vs_exact is not None:
         checks.append(so4_solver_vs_exact_check(st))
-    spec = problem.spectrum(k=1)
+    # the burn-in needs 1/|Re λ₁| to a few digits: the slowest mode at a moderate degree, to 1e-6
+    spec = (problem if problem.lmax <= BURN_IN_LMAX else FokkerPlanckProblem(model, lmax=BURN_IN_LMAX)).spectrum(k=1, tol=1e-6)
     checks.append(burn_in_check(case.burn_in, spec))
     feats = _so4_features(case)
     ts = time.perf_counter()
