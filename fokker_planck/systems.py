@@ -36,7 +36,9 @@ class SystemKind:
     ``kernels``: SDE scheme name -> its compiled kernel; ``kernel_args``: system -> the
     kernel's coefficient arrays; ``drift_rates``: (system, scales) -> :class:`~fokker_planck.sde.DriftRates`;
     ``state_scaled_rates``: the rates grow with the states (checked again during a run);
-    ``spectral``: the Fokker–Planck solver applies; ``case_kinds``: its [system] kinds.
+    ``spectral``: the Fokker–Planck solver applies; ``case_kinds``: its [system] kinds;
+    ``tangent_kernels``: SDE scheme name -> the kernel of that scheme with its tangent map
+    (:mod:`fokker_planck.lyapunov`), empty where the exponents are not implemented.
     """
 
     name: str
@@ -47,6 +49,7 @@ class SystemKind:
     drift_rates: str = ""
     state_scaled_rates: bool = False
     spectral: bool = True
+    tangent_kernels: dict[str, str] = field(default_factory=dict)
 
     @property
     def model_class(self) -> type:
@@ -70,6 +73,7 @@ SYSTEMS: dict[str, SystemKind] = {
             name="so3", model="model:Model", case_kinds=("rigid-body", "quadratic"),
             kernels={"lie-trotter": "sde_kernels:so3_lie_trotter", "strang": "sde_kernels:so3_strang"},
             kernel_args="sde:so3_kernel_args", drift_rates="sde:so3_drift_rates",
+            tangent_kernels={"lie-trotter": "lyapunov_kernels:so3_lie_trotter_tangent", "strang": "lyapunov_kernels:so3_strang_tangent"},
         ),
         SystemKind(
             name="heavy-top", model="model:HeavyTop", case_kinds=("heavy-top",),
