@@ -51,7 +51,7 @@ import numpy as np
 
 from .arguments import integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
-from .model import Model
+from .model import HeavyTop, Model
 from .systems import system_kind
 
 __all__ = [
@@ -63,6 +63,7 @@ __all__ = [
     "ExponentSumComparison",
     "compare_exponent_sum",
     "tangent_basis",
+    "heavy_top_tangent_basis",
     "DEFAULT_REORTHONORMALISE_EVERY",
 ]
 
@@ -123,6 +124,18 @@ def tangent_basis(P: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.stack([u, np.cross(n, u)], axis=1))
 
 
+def heavy_top_tangent_basis(X: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (in R⁶) of the tangent space of the heavy top's orbit {|Γ|², Π·Γ fixed} at
+    each X = (Π, Γ), shape (n, 4, 6) for X (n, 6): the eigenvectors of eigenvalue 1 of the projector
+    on the complement of the normals (0, Γ) and (Γ, Π)."""
+    X = np.asarray(X, dtype=float)
+    N = np.stack([np.concatenate([np.zeros_like(X[:, 3:]), X[:, 3:]], 1), np.concatenate([X[:, 3:], X[:, :3]], 1)], 2)  # (n, 6, 2)
+    Q, _ = np.linalg.qr(N)
+    Pr = np.eye(6) - Q @ np.swapaxes(Q, 1, 2)
+    _, vecs = np.linalg.eigh(Pr)
+    return np.ascontiguousarray(np.swapaxes(vecs[:, :, 2:], 1, 2))
+
+
 def _tangent_setup(system):
     """(kind, orbit dimension, initial tangent basis function) of ``system``."""
     kind = system_kind(system)
@@ -130,11 +143,13 @@ def _tangent_setup(system):
         raise InvalidTypeError(f"Lyapunov exponents are not implemented for the {kind.name} system (no tangent kernels)")
     if kind.name == "so3":
         return kind, 2, tangent_basis
+    if kind.name == "heavy-top":
+        return kind, 4, heavy_top_tangent_basis
     raise InvalidTypeError(f"no tangent basis for the {kind.name} system")
 
 
 def lyapunov_exponents(
-    system: Model,
+    system: Model | HeavyTop,
     *,
     particles: int,
     dt: float,
@@ -177,8 +192,6 @@ def lyapunov_exponents(
     nburn = int(round(burn_in / dt))
     if abs(nburn * dt - burn_in) > 1e-9 * max(burn_in, dt):
         raise InvalidParameterError(f"burn_in = {burn_in} is not a whole number of steps dt = {dt}")
-    rates = sde.drift_rates(system)
-    rates.check(dt, sch, t_end)
 
     if isinstance(initial, str):
         if initial != "uniform":
@@ -188,6 +201,14 @@ def lyapunov_exponents(
         init = sde._FunctionInitial(system, initial)
     else:
         init = sde._ArrayInitial(sde._check_initial(system, initial, particles))
+    monitor = None
+    if kind.state_scaled_rates:  # the heavy top: the rates at the scales of the initial states (as sample), checked again along the run
+        X0 = init.states if isinstance(init, sde._ArrayInitial) else init(np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(0,)))), 0, min(particles, sde.STREAM_SIZE))
+        rates = sde.drift_rates(system, momentum=float(np.max(np.linalg.norm(X0[:, :3], axis=1))), gamma=float(np.max(np.linalg.norm(X0[:, 3:], axis=1))))
+        monitor = sde._GrowthMonitor(system, scheme, dt, t_end)
+    else:
+        rates = sde.drift_rates(system)
+    rates.check(dt, sch, t_end)
 
     kernel = _resolve_tangent_kernel(kind, scheme)
     args = kind.sampler_arguments(system)
@@ -217,6 +238,8 @@ def lyapunov_exponents(
                         f"a state or tangent vector of stream {s} is not finite after step {target} (t = {target * dt:g}) "
                         f"with dt = {dt:g}; try a smaller dt or a smaller reorthonormalise_every (now {every})"
                     )
+                if monitor is not None:
+                    monitor(X, target)
                 if target - step == chunk:
                     chunk = max(every, int(chunk * CHUNK_SECONDS / max(elapsed, 1e-9)) // every * every)
                 step = target
@@ -257,11 +280,25 @@ def _cross_matrix(v: np.ndarray) -> np.ndarray:
                      np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
 
 
-def drift_divergence(model: Model, Pi: np.ndarray) -> np.ndarray:
-    """div_S of the drift b = ω(Π) × Π on S²_c at points Pi (..., 3), shape (...):
-    -tr([Π]_× Dω(Π)), Dω = -A + K(g_× - [Π]_× A), g = AΠ + b (module docstring)."""
+def drift_divergence(model: Model | HeavyTop, Pi: np.ndarray) -> np.ndarray:
+    """The divergence on the orbit of the drift b at states Pi (..., d), shape (...).
+
+    so(3), b = ω(Π) × Π: -tr([Π]_× Dω(Π)), Dω = -A + K(g_× - [Π]_× A), g = AΠ + b (module docstring).
+    Heavy top (states (Π, Γ)): the trace of Db in R⁶, equal to the divergence on the orbit for the
+    Liouville measure (docs/maths.md §13.4): θ(Γ·AΓ - |Γ|² tr A) for the "Gamma^2" bracket, plus
+    θ(3Π·AΠ - |Π|² tr A + 2mg Γ·χ) for "Pi.Gamma" (A = I⁻¹).
+    """
+    if isinstance(model, HeavyTop):
+        X = np.asarray(Pi, dtype=float)
+        P, G = X[..., :3], X[..., 3:]
+        a = 1.0 / model.inertia
+        tr = float(np.sum(a))
+        out = np.sum(a * G * G, axis=-1) - np.sum(G * G, axis=-1) * tr
+        if model.casimir == "Pi.Gamma":
+            out = out + 3 * np.sum(a * P * P, axis=-1) - np.sum(P * P, axis=-1) * tr + 2 * model.mg * G @ model.chi
+        return model.theta * out
     if not isinstance(model, Model):
-        raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
+        raise InvalidTypeError(f"model must be a fokker_planck.Model or HeavyTop, got {model!r}")
     coeffs = model.omega_coefficients()
     if coeffs is None:
         raise InvalidParameterError("the divergence of the drift is implemented for quadratic Hamiltonians (QuadraticHamiltonian or rigid_body)")

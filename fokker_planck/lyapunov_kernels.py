@@ -35,10 +35,15 @@ from numba import njit
 
 from .sde_kernels import (
     FASTMATH,
+    _act,
+    _act_cayley,
     _cayley,
     _cross,
     _draw_block,
     _draw_buffers,
+    _ht_coefficients,
+    _ht_generator,
+    _ht_noise_pass,
     _omega,
     _rotate,
     _so3_coefficients,
@@ -46,7 +51,8 @@ from .sde_kernels import (
     _unit_axes,
 )
 
-__all__ = ["so3_lie_trotter_tangent", "so3_strang_tangent", "so3_step_jacobian"]
+__all__ = ["so3_lie_trotter_tangent", "so3_strang_tangent", "so3_step_jacobian", "heavy_top_lie_trotter_tangent",
+           "heavy_top_strang_tangent", "heavy_top_step_jacobian"]
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -244,3 +250,238 @@ def so3_step_jacobian(P, V, dt, A, bvec, Km, xi, scheme):
                     v0, v1, v2 = _rotate(-x0, -x1, -x2, v0, v1, v2)
         P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
         V[i, 0], V[i, 1], V[i, 2] = v0, v1, v2
+
+
+# ---------------------------------------------------------------------------------
+# heavy top: state X = (Π, Γ) (n, 6), four tangent vectors (n, 4, 6) on the orbit
+# ---------------------------------------------------------------------------------
+# The drift step is the Cayley group element of the frozen generator G(X) = (ξ, u)
+# (sde_kernels._act_cayley): a = tξ, v = tu, Π' = cay(a)Π + (v + ½ a×v) × cay(a)Γ, Γ' = cay(a)Γ.
+# Its derivative in the direction (δΠ, δΓ), with (δξ, δu) = DG(X)(δΠ, δΓ) and δa = tδξ, δv = tδu:
+#   δRΠ = ∂cay(a)Π[δa, δΠ],  δRΓ = ∂cay(a)Γ[δa, δΓ],  δb = δv + ½(δa×v + a×δv),
+#   δΠ' = δRΠ + δb × RΓ + b × δRΓ,  δΓ' = δRΓ.
+# DG: δΩ = AδΠ; δξ = -δΩ - θ₂(δΠ×Ω + Π×δΩ + mg δΓ×χ); δu = -θ(δΓ×Ω + Γ×δΩ).
+# The noise action is linear in (Π, Γ) for given increments: the tangent vectors get the same map.
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _ht_dgenerator(P0, P1, P2, G0, G1, G2, dP0, dP1, dP2, dG0, dG1, dG2, H):
+    """DG(X)(δΠ, δΓ) of :func:`sde_kernels._ht_generator` (block comment above)."""
+    O0 = H[0] * P0 + H[1] * P1 + H[2] * P2
+    O1 = H[3] * P0 + H[4] * P1 + H[5] * P2
+    O2 = H[6] * P0 + H[7] * P1 + H[8] * P2
+    D0 = H[0] * dP0 + H[1] * dP1 + H[2] * dP2
+    D1 = H[3] * dP0 + H[4] * dP1 + H[5] * dP2
+    D2 = H[6] * dP0 + H[7] * dP1 + H[8] * dP2
+    w0, w1, w2 = _cross(dG0, dG1, dG2, O0, O1, O2)
+    v0, v1, v2 = _cross(G0, G1, G2, D0, D1, D2)
+    a0, a1, a2 = _cross(dP0, dP1, dP2, O0, O1, O2)
+    c0, c1, c2 = _cross(P0, P1, P2, D0, D1, D2)
+    b0, b1, b2 = _cross(dG0, dG1, dG2, H[9], H[10], H[11])
+    th, th2 = H[12], H[13]
+    return (
+        -D0 - th2 * (a0 + c0 + b0), -D1 - th2 * (a1 + c1 + b1), -D2 - th2 * (a2 + c2 + b2),
+        -th * (w0 + v0), -th * (w1 + v1), -th * (w2 + v2),
+    )
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _dact_cayley(x0, x1, x2, u0, u1, u2, dx0, dx1, dx2, du0, du1, du2, t, P0, P1, P2, G0, G1, G2, dP0, dP1, dP2, dG0, dG1, dG2):
+    """The derivative of :func:`sde_kernels._act_cayley` in (ξ, u, Π, Γ) along (δξ, δu, δΠ, δΓ)."""
+    a0, a1, a2 = t * x0, t * x1, t * x2
+    v0, v1, v2 = t * u0, t * u1, t * u2
+    da0, da1, da2 = t * dx0, t * dx1, t * dx2
+    dv0, dv1, dv2 = t * du0, t * du1, t * du2
+    RG0, RG1, RG2 = _cayley(a0, a1, a2, G0, G1, G2)
+    dRP0, dRP1, dRP2 = _dcayley(a0, a1, a2, P0, P1, P2, da0, da1, da2, dP0, dP1, dP2)
+    dRG0, dRG1, dRG2 = _dcayley(a0, a1, a2, G0, G1, G2, da0, da1, da2, dG0, dG1, dG2)
+    e0, e1, e2 = _cross(a0, a1, a2, v0, v1, v2)
+    b0, b1, b2 = v0 + 0.5 * e0, v1 + 0.5 * e1, v2 + 0.5 * e2
+    k0, k1, k2 = _cross(da0, da1, da2, v0, v1, v2)
+    l0, l1, l2 = _cross(a0, a1, a2, dv0, dv1, dv2)
+    db0, db1, db2 = dv0 + 0.5 * (k0 + l0), dv1 + 0.5 * (k1 + l1), dv2 + 0.5 * (k2 + l2)
+    q0, q1, q2 = _cross(db0, db1, db2, RG0, RG1, RG2)
+    r0, r1, r2 = _cross(b0, b1, b2, dRG0, dRG1, dRG2)
+    return dRP0 + q0 + r0, dRP1 + q1 + r1, dRP2 + q2 + r2, dRG0, dRG1, dRG2
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _ht_drift_tangent(t, x0, x1, x2, u0, u1, u2, P0, P1, P2, G0, G1, G2, d0, d1, d2, d3, d4, d5, H):
+    """δ(act_cayley(G(X), t, X)) along δX = d, with G(X) = (ξ, u) given."""
+    e0, e1, e2, e3, e4, e5 = _ht_dgenerator(P0, P1, P2, G0, G1, G2, d0, d1, d2, d3, d4, d5, H)
+    return _dact_cayley(x0, x1, x2, u0, u1, u2, e0, e1, e2, e3, e4, e5, t, P0, P1, P2, G0, G1, G2, d0, d1, d2, d3, d4, d5)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _ht_gram_schmidt(X, V, logs):
+    """Project the 4 rows of V (4, 6) on the tangent space of the orbit at X (6,) (normals (0, Γ) and
+    (Γ, Π), the gradients of |Γ|² and Π·Γ), then modified Gram–Schmidt; adds log r_jj to logs (4,)."""
+    n1 = np.zeros(6)
+    n2 = np.empty(6)
+    for c in range(3):
+        n1[3 + c] = X[3 + c]
+        n2[c], n2[3 + c] = X[3 + c], X[c]
+    s = 0.0
+    for c in range(6):
+        s += n1[c] * n1[c]
+    s = 1.0 / math.sqrt(s)
+    for c in range(6):
+        n1[c] *= s
+    s = 0.0
+    for c in range(6):
+        s += n1[c] * n2[c]
+    for c in range(6):
+        n2[c] -= s * n1[c]
+    s = 0.0
+    for c in range(6):
+        s += n2[c] * n2[c]
+    s = 1.0 / math.sqrt(s)
+    for c in range(6):
+        n2[c] *= s
+    for j in range(4):
+        s1 = 0.0
+        s2 = 0.0
+        for c in range(6):
+            s1 += n1[c] * V[j, c]
+            s2 += n2[c] * V[j, c]
+        for c in range(6):
+            V[j, c] -= s1 * n1[c] + s2 * n2[c]
+        for k in range(j):
+            s = 0.0
+            for c in range(6):
+                s += V[k, c] * V[j, c]
+            for c in range(6):
+                V[j, c] -= s * V[k, c]
+        s = 0.0
+        for c in range(6):
+            s += V[j, c] * V[j, c]
+        r = math.sqrt(s)
+        for c in range(6):
+            V[j, c] /= r
+        logs[j] += math.log(r)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def heavy_top_lie_trotter_tangent(X, T, logs, nsteps, step0, every, flush, dt, A, mgchi, theta, casimir_kind, sig, eta, rng):
+    """Lie–Trotter of the heavy top (:func:`fokker_planck.sde_kernels.heavy_top_lie_trotter`) with its
+    tangent map.  X (n, 6) the states, T (n, 4, 6) the tangent vectors, logs (n, 4); as
+    :func:`so3_lie_trotter_tangent` otherwise."""
+    sq = math.sqrt(dt)
+    k = sig.shape[0]
+    H = _ht_coefficients(A, mgchi, theta, casimir_kind)
+    for s in range(nsteps):
+        ortho = (step0 + s + 1) % every == 0 or (flush and s == nsteps - 1)
+        for i in range(X.shape[0]):
+            P0, P1, P2, G0, G1, G2 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
+            x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
+            for j in range(4):
+                T[i, j, 0], T[i, j, 1], T[i, j, 2], T[i, j, 3], T[i, j, 4], T[i, j, 5] = _ht_drift_tangent(
+                    dt, x0, x1, x2, u0, u1, u2, P0, P1, P2, G0, G1, G2, T[i, j, 0], T[i, j, 1], T[i, j, 2], T[i, j, 3], T[i, j, 4], T[i, j, 5], H)
+            P0, P1, P2, G0, G1, G2 = _act_cayley(x0, x1, x2, u0, u1, u2, dt, P0, P1, P2, G0, G1, G2)
+            x0 = x1 = x2 = u0 = u1 = u2 = 0.0
+            for jj in range(k):
+                z = rng.standard_normal() * sq
+                x0 -= sig[jj, 0] * z
+                x1 -= sig[jj, 1] * z
+                x2 -= sig[jj, 2] * z
+                u0 -= eta[jj, 0] * z
+                u1 -= eta[jj, 1] * z
+                u2 -= eta[jj, 2] * z
+            P0, P1, P2, G0, G1, G2 = _act(x0, x1, x2, u0, u1, u2, 1.0, P0, P1, P2, G0, G1, G2)
+            for j in range(4):
+                T[i, j, 0], T[i, j, 1], T[i, j, 2], T[i, j, 3], T[i, j, 4], T[i, j, 5] = _act(
+                    x0, x1, x2, u0, u1, u2, 1.0, T[i, j, 0], T[i, j, 1], T[i, j, 2], T[i, j, 3], T[i, j, 4], T[i, j, 5])
+            X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = P0, P1, P2, G0, G1, G2
+            if ortho:
+                _ht_gram_schmidt(X[i], T[i], logs[i])
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _ht_drift_tangent_pass(y0, y1, y2, y3, y4, y5, TT, m, h, H):
+    """Strang's half drift of a block (as :func:`sde_kernels._ht_drift_pass`) with the chain rule through
+    the midpoint for the tangent vectors TT (24, m): rows 6j … 6j + 5 are vector j."""
+    for i in range(m):
+        P0, P1, P2, G0, G1, G2 = y0[i], y1[i], y2[i], y3[i], y4[i], y5[i]
+        x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
+        M0, M1, M2, M3, M4, M5 = _act_cayley(x0, x1, x2, u0, u1, u2, 0.5 * h, P0, P1, P2, G0, G1, G2)
+        X0, X1, X2, U0, U1, U2 = _ht_generator(M0, M1, M2, M3, M4, M5, H)
+        y0[i], y1[i], y2[i], y3[i], y4[i], y5[i] = _act_cayley(X0, X1, X2, U0, U1, U2, h, P0, P1, P2, G0, G1, G2)
+        for j in range(4):
+            r = 6 * j
+            d0, d1, d2, d3, d4, d5 = TT[r, i], TT[r + 1, i], TT[r + 2, i], TT[r + 3, i], TT[r + 4, i], TT[r + 5, i]
+            e0, e1, e2, e3, e4, e5 = _ht_drift_tangent(0.5 * h, x0, x1, x2, u0, u1, u2, P0, P1, P2, G0, G1, G2, d0, d1, d2, d3, d4, d5, H)
+            f0, f1, f2, f3, f4, f5 = _ht_dgenerator(M0, M1, M2, M3, M4, M5, e0, e1, e2, e3, e4, e5, H)
+            TT[r, i], TT[r + 1, i], TT[r + 2, i], TT[r + 3, i], TT[r + 4, i], TT[r + 5, i] = _dact_cayley(
+                X0, X1, X2, U0, U1, U2, f0, f1, f2, f3, f4, f5, h, P0, P1, P2, G0, G1, G2, d0, d1, d2, d3, d4, d5)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def heavy_top_strang_tangent(X, T, logs, nsteps, step0, every, flush, dt, A, mgchi, theta, casimir_kind, sig, eta, rng):
+    """Strang of the heavy top (:func:`fokker_planck.sde_kernels.heavy_top_strang`) with its tangent map;
+    arguments as :func:`heavy_top_lie_trotter_tangent`."""
+    n = X.shape[0]
+    k = sig.shape[0]
+    if n == 0:
+        return
+    h = 0.5 * dt
+    H = _ht_coefficients(A, mgchi, theta, casimir_kind)
+    U, r = _unit_axes(sig, -1.0)
+    S = np.empty((6, n))
+    TT = np.empty((24, n))
+    for i in range(n):
+        for c in range(6):
+            S[c, i] = X[i, c]
+            for j in range(4):
+                TT[6 * j + c, i] = T[i, j, c]
+    B, fw, Z, SX, nbig = _draw_buffers(n, k)
+    V = np.empty((4, 6))
+    Y = np.empty(6)
+    for s in range(nsteps):
+        ortho = (step0 + s + 1) % every == 0 or (flush and s == nsteps - 1)
+        for lo in range(0, n, B):
+            m = min(B, n - lo)
+            _draw_block(rng, m, k, math.sqrt(dt), r, fw, Z, SX, nbig)
+            y0, y1, y2 = S[0, lo:lo + m], S[1, lo:lo + m], S[2, lo:lo + m]
+            y3, y4, y5 = S[3, lo:lo + m], S[4, lo:lo + m], S[5, lo:lo + m]
+            tt = TT[:, lo:lo + m]
+            _ht_drift_tangent_pass(y0, y1, y2, y3, y4, y5, tt, m, h, H)
+            for jj in range(k):
+                jb = k - 1 - jj
+                a = (U[jj, 0], U[jj, 1], U[jj, 2], r[jj], -eta[jj, 0], -eta[jj, 1], -eta[jj, 2])
+                b = (U[jb, 0], U[jb, 1], U[jb, 2], r[jb], -eta[jb, 0], -eta[jb, 1], -eta[jb, 2])
+                big = nbig[jj] > 0
+                _ht_noise_pass(y0, y1, y2, y3, y4, y5, m, fw, Z[jj], SX[:, jj], a, b, big)
+                for j in range(4):
+                    q = 6 * j
+                    _ht_noise_pass(tt[q], tt[q + 1], tt[q + 2], tt[q + 3], tt[q + 4], tt[q + 5], m, fw, Z[jj], SX[:, jj], a, b, big)
+            _ht_drift_tangent_pass(y0, y1, y2, y3, y4, y5, tt, m, h, H)
+            if ortho:
+                for i in range(m):
+                    for c in range(6):
+                        Y[c] = S[c, lo + i]
+                        for j in range(4):
+                            V[j, c] = tt[6 * j + c, i]
+                    _ht_gram_schmidt(Y, V, logs[lo + i])
+                    for c in range(6):
+                        for j in range(4):
+                            tt[6 * j + c, i] = V[j, c]
+    for i in range(n):
+        for c in range(6):
+            X[i, c] = S[c, i]
+            for j in range(4):
+                T[i, j, c] = TT[6 * j + c, i]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def heavy_top_step_jacobian(X, V, dt, A, mgchi, theta, casimir_kind, xi, eta_inc):
+    """Lie–Trotter's tangent map of one heavy-top step with given summed increments, for tests:
+    V (n, 6) ← DΦ V at X (n, 6), X ← Φ(X); the noise generator is -(xi, eta_inc) (n, 3) each."""
+    H = _ht_coefficients(A, mgchi, theta, casimir_kind)
+    for i in range(X.shape[0]):
+        P0, P1, P2, G0, G1, G2 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
+        x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
+        d = _ht_drift_tangent(dt, x0, x1, x2, u0, u1, u2, P0, P1, P2, G0, G1, G2, V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5], H)
+        P0, P1, P2, G0, G1, G2 = _act_cayley(x0, x1, x2, u0, u1, u2, dt, P0, P1, P2, G0, G1, G2)
+        n0, n1, n2, m0, m1, m2 = -xi[i, 0], -xi[i, 1], -xi[i, 2], -eta_inc[i, 0], -eta_inc[i, 1], -eta_inc[i, 2]
+        X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = _act(n0, n1, n2, m0, m1, m2, 1.0, P0, P1, P2, G0, G1, G2)
+        V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5] = _act(n0, n1, n2, m0, m1, m2, 1.0, d[0], d[1], d[2], d[3], d[4], d[5])

@@ -80,6 +80,7 @@ SYSTEMS: dict[str, SystemKind] = {
             kernels={"lie-trotter": "sde_kernels:heavy_top_lie_trotter", "strang": "sde_kernels:heavy_top_strang"},
             kernel_args="sde:heavy_top_kernel_args", drift_rates="sde:heavy_top_drift_rates",
             state_scaled_rates=True, spectral=False,
+            tangent_kernels={"lie-trotter": "lyapunov_kernels:heavy_top_lie_trotter_tangent", "strang": "lyapunov_kernels:heavy_top_strang_tangent"},
         ),
         SystemKind(
             name="so4", model="so4:SO4Model", case_kinds=("so4-rigid-body",),

@@ -219,7 +219,6 @@ def test_drift_divergence_closed_forms():
     want = -0.8 * (c * c * np.trace(A) - 6 * h.value(P) + 4 * P @ b)
     assert np.allclose(drift_divergence(cas, P), want, rtol=1e-12, atol=1e-12)
     nm = fp.Model(hamiltonian=h, noise=fp.Noise(sig), dissipation=fp.Dissipation(0.8, "noise-matched"), radius=c)
-    X = [np.cross(np.eye(3), s) * -1 for s in sig]  # [σ]_× (rows e_j × σ = -(σ × e_j))
     X = [np.array([[0, -s[2], s[1]], [s[2], 0, -s[0]], [-s[1], s[0], 0]]) for s in sig]
     M = sum(x @ (x @ A - A @ x) - (x @ A - A @ x) @ x for x in X)
     S = sig.T @ sig
@@ -309,6 +308,81 @@ def test_bad_arguments_are_refused():
         lyapunov_exponents(model, **kw, scheme="euler")
     with pytest.raises(InvalidParameterError, match="dt"):
         lyapunov_exponents(model, **{**kw, "dt": 5.0, "t_end": 10.0, "burn_in": 5.0})
-    so4 = pytest.importorskip("fokker_planck.so4")
-    with pytest.raises(TypeError):
+    with pytest.raises(InvalidTypeError):
         lyapunov_exponents(object(), **kw)
+
+
+# -- path by path: the sum against the time average of div b along the same paths ---------------------
+class _PerParticleAverage(fp.TimeAverage):
+    """A TimeAverage that keeps each particle's time average (one stream, one worker)."""
+
+    def end_chunk(self) -> None:
+        self.per_particle = self._chunk_sum[:, 0] / self._chunk_count
+        super().end_chunk()
+
+    def merge(self, other) -> None:
+        self.per_particle = other.per_particle
+        super().merge(other)
+
+
+def _paired_difference(system, *, particles, dt, t_end, burn_in, seed, scheme, record_every):
+    """Per particle, λ₁ + … + λ_q minus the time average of div_S b over [burn_in, t_end] on the same path
+    (the sampler with the same seed draws the same path): for the SDE the two are equal path by path,
+    since d log det = div b dt exactly."""
+    from functools import partial
+
+    r = lyapunov_exponents(system, particles=particles, dt=dt, t_end=t_end, burn_in=burn_in, seed=seed, scheme=scheme)
+    assert particles <= fp.sde.STREAM_SIZE
+    s = fp.sample(system, particles=particles, dt=dt, t_end=t_end, seed=seed, scheme=scheme, keep_final=False, record_every=record_every,
+                  accumulators=[partial(_PerParticleAverage, partial(drift_divergence, system), t_start=burn_in)])
+    d = r.per_particle.sum(axis=1) - s.accumulators[0].per_particle
+    print(f"sum {r.sum:.5f} ± {r.sum_standard_error:.5f}; paired difference {d.mean():.2e} ± {d.std(ddof=1) / math.sqrt(particles):.1e}")
+    return r, d
+
+
+def test_rigid_body_sum_equals_the_path_average_of_the_divergence():
+    model = rigid(1.0, 0.5)
+    r, d = _paired_difference(model, particles=500, dt=0.05, t_end=60.0, burn_in=10.0, seed=mc_seed(31), scheme="strang", record_every=1)
+    # the paired difference is far more precise than either: it removes the spread of the paths
+    assert d.std() < 0.1 * r.sum_standard_error * math.sqrt(500)
+    assert abs(d.mean()) < 4 * d.std(ddof=1) / math.sqrt(500) + 2e-4  # 2e-4: Strang's bias at dt = 0.05 (< 0.001 at 0.4)
+
+
+@pytest.mark.parametrize("casimir", ["Pi.Gamma", "Gamma^2"])
+def test_heavy_top_sum_equals_the_path_average_of_the_divergence(casimir):
+    """Four exponents on the heavy top's orbit (the paper's θ = 0.2, σ = 0.5, I = (1, 2, 3), χ = e₃)."""
+    ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=0.5 * np.eye(3), theta=0.2, casimir=casimir)
+    r, d = _paired_difference(ht, particles=200, dt=0.02, t_end=40.0, burn_in=10.0, seed=mc_seed(32), scheme="strang", record_every=1)
+    assert r.exponents.shape == (4,) and np.all(np.diff(r.exponents) < 0)
+    assert abs(d.mean()) < 4 * d.std(ddof=1) / math.sqrt(200) + 1e-3
+
+
+def test_heavy_top_tangent_map_is_the_derivative_of_the_step():
+    from fokker_planck.lyapunov_kernels import heavy_top_step_jacobian
+    from fokker_planck.sde import heavy_top_kernel_args
+
+    rng = np.random.default_rng(0)
+    for casimir in ("Pi.Gamma", "Gamma^2"):
+        ht = fp.HeavyTop(inertia=I123, chi=[0.1, 0.2, 1.0], mg=1.3, sigma=0.5 * np.eye(3), eta=0.3 * np.ones((3, 3)), theta=0.4, casimir=casimir)
+        args = heavy_top_kernel_args(ht)[:4]
+        X, V = rng.standard_normal((5, 6)), rng.standard_normal((5, 6))
+        xi, et = 0.3 * rng.standard_normal((5, 3)), 0.2 * rng.standard_normal((5, 3))
+        X1, V1 = X.copy(), V.copy()
+        heavy_top_step_jacobian(X1, V1, 0.2, *args, xi, et)
+        eps = 1e-6
+        Xp, Xm = X + eps * V, X - eps * V
+        heavy_top_step_jacobian(Xp, np.zeros_like(V), 0.2, *args, xi, et)
+        heavy_top_step_jacobian(Xm, np.zeros_like(V), 0.2, *args, xi, et)
+        assert np.max(np.abs((Xp - Xm) / (2 * eps) - V1)) < 1e-8
+        # and the divergence of the drift is the trace of its Jacobian
+        for x in X[:3]:
+            J = np.array([(ht.drift(x + eps * e) - ht.drift(x - eps * e)) / (2 * eps) for e in np.eye(6)]).T
+            assert abs(np.trace(J) - drift_divergence(ht, x)) < 1e-7
+
+
+@pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
+def test_heavy_top_base_path_is_the_samplers_to_the_bit(scheme):
+    ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=0.5 * np.eye(3), eta=0.2 * np.eye(3), theta=0.2)
+    r = lyapunov_exponents(ht, particles=300, dt=0.01, t_end=0.5, burn_in=0.1, seed=3, scheme=scheme, keep_final=True, reorthonormalise_every=7)
+    s = fp.sample(ht, particles=300, dt=0.01, t_end=0.5, seed=3, scheme=scheme)
+    assert np.array_equal(r.final, s.final)
