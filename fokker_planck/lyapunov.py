@@ -71,6 +71,8 @@ __all__ = [
 #: steps stay far from overflow and from losing the second vector to round-off for any step
 #: the drift limits allow (|λ| dt ≤ 2 per step)
 DEFAULT_REORTHONORMALISE_EVERY = 10
+#: a throughput the tangent kernels beat on one core (particle-steps/s): the run-time estimate
+NOMINAL_TANGENT_THROUGHPUT = 5e6
 #: target wall time of one compiled call (as the sampler's), so Ctrl-C and finiteness are checked
 CHUNK_SECONDS = 0.1
 
@@ -210,6 +212,11 @@ def lyapunov_exponents(
         rates = sde.drift_rates(system)
     rates.check(dt, sch, t_end)
 
+    seconds = particles * nsteps / NOMINAL_TANGENT_THROUGHPUT
+    if seconds > sde.MAX_RUN_SECONDS:
+        raise InvalidParameterError(
+            f"particles x steps = {particles} x {nsteps} would take about {seconds:.3g} s at {NOMINAL_TANGENT_THROUGHPUT:.0e} particle-steps/s, "
+            f"beyond the limit of {sde.MAX_RUN_SECONDS:g} s; expected fewer particles or a larger dt")
     kernel = _resolve_tangent_kernel(kind, scheme)
     args = kind.sampler_arguments(system)
     d = system.orbit.state_dim

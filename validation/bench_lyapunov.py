@@ -7,7 +7,7 @@ target: ≥ 8 M particle-steps/s for the rigid body).  On a shared machine the w
 depends on the load; the throughput per CPU second of the process (time.process_time) does not
 as much, and both are recorded.  Then the exponent sum of the Strang scheme
 (dt = 0.1, 4,000 particles to t = 100, burn-in 10) against exponent_sum_prediction at eight
-(θ, σ) points, with the β-off-by-5 % alternative's z.
+(θ, σ) points, with the β-off-by-5 % alternative's z; and the heavy top's four exponents.
 
 Prints its figures and writes them, with the machine, versions and load average, to
 validation/results/benchmarks-lyapunov.json.  Run:
@@ -65,6 +65,25 @@ def throughput(system, particles: int, steps: int, dt: float, repeats: int = 3) 
     return best
 
 
+def heavy_top() -> dict:
+    """The paper's heavy top (I = (1, 2, 3), χ = e₃, mg = 1, θ = 0.2, "Pi.Gamma"): throughput and the four
+    exponents at σ = 0.5 and σ = 0.1 (Strang, dt = 0.02, 1,000 particles to t = 100, burn-in 30)."""
+    out: dict = {}
+    for sigma in (0.5, 0.1):
+        ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=sigma * np.eye(3), theta=0.2)
+        r = lyapunov_exponents(ht, particles=1000, dt=0.02, t_end=100.0, burn_in=30.0, seed=1, scheme="strang")
+        out[f"sigma_{sigma}"] = {"exponents": r.exponents.tolist(), "standard_errors": r.standard_errors.tolist(), "sum": r.sum,
+                                 "sum_standard_error": r.sum_standard_error, "M_per_s": r.particle_steps_per_s / 1e6}
+    ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=0.5 * np.eye(3), theta=0.2)
+    for s in SCHEMES:
+        c = time.process_time()
+        r = lyapunov_exponents(ht, particles=20_000, dt=0.01, t_end=0.5, burn_in=0.0, seed=0, scheme=s)
+        out[f"tangent_{s}_M_per_s"] = r.particle_steps_per_s / 1e6
+        out[f"tangent_{s}_M_per_cpu_s"] = 20_000 * r.steps / (time.process_time() - c) / 1e6
+    out["run"] = {"scheme": "strang", "dt": 0.02, "particles": 1000, "t_end": 100.0, "burn_in": 30.0, "seed": 1}
+    return out
+
+
 def sums() -> list[dict]:
     out = []
     for theta, sigma in SUM_POINTS:
@@ -86,6 +105,7 @@ def main(*, with_sums: bool = True) -> dict:
     res: dict = {"provenance": provenance(), "package": str(Path(fp.__file__).parent), "load_average_at_start": os.getloadavg()}
     res["rigid_body_M_per_s"] = throughput(rigid(0.5, 0.5), 200_000, 100, 0.1)
     res["target_M_per_s"] = TARGET_M_PER_S
+    res["heavy_top"] = heavy_top()
     if with_sums:
         res["exponent_sums"] = sums()
         res["exponent_sum_run"] = {"scheme": "strang", "dt": 0.1, "particles": 4000, "t_end": 100.0, "burn_in": 10.0, "seed": 1, "lmax": 40}
@@ -104,6 +124,12 @@ if __name__ == "__main__":
         print(f"rigid body, 2e5 particles x 100 steps, {s}: tangent {v[f'tangent_{s}']:.1f} M particle-steps/s of wall time, "
               f"{v[f'tangent_{s}_per_cpu_s']:.1f} per CPU second (target >= {TARGET_M_PER_S:g}); plain sampler {v[f'plain_{s}']:.1f} "
               f"({v[f'plain_{s}_per_cpu_s']:.1f} per CPU s); tangent / plain = {v[f'tangent_over_plain_{s}']:.2f}")
+    h = r["heavy_top"]
+    print(f"heavy top, tangent sampler: lie-trotter {h['tangent_lie-trotter_M_per_s']:.1f}, strang {h['tangent_strang_M_per_s']:.1f} M particle-steps/s")
+    for sg in ("0.5", "0.1"):
+        e = h[f"sigma_{sg}"]
+        print(f"heavy top theta 0.2 sigma {sg}: exponents " + ", ".join(f"{x:+.4f}" for x in e["exponents"])
+              + f" (± {max(e['standard_errors']):.4f}); sum {e['sum']:+.4f} ± {e['sum_standard_error']:.4f}")
     for p in r.get("exponent_sums", []):
         print(f"theta {p['theta']:.1f} sigma {p['sigma']:.1f}: lambda_1 = {p['top_exponent']:+.4f} ± {p['top_standard_error']:.4f}, "
               f"sum {p['sum']:+.5f} ± {p['sum_standard_error']:.5f} vs solver {p['predicted']:+.5f} (z = {p['z']:+.2f}); "
