@@ -64,6 +64,7 @@ __all__ = [
     "compare_exponent_sum",
     "tangent_basis",
     "heavy_top_tangent_basis",
+    "heavy_top_log_liouville_density",
     "DEFAULT_REORTHONORMALISE_EVERY",
 ]
 
@@ -136,6 +137,27 @@ def heavy_top_tangent_basis(X: np.ndarray) -> np.ndarray:
     Pr = np.eye(6) - Q @ np.swapaxes(Q, 1, 2)
     _, vecs = np.linalg.eigh(Pr)
     return np.ascontiguousarray(np.swapaxes(vecs[:, :, 2:], 1, 2))
+
+
+def heavy_top_log_liouville_density(X: np.ndarray) -> np.ndarray:
+    """log |Pf ω(e_i, e_j)| at states X (n, 6) of the heavy top, shape (n,): the Liouville volume of the
+    Euclidean-orthonormal tangent basis e of :func:`heavy_top_tangent_basis`, ω the orbit's KKS form
+    ω(Lζ₁, Lζ₂) = Π·(ξ₁ × ξ₂) + Γ·(ξ₁ × u₂ - ξ₂ × u₁), Lζ = (ξ × Π + u × Γ, ξ × Γ), ζ = (ξ, u).
+
+    The exponents are measured with the Euclidean metric; along a path the log-det growth is
+    ∫ div b dt + f(X_start) - f(X_end) with this f (docs/maths.md §13.4)."""
+    X = np.asarray(X, dtype=float)
+    P, G = X[:, :3], X[:, 3:]
+    L = np.zeros((X.shape[0], 6, 6))
+    L[:, :3, :3] = -_cross_matrix(P)
+    L[:, :3, 3:] = -_cross_matrix(G)
+    L[:, 3:, :3] = -_cross_matrix(G)
+    E = heavy_top_tangent_basis(X)
+    Z = np.einsum("nab,njb->nja", np.linalg.pinv(L), E)  # preimages ζ_j = (ξ_j, u_j) of the basis (n, 4, 6)
+    xi, u = Z[..., :3], Z[..., 3:]
+    om = (np.einsum("nc,nijc->nij", P, np.cross(xi[:, :, None], xi[:, None, :]))
+          + np.einsum("nc,nijc->nij", G, np.cross(xi[:, :, None], u[:, None, :]) - np.cross(xi[:, None, :], u[:, :, None])))
+    return np.log(np.abs(om[:, 0, 1] * om[:, 2, 3] - om[:, 0, 2] * om[:, 1, 3] + om[:, 0, 3] * om[:, 1, 2]))
 
 
 def _tangent_setup(system):

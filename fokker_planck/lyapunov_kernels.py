@@ -44,15 +44,16 @@ from .sde_kernels import (
     _ht_coefficients,
     _ht_generator,
     _ht_noise_pass,
+    _noise_angle,
     _omega,
+    _rodrigues,
     _rotate,
     _so3_coefficients,
     _so3_noise_pass,
     _unit_axes,
 )
 
-__all__ = ["so3_lie_trotter_tangent", "so3_strang_tangent", "so3_step_jacobian", "heavy_top_lie_trotter_tangent",
-           "heavy_top_strang_tangent", "heavy_top_step_jacobian"]
+__all__ = ["so3_lie_trotter_tangent", "so3_strang_tangent", "heavy_top_lie_trotter_tangent", "heavy_top_strang_tangent"]
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -176,6 +177,27 @@ def _so3_drift_tangent_pass(x0, x1, x2, u0, u1, u2, w0, w1, w2, m, h, C):
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _so3_noise_tangent_pass(x0, x1, x2, u0, u1, u2, w0, w1, w2, m, fw, z, SX, a, b, exact):
+    """:func:`sde_kernels._so3_noise_pass` on the states and, with the same rotation, on u and w."""
+    if exact:
+        for i in range(m):
+            n0, n1, n2, th, t2, sr, cr = _noise_angle(fw[i], z[i], a, b)
+            s, c = th * sr, t2 * cr
+            if SX[4, i] != 0.0:
+                s, c = SX[0, i], SX[1, i]
+            x0[i], x1[i], x2[i] = _rodrigues(n0, n1, n2, s, c, x0[i], x1[i], x2[i])
+            u0[i], u1[i], u2[i] = _rodrigues(n0, n1, n2, s, c, u0[i], u1[i], u2[i])
+            w0[i], w1[i], w2[i] = _rodrigues(n0, n1, n2, s, c, w0[i], w1[i], w2[i])
+    else:
+        for i in range(m):
+            n0, n1, n2, th, t2, sr, cr = _noise_angle(fw[i], z[i], a, b)
+            s, c = th * sr, t2 * cr
+            x0[i], x1[i], x2[i] = _rodrigues(n0, n1, n2, s, c, x0[i], x1[i], x2[i])
+            u0[i], u1[i], u2[i] = _rodrigues(n0, n1, n2, s, c, u0[i], u1[i], u2[i])
+            w0[i], w1[i], w2[i] = _rodrigues(n0, n1, n2, s, c, w0[i], w1[i], w2[i])
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def so3_strang_tangent(P, T, logs, nsteps, step0, every, flush, dt, A, bvec, Km, sig, rng):
     """Strang (:func:`fokker_planck.sde_kernels.so3_strang`) with its tangent map; arguments as
     :func:`so3_lie_trotter_tangent`.  The noise passes of the states are the sampler's own; the
@@ -206,9 +228,7 @@ def so3_strang_tangent(P, T, logs, nsteps, step0, every, flush, dt, A, bvec, Km,
                 a = (Ua[jj, 0], Ua[jj, 1], Ua[jj, 2], r[jj])
                 b = (Ua[jb, 0], Ua[jb, 1], Ua[jb, 2], r[jb])
                 big = nbig[jj] > 0
-                _so3_noise_pass(x0, x1, x2, m, fw, Z[jj], SX[:, jj], a, b, big)
-                _so3_noise_pass(u0, u1, u2, m, fw, Z[jj], SX[:, jj], a, b, big)
-                _so3_noise_pass(w0, w1, w2, m, fw, Z[jj], SX[:, jj], a, b, big)
+                _so3_noise_tangent_pass(x0, x1, x2, u0, u1, u2, w0, w1, w2, m, fw, Z[jj], SX[:, jj], a, b, big)
             _so3_drift_tangent_pass(x0, x1, x2, u0, u1, u2, w0, w1, w2, m, h, C)
             if ortho:
                 for i in range(m):
@@ -219,37 +239,6 @@ def so3_strang_tangent(P, T, logs, nsteps, step0, every, flush, dt, A, bvec, Km,
     for i in range(n):
         for c in range(3):
             P[i, c], T[i, 0, c], T[i, 1, c] = S[c, i], S[3 + c, i], S[6 + c, i]
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def so3_step_jacobian(P, V, dt, A, bvec, Km, xi, scheme):
-    """The tangent map of one step with a given noise increment, for tests: V (n, 3) ← DΦ V at
-    P (n, 3), P ← Φ(P); xi (n, 3) the summed increments Σ_i σ_i ΔW_i of Lie–Trotter (scheme 0),
-    or (scheme 1) one rotation vector applied between the Strang half drifts."""
-    C = _so3_coefficients(A, bvec, Km)
-    h = 0.5 * dt
-    for i in range(P.shape[0]):
-        p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
-        v0, v1, v2 = V[i, 0], V[i, 1], V[i, 2]
-        x0, x1, x2 = xi[i, 0], xi[i, 1], xi[i, 2]
-        if scheme == 0:
-            o0, o1, o2 = _omega(p0, p1, p2, C)
-            v0, v1, v2 = _drift_tangent(dt, p0, p1, p2, o0, o1, o2, v0, v1, v2, C)
-            p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
-            p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
-            v0, v1, v2 = _rotate(-x0, -x1, -x2, v0, v1, v2)
-        else:
-            for half in range(2):
-                o0, o1, o2 = _omega(p0, p1, p2, C)
-                m0, m1, m2 = _cayley(0.5 * h * o0, 0.5 * h * o1, 0.5 * h * o2, p0, p1, p2)
-                q0, q1, q2 = _omega(m0, m1, m2, C)
-                v0, v1, v2 = _midpoint_tangent(h, p0, p1, p2, o0, o1, o2, m0, m1, m2, q0, q1, q2, v0, v1, v2, C)
-                p0, p1, p2 = _cayley(h * q0, h * q1, h * q2, p0, p1, p2)
-                if half == 0:
-                    p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
-                    v0, v1, v2 = _rotate(-x0, -x1, -x2, v0, v1, v2)
-        P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
-        V[i, 0], V[i, 1], V[i, 2] = v0, v1, v2
 
 
 # ---------------------------------------------------------------------------------
@@ -470,18 +459,3 @@ def heavy_top_strang_tangent(X, T, logs, nsteps, step0, every, flush, dt, A, mgc
             X[i, c] = S[c, i]
             for j in range(4):
                 T[i, j, c] = TT[6 * j + c, i]
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def heavy_top_step_jacobian(X, V, dt, A, mgchi, theta, casimir_kind, xi, eta_inc):
-    """Lie–Trotter's tangent map of one heavy-top step with given summed increments, for tests:
-    V (n, 6) ← DΦ V at X (n, 6), X ← Φ(X); the noise generator is -(xi, eta_inc) (n, 3) each."""
-    H = _ht_coefficients(A, mgchi, theta, casimir_kind)
-    for i in range(X.shape[0]):
-        P0, P1, P2, G0, G1, G2 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
-        x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
-        d = _ht_drift_tangent(dt, x0, x1, x2, u0, u1, u2, P0, P1, P2, G0, G1, G2, V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5], H)
-        P0, P1, P2, G0, G1, G2 = _act_cayley(x0, x1, x2, u0, u1, u2, dt, P0, P1, P2, G0, G1, G2)
-        n0, n1, n2, m0, m1, m2 = -xi[i, 0], -xi[i, 1], -xi[i, 2], -eta_inc[i, 0], -eta_inc[i, 1], -eta_inc[i, 2]
-        X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = _act(n0, n1, n2, m0, m1, m2, 1.0, P0, P1, P2, G0, G1, G2)
-        V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5] = _act(n0, n1, n2, m0, m1, m2, 1.0, d[0], d[1], d[2], d[3], d[4], d[5])

@@ -23,6 +23,7 @@ from fokker_planck.lyapunov import (
     compare_exponent_sum,
     drift_divergence,
     exponent_sum_prediction,
+    heavy_top_log_liouville_density,
     lyapunov_exponents,
     tangent_basis,
 )
@@ -80,28 +81,38 @@ def linearised_drift_real_parts(model, Pi):
 
 
 # -- the tangent map ------------------------------------------------------------------------------
+def one_step_derivative_error(system, scheme, X, V, dt, seed):
+    """max |finite difference of the kernel's step along V - the kernel's tangent map of V| for states X
+    (n, d) and directions V (n, d) (not tangent to the orbit: the maps are those of the ambient space).
+    The three calls draw the same increments (same seed), and no Gram–Schmidt is done (every > 1)."""
+    from fokker_planck.lyapunov import _resolve_tangent_kernel
+    from fokker_planck.systems import system_kind
+
+    kind = system_kind(system)
+    kernel = _resolve_tangent_kernel(kind, scheme)
+    args = kind.sampler_arguments(system)
+    q = 2 if X.shape[1] == 3 else 4
+    eps = 1e-6
+    out = []
+    for x in (X, X + eps * V, X - eps * V):
+        x = x.copy()
+        T = np.repeat(V[:, None, :], q, axis=1)
+        kernel(x, T, np.zeros((X.shape[0], q)), 1, 0, 2, False, dt, *args, np.random.Generator(np.random.SFC64(seed)))
+        out.append((x, T[:, 0]))
+    # central differences: error O(eps²·|D³Φ|) + round-off O(1e-16/eps)
+    return np.max(np.abs((out[1][0] - out[2][0]) / (2 * eps) - out[0][1]))
+
+
 @pytest.mark.parametrize("form", ["casimir", "noise-matched"])
 def test_tangent_map_is_the_derivative_of_the_step(form):
-    from fokker_planck.lyapunov_kernels import so3_step_jacobian
-
     A = np.array([[1.0, 0.2, 0.0], [0.2, 0.5, 0.1], [0.0, 0.1, 1 / 3]])
     model = fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=A, field=np.array([0.1, -0.2, 0.3])),
-                     noise=fp.Noise(np.array([[0.5, 0.1, 0.0], [0.0, 0.3, 0.2]])), dissipation=fp.Dissipation(0.7, form))
-    args = so3_kernel_args(model)[:3]
+                     noise=fp.Noise(np.array([[0.5, 0.1, 0.0], [0.0, 0.3, 0.2], [1.5, 0.0, 0.0]])), dissipation=fp.Dissipation(0.7, form))
     rng = np.random.default_rng(1)
-    P = rng.standard_normal((6, 3))
-    P /= np.linalg.norm(P, axis=1, keepdims=True)
-    V = rng.standard_normal((6, 3))
-    xi = 0.3 * rng.standard_normal((6, 3))
-    eps = 1e-6
-    for scheme in (0, 1):
-        P1, V1 = P.copy(), V.copy()
-        so3_step_jacobian(P1, V1, 0.3, *args, xi, scheme)
-        Pp, Pm = P + eps * V, P - eps * V
-        so3_step_jacobian(Pp, np.zeros_like(V), 0.3, *args, xi, scheme)
-        so3_step_jacobian(Pm, np.zeros_like(V), 0.3, *args, xi, scheme)
-        # central differences: error O(eps²·|D³Φ|) + round-off O(1e-16/eps)
-        assert np.max(np.abs((Pp - Pm) / (2 * eps) - V1)) < 1e-8
+    P = fp.uniform_on_sphere(rng, 40)
+    V = rng.standard_normal((40, 3))
+    for scheme in ("lie-trotter", "strang"):  # dt = 0.3: noise angles 1.5·√0.3 ≈ 0.8, some beyond Strang's series (|θ| > 1)
+        assert one_step_derivative_error(model, scheme, P, V, 0.3, seed=4) < 1e-8
 
 
 @pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
@@ -333,54 +344,81 @@ def _paired_difference(system, *, particles, dt, t_end, burn_in, seed, scheme, r
 
     r = lyapunov_exponents(system, particles=particles, dt=dt, t_end=t_end, burn_in=burn_in, seed=seed, scheme=scheme)
     assert particles <= fp.sde.STREAM_SIZE
-    s = fp.sample(system, particles=particles, dt=dt, t_end=t_end, seed=seed, scheme=scheme, keep_final=False, record_every=record_every,
-                  accumulators=[partial(_PerParticleAverage, partial(drift_divergence, system), t_start=burn_in)])
+    s = fp.sample(system, particles=particles, dt=dt, t_end=t_end, seed=seed, scheme=scheme, record_every=record_every,
+                  snapshot_times=[burn_in], accumulators=[partial(_PerParticleAverage, partial(drift_divergence, system), t_start=burn_in)])
     d = r.per_particle.sum(axis=1) - s.accumulators[0].per_particle
+    if isinstance(system, fp.HeavyTop):  # Euclidean against Liouville volume at both ends of the window (§13.4)
+        f = heavy_top_log_liouville_density
+        d -= (f(s.snapshots[burn_in]) - f(s.final)) / (r.t_end - r.burn_in)
     print(f"sum {r.sum:.5f} ± {r.sum_standard_error:.5f}; paired difference {d.mean():.2e} ± {d.std(ddof=1) / math.sqrt(particles):.1e}")
     return r, d
 
 
+def _first_order(pairs, resolved=8.0):
+    """(slope, its standard error) of log|d| against log dt from two (dt, differences) pairs, each mean
+    at least ``resolved`` standard errors from 0."""
+    (dt1, d1), (dt2, d2) = pairs
+    m1, m2 = d1.mean(), d2.mean()
+    s1, s2 = d1.std(ddof=1) / math.sqrt(d1.size), d2.std(ddof=1) / math.sqrt(d2.size)
+    assert abs(m1) > resolved * s1 and abs(m2) > resolved * s2 and np.sign(m1) == np.sign(m2)  # the difference is resolved
+    return math.log(m1 / m2) / math.log(dt1 / dt2), math.hypot(s1 / m1, s2 / m2) / math.log(dt1 / dt2)
+
+
 def test_rigid_body_sum_equals_the_path_average_of_the_divergence():
+    """Path by path, Lie–Trotter's log det growth differs from ∫ div b dt by O(dt) (measured -0.0066, -0.0034
+    at dt = 0.1, 0.05 with errors 1e-4, 5e-5: slope 1 to 0.03); Strang's agrees within its error bar
+    (the paired difference is about 300 times more precise than the sum itself)."""
     model = rigid(1.0, 0.5)
-    r, d = _paired_difference(model, particles=500, dt=0.05, t_end=60.0, burn_in=10.0, seed=mc_seed(31), scheme="strang", record_every=1)
-    # the paired difference is far more precise than either: it removes the spread of the paths
+    seed = mc_seed(31)
+    lt = [(dt, _paired_difference(model, particles=500, dt=dt, t_end=60.0, burn_in=10.0, seed=seed, scheme="lie-trotter", record_every=1)[1])
+          for dt in (0.1, 0.05)]
+    slope, se = _first_order(lt)
+    assert abs(slope - 1) < 4 * se and se < 0.1
+    r, d = _paired_difference(model, particles=500, dt=0.05, t_end=60.0, burn_in=10.0, seed=seed, scheme="strang", record_every=1)
     assert d.std() < 0.1 * r.sum_standard_error * math.sqrt(500)
-    assert abs(d.mean()) < 4 * d.std(ddof=1) / math.sqrt(500) + 2e-4  # 2e-4: Strang's bias at dt = 0.05 (< 0.001 at 0.4)
+    assert abs(d.mean()) < 4 * d.std(ddof=1) / math.sqrt(500)
 
 
-@pytest.mark.parametrize("casimir", ["Pi.Gamma", "Gamma^2"])
+@pytest.mark.parametrize("casimir", ["Pi.Gamma", pytest.param("Gamma^2", marks=pytest.mark.slow)])
 def test_heavy_top_sum_equals_the_path_average_of_the_divergence(casimir):
-    """Four exponents on the heavy top's orbit (the paper's θ = 0.2, σ = 0.5, I = (1, 2, 3), χ = e₃)."""
+    """Four exponents on the heavy top's orbit (the paper's θ = 0.2, σ = 0.5, I = (1, 2, 3), χ = e₃).  With
+    the Liouville correction, the Lie–Trotter sum minus the path average of div b is O(dt) (measured
+    0.00472 ± 0.00006, 0.00232 ± 0.00003 at dt = 0.01, 0.005 for Pi.Gamma)."""
     ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=0.5 * np.eye(3), theta=0.2, casimir=casimir)
-    r, d = _paired_difference(ht, particles=200, dt=0.02, t_end=40.0, burn_in=10.0, seed=mc_seed(32), scheme="strang", record_every=1)
-    assert r.exponents.shape == (4,) and np.all(np.diff(r.exponents) < 0)
-    assert abs(d.mean()) < 4 * d.std(ddof=1) / math.sqrt(200) + 1e-3
+    runs = [_paired_difference(ht, particles=400, dt=dt, t_end=40.0, burn_in=10.0, seed=mc_seed(32), scheme="lie-trotter", record_every=1)
+            for dt in (0.01, 0.005)]
+    assert all(r.exponents.shape == (4,) and np.all(np.diff(r.exponents) < 0) for r, _ in runs)
+    slope, se = _first_order([(0.01, runs[0][1]), (0.005, runs[1][1])])
+    assert abs(slope - 1) < 4 * se and se < 0.1
 
 
-def test_heavy_top_tangent_map_is_the_derivative_of_the_step():
-    from fokker_planck.lyapunov_kernels import heavy_top_step_jacobian
-    from fokker_planck.sde import heavy_top_kernel_args
+@pytest.mark.slow
+@pytest.mark.parametrize("casimir", ["Pi.Gamma", "Gamma^2"])
+def test_heavy_top_strang_sum_equals_the_path_average_of_the_divergence(casimir):
+    """Strang's paired difference is second order: at dt = 0.01 below 1 % of Lie–Trotter's (measured 8e-7 and
+    1.6e-6 against 0.0047 and 0.0028)."""
+    ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=0.5 * np.eye(3), theta=0.2, casimir=casimir)
+    kw = dict(particles=400, dt=0.01, t_end=40.0, burn_in=10.0, seed=mc_seed(33), record_every=1)
+    _, d_lt = _paired_difference(ht, scheme="lie-trotter", **kw)
+    _, d_st = _paired_difference(ht, scheme="strang", **kw)
+    assert abs(d_st.mean()) < 0.01 * abs(d_lt.mean()) and abs(d_lt.mean()) > 8 * d_lt.std(ddof=1) / math.sqrt(400)
 
+
+@pytest.mark.parametrize("scheme", ["lie-trotter", pytest.param("strang", marks=pytest.mark.slow)])
+def test_heavy_top_tangent_map_is_the_derivative_of_the_step(scheme):
     rng = np.random.default_rng(0)
     for casimir in ("Pi.Gamma", "Gamma^2"):
         ht = fp.HeavyTop(inertia=I123, chi=[0.1, 0.2, 1.0], mg=1.3, sigma=0.5 * np.eye(3), eta=0.3 * np.ones((3, 3)), theta=0.4, casimir=casimir)
-        args = heavy_top_kernel_args(ht)[:4]
-        X, V = rng.standard_normal((5, 6)), rng.standard_normal((5, 6))
-        xi, et = 0.3 * rng.standard_normal((5, 3)), 0.2 * rng.standard_normal((5, 3))
-        X1, V1 = X.copy(), V.copy()
-        heavy_top_step_jacobian(X1, V1, 0.2, *args, xi, et)
-        eps = 1e-6
-        Xp, Xm = X + eps * V, X - eps * V
-        heavy_top_step_jacobian(Xp, np.zeros_like(V), 0.2, *args, xi, et)
-        heavy_top_step_jacobian(Xm, np.zeros_like(V), 0.2, *args, xi, et)
-        assert np.max(np.abs((Xp - Xm) / (2 * eps) - V1)) < 1e-8
+        X, V = rng.standard_normal((20, 6)), rng.standard_normal((20, 6))
+        assert one_step_derivative_error(ht, scheme, X, V, 0.05, seed=5) < 1e-8
         # and the divergence of the drift is the trace of its Jacobian
+        eps = 1e-6
         for x in X[:3]:
             J = np.array([(ht.drift(x + eps * e) - ht.drift(x - eps * e)) / (2 * eps) for e in np.eye(6)]).T
             assert abs(np.trace(J) - drift_divergence(ht, x)) < 1e-7
 
 
-@pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
+@pytest.mark.parametrize("scheme", ["lie-trotter", pytest.param("strang", marks=pytest.mark.slow)])  # (Strang's compile: 13 s)
 def test_heavy_top_base_path_is_the_samplers_to_the_bit(scheme):
     ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=0.5 * np.eye(3), eta=0.2 * np.eye(3), theta=0.2)
     r = lyapunov_exponents(ht, particles=300, dt=0.01, t_end=0.5, burn_in=0.1, seed=3, scheme=scheme, keep_final=True, reorthonormalise_every=7)
