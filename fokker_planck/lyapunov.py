@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -57,6 +57,7 @@ from .systems import system_kind
 __all__ = [
     "LyapunovResult",
     "lyapunov_exponents",
+    "combine_lyapunov_results",
     "ExponentSumPrediction",
     "exponent_sum_prediction",
     "drift_divergence",
@@ -86,8 +87,9 @@ class LyapunovResult:
     (q = the orbit's dimension); ``standard_errors`` (q,) their CLT standard errors over
     particles; ``per_particle`` (N, q); ``sum`` and ``sum_standard_error`` of λ₁ + … + λ_q (per
     particle, then averaged); the run: ``burn_in`` (discarded time), ``t_end``, ``dt``,
-    ``steps``, ``reorthonormalise_every``, ``scheme``, ``seed``, ``particles``;
-    ``final`` (N, d) the final states when kept (None otherwise).
+    ``steps``, ``reorthonormalise_every``, ``scheme``, ``seed``, ``particles`` (of the case; N is
+    fewer when only some ``streams`` ran); ``final`` (N, d) the final states when kept (None
+    otherwise); ``streams`` the stream indices whose particles these are, in order.
     """
 
     exponents: np.ndarray
@@ -107,6 +109,7 @@ class LyapunovResult:
     particle_steps_per_s: float
     message: str
     final: np.ndarray | None = field(default=None, repr=False)
+    streams: tuple[int, ...] = ()
 
     @property
     def top(self) -> float:
@@ -184,6 +187,7 @@ def lyapunov_exponents(
     reorthonormalise_every: int = DEFAULT_REORTHONORMALISE_EVERY,
     initial: np.ndarray | Callable[[np.random.Generator, int], np.ndarray] | str = "uniform",
     keep_final: bool = False,
+    streams: Sequence[int] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> LyapunovResult:
     """The Lyapunov exponents of ``scheme`` for ``system`` (module docstring).
@@ -191,6 +195,9 @@ def lyapunov_exponents(
     ``burn_in`` (≥ 0, < t_end, a whole number of steps) is run but not counted;
     ``initial`` as for :func:`fokker_planck.sde.sample` ("uniform", an array (N, d) or
     ``f(rng, n)``).  The step is checked against the drift's limits as the sampler checks it.
+    ``streams``: run only these stream indices (of :data:`~fokker_planck.sde.STREAM_SIZE` particles
+    each; default all), for splitting a large ensemble over workers — the per-particle numbers
+    are those of the full run, and :func:`combine_lyapunov_results` joins the parts.
     ``progress(done, particles)`` is called after each stream.
     """
     from . import sde
@@ -242,11 +249,18 @@ def lyapunov_exponents(
     kernel = _resolve_tangent_kernel(kind, scheme)
     args = kind.sampler_arguments(system)
     d = system.orbit.state_dim
-    logs_all = np.empty((particles, q))
-    final = np.empty((particles, d)) if keep_final else None
     n_streams = (particles + sde.STREAM_SIZE - 1) // sde.STREAM_SIZE
+    if streams is None:
+        todo = tuple(range(n_streams))
+    else:
+        todo = tuple(sorted({integer("stream", st, minimum=0) for st in streams}))
+        if not todo or todo[-1] >= n_streams:
+            raise InvalidParameterError(f"streams must be a non-empty set of indices in [0, {n_streams}) for {particles} particles "
+                                        f"({sde.STREAM_SIZE} per stream), got {list(streams)!r}")
+    logs_parts, final_parts = [], []
+    done = 0
     t0 = time.perf_counter()
-    for s in range(n_streams):
+    for s in todo:
         lo, hi = s * sde.STREAM_SIZE, min(particles, (s + 1) * sde.STREAM_SIZE)
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(s,))))
         X = np.array(init(rng, lo, hi), dtype=float, order="C", copy=True)
@@ -272,27 +286,68 @@ def lyapunov_exponents(
                 if target - step == chunk:
                     chunk = max(every, int(chunk * CHUNK_SECONDS / max(elapsed, 1e-9)) // every * every)
                 step = target
-        logs_all[lo:hi] = logs
+        logs_parts.append(logs)
         if keep_final:
-            final[lo:hi] = X
+            final_parts.append(X)
+        done += hi - lo
         if progress is not None:
-            progress(hi, particles)
+            progress(done, particles)
     wall = time.perf_counter() - t0
-    t_acc = (nsteps - nburn) * dt
-    lam = logs_all / t_acc
-    mean = lam.mean(axis=0)
-    se = lam.std(axis=0, ddof=1) / math.sqrt(particles)
+    lam = np.concatenate(logs_parts) / ((nsteps - nburn) * dt)
+    return _result(lam, burn_in=nburn * dt, t_end=nsteps * dt, dt=dt, steps=nsteps, every=every, scheme=scheme, seed=seed,
+                   particles=particles, streams=todo, wall=wall, final=np.concatenate(final_parts) if keep_final else None)
+
+
+def _result(lam, *, burn_in, t_end, dt, steps, every, scheme, seed, particles, streams, wall, final) -> LyapunovResult:
+    """The statistics of per-particle exponents lam (N, q) as a :class:`LyapunovResult`."""
+    from .sde import get_sde_scheme
+
+    n = lam.shape[0]
+    if n < 2:
+        raise InvalidParameterError(f"the error bars need at least 2 particles, got {n}")
     total = lam.sum(axis=1)
-    sum_se = float(total.std(ddof=1) / math.sqrt(particles))
-    msg = (f"{particles} particles x {nsteps} steps of {scheme} (dt = {dt:g}), burn-in {nburn * dt:g} discarded, exponents averaged "
-           f"over t in [{nburn * dt:g}, {nsteps * dt:g}] (finite-time bias O(1/{t_acc:g})); Gram-Schmidt every {every} steps; "
-           f"error bars: CLT over particles; these are the exponents of the scheme (bias O(dt^{sch.weak_order}) from the SDE's)")
+    t_acc = t_end - burn_in
+    part = "" if n == particles else f" (streams {_ranges(streams)} of the {particles})"
+    msg = (f"{n} particles{part} x {steps} steps of {scheme} (dt = {dt:g}), burn-in {burn_in:g} discarded, exponents averaged "
+           f"over t in [{burn_in:g}, {t_end:g}] (finite-time bias O(1/{t_acc:g})); Gram-Schmidt every {every} steps; "
+           f"error bars: CLT over particles; these are the exponents of the scheme (bias O(dt^{get_sde_scheme(scheme).weak_order}) from the SDE's)")
     return LyapunovResult(
-        exponents=mean, standard_errors=se, per_particle=lam, sum=float(total.mean()), sum_standard_error=sum_se,
-        burn_in=nburn * dt, t_end=nsteps * dt, dt=dt, steps=nsteps, reorthonormalise_every=every, scheme=scheme, seed=seed,
-        particles=particles, wall_time_s=wall, particle_steps_per_s=particles * nsteps / wall if wall > 0 else math.inf,
-        message=msg, final=final,
+        exponents=lam.mean(axis=0), standard_errors=lam.std(axis=0, ddof=1) / math.sqrt(n), per_particle=lam, sum=float(total.mean()),
+        sum_standard_error=float(total.std(ddof=1) / math.sqrt(n)), burn_in=burn_in, t_end=t_end, dt=dt, steps=steps,
+        reorthonormalise_every=every, scheme=scheme, seed=seed, particles=particles, wall_time_s=wall,
+        particle_steps_per_s=n * steps / wall if wall > 0 else math.inf, message=msg, final=final, streams=tuple(streams),
     )
+
+
+def _ranges(ix) -> str:
+    ix = list(ix)
+    return f"{ix[0]}" if len(ix) == 1 else f"{ix[0]}-{ix[-1]}" if ix == list(range(ix[0], ix[-1] + 1)) else ",".join(map(str, ix))
+
+
+def combine_lyapunov_results(results: Sequence[LyapunovResult]) -> LyapunovResult:
+    """One result from runs of disjoint streams of the same case (``lyapunov_exponents(..., streams=...)``
+    on several workers): the per-particle exponents in stream order, so the numbers are those of one
+    run over the union of the streams, to the bit.  Wall time: the sum of the runs'."""
+    results = list(results)
+    if not results or not all(isinstance(r, LyapunovResult) for r in results):
+        raise InvalidTypeError("results must be a non-empty sequence of LyapunovResult")
+    keys = ("burn_in", "t_end", "dt", "steps", "reorthonormalise_every", "scheme", "seed", "particles")
+    first = results[0]
+    for r in results[1:]:
+        bad = [k for k in keys if getattr(r, k) != getattr(first, k)]
+        if bad:
+            raise InvalidParameterError(f"results of different runs cannot be combined: they differ in {', '.join(bad)}")
+    streams = [s for r in results for s in r.streams]
+    if len(set(streams)) != len(streams):
+        raise InvalidParameterError(f"results overlap in streams {sorted(s for s in set(streams) if streams.count(s) > 1)}")
+    order = sorted(range(len(results)), key=lambda i: results[i].streams[0])
+    lam = np.concatenate([results[i].per_particle for i in order])
+    final = None
+    if all(r.final is not None for r in results):
+        final = np.concatenate([results[i].final for i in order])
+    return _result(lam, burn_in=first.burn_in, t_end=first.t_end, dt=first.dt, steps=first.steps, every=first.reorthonormalise_every,
+                   scheme=first.scheme, seed=first.seed, particles=first.particles, streams=sorted(streams),
+                   wall=sum(r.wall_time_s for r in results), final=final)
 
 
 def _resolve_tangent_kernel(kind, scheme: str):

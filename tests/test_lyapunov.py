@@ -148,6 +148,24 @@ def test_chunking_does_not_change_a_bit_and_orthonormalisation_only_round_off(sc
     assert np.max(np.abs(out[0][1] - out[2][1])) < 1e-12  # QR every step or every 4: the same products
 
 
+def test_streams_split_and_combined_give_the_same_numbers():
+    from fokker_planck.lyapunov import combine_lyapunov_results
+
+    model = rigid(0.5, 0.5)
+    kw = dict(particles=2 * 4096 + 100, dt=0.1, t_end=2.0, burn_in=0.5, seed=5, keep_final=True)
+    whole = lyapunov_exponents(model, **kw)
+    parts = [lyapunov_exponents(model, **kw, streams=[2]), lyapunov_exponents(model, **kw, streams=[0, 1])]
+    assert parts[0].per_particle.shape == (100, 2) and "streams 2" in parts[0].message
+    both = combine_lyapunov_results(parts)
+    assert both.streams == (0, 1, 2) == whole.streams
+    assert np.array_equal(both.per_particle, whole.per_particle) and np.array_equal(both.final, whole.final)
+    assert both.sum == whole.sum and np.array_equal(both.standard_errors, whole.standard_errors)
+    with pytest.raises(InvalidParameterError, match="overlap"):
+        combine_lyapunov_results([parts[1], parts[1]])
+    with pytest.raises(InvalidParameterError, match="streams"):
+        lyapunov_exponents(model, **kw, streams=[3])
+
+
 def test_isometric_dynamics_have_zero_exponents_to_round_off():
     """h = b·Π and θ = 0: every step is a rigid rotation, so both exponents vanish per particle."""
     model = fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=np.array([0.3, -1.0, 0.5])),
