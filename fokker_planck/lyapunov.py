@@ -83,7 +83,8 @@ CHUNK_SECONDS = 0.1
 class LyapunovResult:
     """The outcome of :func:`lyapunov_exponents`.
 
-    ``exponents`` (q,) the mean over particles of the finite-time exponents, largest first
+    ``exponents`` (q,) the mean over particles of the finite-time exponents in Gram–Schmidt order,
+    which is largest first once the window is long enough (the message says when it is not yet)
     (q = the orbit's dimension); ``standard_errors`` (q,) their CLT standard errors over
     particles; ``per_particle`` (N, q); ``sum`` and ``sum_standard_error`` of λ₁ + … + λ_q (per
     particle, then averaged); the run: ``burn_in`` (discarded time), ``t_end``, ``dt``,
@@ -308,11 +309,15 @@ def _result(lam, *, burn_in, t_end, dt, steps, every, scheme, seed, particles, s
     total = lam.sum(axis=1)
     t_acc = t_end - burn_in
     part = "" if n == particles else f" (streams {_ranges(streams)} of the {particles})"
+    mean, se = lam.mean(axis=0), lam.std(axis=0, ddof=1) / math.sqrt(n)
+    unordered = np.any(np.diff(mean) > 2 * np.hypot(se[1:], se[:-1]))
+    warn = "; NOT YET ORDERED (an exponent exceeds the one before it by 2 standard errors): use a longer window" if unordered else ""
     msg = (f"{n} particles{part} x {steps} steps of {scheme} (dt = {dt:g}), burn-in {burn_in:g} discarded, exponents averaged "
            f"over t in [{burn_in:g}, {t_end:g}] (finite-time bias O(1/{t_acc:g})); Gram-Schmidt every {every} steps; "
-           f"error bars: CLT over particles; these are the exponents of the scheme (bias O(dt^{get_sde_scheme(scheme).weak_order}) from the SDE's)")
+           f"error bars: CLT over particles; these are the exponents of the scheme (bias O(dt^{get_sde_scheme(scheme).weak_order}) from the SDE's)"
+           + warn)
     return LyapunovResult(
-        exponents=lam.mean(axis=0), standard_errors=lam.std(axis=0, ddof=1) / math.sqrt(n), per_particle=lam, sum=float(total.mean()),
+        exponents=mean, standard_errors=se, per_particle=lam, sum=float(total.mean()),
         sum_standard_error=float(total.std(ddof=1) / math.sqrt(n)), burn_in=burn_in, t_end=t_end, dt=dt, steps=steps,
         reorthonormalise_every=every, scheme=scheme, seed=seed, particles=particles, wall_time_s=wall,
         particle_steps_per_s=n * steps / wall if wall > 0 else math.inf, message=msg, final=final, streams=tuple(streams),

@@ -49,7 +49,6 @@ from .sde_kernels import (
     _rodrigues,
     _rotate,
     _so3_coefficients,
-    _so3_noise_pass,
     _unit_axes,
 )
 
