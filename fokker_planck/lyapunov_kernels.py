@@ -1,4 +1,4 @@
-"""Compiled (numba) kernels of the tangent dynamics of the so(3) schemes (docs/maths.md §13).
+"""Compiled (numba) kernels of the tangent dynamics of the sampler's schemes, so(3) and the heavy top (docs/maths.md §13).
 
 Each kernel advances the states exactly as its scheme's kernel in :mod:`fokker_planck.sde_kernels`
 does (the same inline building blocks, the same draws from the stream's Generator in the same
