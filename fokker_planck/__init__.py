@@ -48,6 +48,8 @@ _LAZY = {
     "Orbit": "orbits", "Sphere": "orbits", "SpherePair": "orbits", "HeavyTopOrbit": "orbits",
     "SYSTEMS": "systems", "system_kind": "systems",
     "StateObservables": "observables",
+    "lyapunov_exponents": "lyapunov", "LyapunovResult": "lyapunov", "combine_lyapunov_results": "lyapunov",
+    "exponent_sum_prediction": "lyapunov", "compare_exponent_sum": "lyapunov",
     "Magnet": "magnets", "MagnetModel": "magnets", "MagnetProblem": "magnets", "UniaxialAnisotropy": "magnets",
     "CubicAnisotropy": "magnets", "TensorAnisotropy": "magnets",
 }
@@ -91,4 +93,5 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
     from .orbits import HeavyTopOrbit, Orbit, Sphere, SpherePair  # noqa: F401
     from .systems import SYSTEMS, system_kind  # noqa: F401
     from .observables import StateObservables  # noqa: F401
+    from .lyapunov import LyapunovResult, combine_lyapunov_results, compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents  # noqa: F401
     from .magnets import CubicAnisotropy, Magnet, MagnetModel, MagnetProblem, TensorAnisotropy, UniaxialAnisotropy  # noqa: F401

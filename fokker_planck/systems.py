@@ -37,7 +37,9 @@ class SystemKind:
     kernel's coefficient arrays; ``drift_rates``: (system, scales) -> :class:`~fokker_planck.sde.DriftRates`;
     ``state_scaled_rates``: the rates grow with the states (checked again during a run);
     ``spectral``: the Fokker–Planck solver applies; ``problem``: its problem class (what
-:class:`~fokker_planck.problem.FokkerPlanckProblem` builds); ``case_kinds``: its [system] kinds.
+    :class:`~fokker_planck.problem.FokkerPlanckProblem` builds); ``case_kinds``: its [system] kinds;
+    ``tangent_kernels``: SDE scheme name -> the kernel of that scheme with its tangent map
+    (:mod:`fokker_planck.lyapunov`), empty where the exponents are not implemented.
     """
 
     name: str
@@ -49,6 +51,7 @@ class SystemKind:
     state_scaled_rates: bool = False
     spectral: bool = True
     problem: str = ""
+    tangent_kernels: dict[str, str] = field(default_factory=dict)
 
     @property
     def model_class(self) -> type:
@@ -81,12 +84,14 @@ SYSTEMS: dict[str, SystemKind] = {
             name="so3", model="model:Model", case_kinds=("rigid-body", "quadratic"),
             kernels={"lie-trotter": "sde_kernels:so3_lie_trotter", "strang": "sde_kernels:so3_strang"},
             kernel_args="sde:so3_kernel_args", drift_rates="sde:so3_drift_rates", problem="problem:FokkerPlanckProblem",
+            tangent_kernels={"lie-trotter": "lyapunov_kernels:so3_lie_trotter_tangent", "strang": "lyapunov_kernels:so3_strang_tangent"},
         ),
         SystemKind(
             name="heavy-top", model="model:HeavyTop", case_kinds=("heavy-top",),
             kernels={"lie-trotter": "sde_kernels:heavy_top_lie_trotter", "strang": "sde_kernels:heavy_top_strang"},
             kernel_args="sde:heavy_top_kernel_args", drift_rates="sde:heavy_top_drift_rates",
             state_scaled_rates=True, spectral=False,
+            tangent_kernels={"lie-trotter": "lyapunov_kernels:heavy_top_lie_trotter_tangent", "strang": "lyapunov_kernels:heavy_top_strang_tangent"},
         ),
         SystemKind(
             name="so4", model="so4:SO4Model", case_kinds=("so4-rigid-body",),
