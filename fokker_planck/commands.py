@@ -472,8 +472,11 @@ def cmd_plot(args) -> dict:
     sol = d / "solution.npz"
     if not sol.is_file():
         raise UsageError(f"{str(d)!r} has no solution.npz; expected the output directory of 'fokker-planck solve'")
-    with np.load(sol, allow_pickle=False) as probe:
-        orbit = str(probe["orbit"]) if "orbit" in probe.files else "sphere"
+    try:
+        with np.load(sol, allow_pickle=False) as probe:
+            orbit = str(probe["orbit"]) if "orbit" in probe.files else "sphere"
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        orbit = "sphere"  # _load_npz reports what is wrong with the file, in one line
     if orbit == "sphere-pair":
         from .so4_commands import figure_from_solution
 
