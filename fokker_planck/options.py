@@ -38,7 +38,8 @@ TIME_SCHEME_NAMES = ("bdf2", "cnab2", "crank-nicolson", "imex-euler", "implicit-
 #: the keys of :data:`fokker_planck.sde.SDE_SCHEMES`
 SDE_SCHEME_NAMES = ("lie-trotter", "strang")
 SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body")
-VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top")
+#: the keys of :data:`fokker_planck.validation.STRATEGIES`
+VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top", "exponent-sum")
 #: the file that marks a directory as an output of this tool (:class:`fokker_planck.files.OutputDirectory`)
 OUTPUT_MARKER = ".fokker-planck-output"
 #: observables recorded by an evolution (:func:`fokker_planck.evolution.observables`), in CSV order

@@ -20,6 +20,7 @@ invariant      so4        steady state on S² × S²: solver vs exact (when know
                           χ²), the orbit kept, the law of n₊·n₋ (figure)
 transient      so4        from the uniform law: at each time, iid samples' products of
                           harmonics vs the SDIRK3-evolved density
+exponent-sum   so3        Σλ of the tangent dynamics vs the exact sum from the solver's E∞h
 =============  =========  =================================================================
 
 "systems" are names of :data:`fokker_planck.systems.SYSTEMS`.  :func:`strategy_for` picks a
@@ -305,6 +306,34 @@ def _so4_transient(case: Case, out: Path | None, tag: str) -> Outcome:
     return Outcome(checks=checks, info=info, figures=figures, timings=timings)
 
 
+# -- the sum of the Lyapunov exponents: sampler (tangent dynamics) vs solver (E∞h) --------------------
+def _exponent_sum(case: Case, out: Path | None, tag: str) -> Outcome:
+    """Σλ of the scheme from the tangent dynamics (CLT over particles) against the exact sum of the SDE
+    from the spectral steady state (docs/maths.md §13): a two-sided z-test, Holm-controlled with the
+    report's other statistical checks.  The scheme's dt bias is not in the error bar: the case's dt
+    must make it small (Strang: O(dt²)); the check's detail states dt and the scheme."""
+    from ..lyapunov import compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents
+
+    mc, model = case["monte-carlo"], case.system
+    timings: dict[str, float] = {}
+    ts = time.perf_counter()
+    pred = exponent_sum_prediction(model, lmax=case["solver"]["lmax"], tol=case["solver"]["tol"])
+    timings["solver_s"] = time.perf_counter() - ts
+    checks: list[Check] = [Check(name="solver: exponent-sum prediction converged (E∞h at two degrees)", kind="deterministic",
+                                 statistic=pred.error, dof=None, p_value=None, tolerance=case["solver"]["tol"], passed=bool(pred.converged),
+                                 detail=pred.message)]
+    ts = time.perf_counter()
+    r = lyapunov_exponents(model, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, burn_in=case.burn_in, seed=mc["seed"], scheme=mc["scheme"])
+    timings["sampler_s"] = time.perf_counter() - ts
+    cmp = compare_exponent_sum(r, pred)
+    checks.append(Check(name="sampler exponent sum vs solver prediction (two-sided z-test)", kind="statistical", statistic=cmp.z, dof=None,
+                        p_value=cmp.p_value, detail=cmp.message, extra={"sampled": cmp.sampled, "standard_error": cmp.standard_error, "predicted": cmp.predicted}))
+    info = {"particles": r.particles, "dt": r.dt, "t_end": r.t_end, "burn_in": r.burn_in, "scheme": r.scheme, "seed": r.seed,
+            "exponents": list(map(float, r.exponents)), "standard_errors": list(map(float, r.standard_errors)), "sum": r.sum,
+            "sum_standard_error": r.sum_standard_error, "predicted_sum": pred.value, "mean_energy": pred.mean_energy, "lmax": pred.lmax}
+    return Outcome(checks=checks, info=info, figures={}, timings=timings)
+
+
 # -- the registry ------------------------------------------------------------------------------
 STRATEGIES: dict[str, Strategy] = {
     s.name: s
@@ -313,6 +342,7 @@ STRATEGIES: dict[str, Strategy] = {
         Strategy(name="transient", runs={"so3": _transient, "so4": _so4_transient}),
         Strategy(name="energy-law", runs={"so3": _energy_law}),
         Strategy(name="heavy-top", runs={"heavy-top": _heavy_top}),
+        Strategy(name="exponent-sum", runs={"so3": _exponent_sum}),
     )
 }
 
