@@ -377,17 +377,28 @@ def drift_divergence(model: Model | HeavyTop, Pi: np.ndarray) -> np.ndarray:
     Liouville measure (docs/maths.md §13.4): θ(Γ·AΓ - |Γ|² tr A) for the "Gamma^2" bracket, plus
     θ(3Π·AΠ - |Π|² tr A + 2mg Γ·χ) for "Pi.Gamma" (A = I⁻¹).
     """
-    if isinstance(model, HeavyTop):
-        X = np.asarray(Pi, dtype=float)
-        P, G = X[..., :3], X[..., 3:]
-        a = 1.0 / model.inertia
-        tr = float(np.sum(a))
-        out = np.sum(a * G * G, axis=-1) - np.sum(G * G, axis=-1) * tr
-        if model.casimir == "Pi.Gamma":
-            out = out + 3 * np.sum(a * P * P, axis=-1) - np.sum(P * P, axis=-1) * tr + 2 * model.mg * G @ model.chi
-        return model.theta * out
-    if not isinstance(model, Model):
-        raise InvalidTypeError(f"model must be a fokker_planck.Model or HeavyTop, got {model!r}")
+    from .systems import resolve, system_kind
+
+    kind = system_kind(model)
+    if not kind.drift_divergence:
+        raise InvalidTypeError(f"the divergence of the drift is implemented for the so(3) and heavy-top systems, not {kind.name}")
+    return resolve(kind.drift_divergence)(model, Pi)
+
+
+def heavy_top_drift_divergence(model: HeavyTop, Pi: np.ndarray) -> np.ndarray:
+    """:func:`drift_divergence` of the heavy top (states (Π, Γ), (..., 6))."""
+    X = np.asarray(Pi, dtype=float)
+    P, G = X[..., :3], X[..., 3:]
+    a = 1.0 / model.inertia
+    tr = float(np.sum(a))
+    out = np.sum(a * G * G, axis=-1) - np.sum(G * G, axis=-1) * tr
+    if model.casimir == "Pi.Gamma":
+        out = out + 3 * np.sum(a * P * P, axis=-1) - np.sum(P * P, axis=-1) * tr + 2 * model.mg * G @ model.chi
+    return model.theta * out
+
+
+def so3_drift_divergence(model: Model, Pi: np.ndarray) -> np.ndarray:
+    """:func:`drift_divergence` of an so(3) model (states (..., 3))."""
     coeffs = model.omega_coefficients()
     if coeffs is None:
         raise InvalidParameterError("the divergence of the drift is implemented for quadratic Hamiltonians (QuadraticHamiltonian or rigid_body)")

@@ -21,10 +21,11 @@ from dataclasses import dataclass, field
 
 from .errors import InvalidTypeError
 
-__all__ = ["SystemKind", "SYSTEMS", "system_kind", "case_system_kind"]
+__all__ = ["SystemKind", "SYSTEMS", "system_kind", "case_system_kind", "resolve"]
 
 
-def _resolve(ref: str):
+def resolve(ref: str):
+    """The object a registry entry names as ``"module:attribute"`` (a module of this package)."""
     module, _, attr = ref.partition(":")
     return getattr(importlib.import_module(f".{module}", __package__), attr)
 
@@ -39,7 +40,8 @@ class SystemKind:
     ``spectral``: the Fokker–Planck solver applies; ``problem``: its problem class (what
     :class:`~fokker_planck.problem.FokkerPlanckProblem` builds); ``case_kinds``: its [system] kinds;
     ``tangent_kernels``: SDE scheme name -> the kernel of that scheme with its tangent map
-    (:mod:`fokker_planck.lyapunov`), empty where the exponents are not implemented.
+    (:mod:`fokker_planck.lyapunov`), empty where the exponents are not implemented;
+    ``drift_divergence``: the divergence of the drift on the orbit (the exponent sum's integrand).
     """
 
     name: str
@@ -52,20 +54,21 @@ class SystemKind:
     spectral: bool = True
     problem: str = ""
     tangent_kernels: dict[str, str] = field(default_factory=dict)
+    drift_divergence: str = ""
 
     @property
     def model_class(self) -> type:
-        return _resolve(self.model)
+        return resolve(self.model)
 
     def kernel(self, scheme: str):
         """The compiled kernel of ``scheme`` for this system (imports numba on first use)."""
-        return _resolve(self.kernels[scheme])
+        return resolve(self.kernels[scheme])
 
     def sampler_arguments(self, system) -> tuple:
-        return _resolve(self.kernel_args)(system)
+        return resolve(self.kernel_args)(system)
 
     def rates(self, system, **scales):
-        return _resolve(self.drift_rates)(system, **scales)
+        return resolve(self.drift_rates)(system, **scales)
 
     @property
     def problem_class(self) -> type:
@@ -74,7 +77,7 @@ class SystemKind:
             from .errors import InvalidParameterError
 
             raise InvalidParameterError(f"the {self.name} system has no spectral Fokker–Planck solver (its orbit is not compact): sample it instead")
-        return _resolve(self.problem)
+        return resolve(self.problem)
 
 
 SYSTEMS: dict[str, SystemKind] = {
@@ -85,6 +88,7 @@ SYSTEMS: dict[str, SystemKind] = {
             kernels={"lie-trotter": "sde_kernels:so3_lie_trotter", "strang": "sde_kernels:so3_strang"},
             kernel_args="sde:so3_kernel_args", drift_rates="sde:so3_drift_rates", problem="problem:FokkerPlanckProblem",
             tangent_kernels={"lie-trotter": "lyapunov_kernels:so3_lie_trotter_tangent", "strang": "lyapunov_kernels:so3_strang_tangent"},
+            drift_divergence="lyapunov:so3_drift_divergence",
         ),
         SystemKind(
             name="heavy-top", model="model:HeavyTop", case_kinds=("heavy-top",),
@@ -92,6 +96,7 @@ SYSTEMS: dict[str, SystemKind] = {
             kernel_args="sde:heavy_top_kernel_args", drift_rates="sde:heavy_top_drift_rates",
             state_scaled_rates=True, spectral=False,
             tangent_kernels={"lie-trotter": "lyapunov_kernels:heavy_top_lie_trotter_tangent", "strang": "lyapunov_kernels:heavy_top_strang_tangent"},
+            drift_divergence="lyapunov:heavy_top_drift_divergence",
         ),
         SystemKind(
             name="so4", model="so4:SO4Model", case_kinds=("so4-rigid-body",),
