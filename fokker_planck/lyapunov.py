@@ -356,9 +356,9 @@ def combine_lyapunov_results(results: Sequence[LyapunovResult]) -> LyapunovResul
 
 
 def _resolve_tangent_kernel(kind, scheme: str):
-    from .systems import _resolve
+    from .systems import resolve
 
-    return _resolve(kind.tangent_kernels[scheme])
+    return resolve(kind.tangent_kernels[scheme])
 
 
 # -- the exact sum ----------------------------------------------------------------------------
