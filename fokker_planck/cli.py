@@ -156,6 +156,14 @@ def _add_overrides(p: argparse.ArgumentParser, keys: Sequence[str]) -> None:
         g.add_argument(_flag(k), dest=k, default=None, metavar=_METAVAR[kind], help=f"[{sec}] {key}")
 
 
+def _add_figure_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("figures")
+    g.add_argument("--format", dest="formats", default="png", metavar="FMT[,FMT]", help="figure files: png, pdf, svg, comma-separated (default png)")
+    g.add_argument("--scale", choices=("auto", "linear", "log"), default="auto",
+                   help="colour scale of the densities; auto (default): log when max P / min P > 1e3, else linear")
+    g.add_argument("--log", dest="scale", action="store_const", const="log", help="log colour scale (same as --scale log)")
+
+
 def _given_options(args) -> dict[str, str]:
     """dest -> the text typed, for the override options given."""
     return {k: getattr(args, k) for k in _OVERRIDES if getattr(args, k, None) is not None}
@@ -192,6 +200,7 @@ def _parser() -> argparse.ArgumentParser:
     mode.add_argument("--direct", action="store_true", help="solve for the steady state directly (sparse LU)")
     s.add_argument("--no-plot", action="store_true", help="skip the figures")
     _add_overrides(s, ["lmax", "method", "theta", "sigma", "radius", "t_end"])
+    _add_figure_options(s)
     s.set_defaults(func="solve")
 
     s = sub.add_parser("spectrum", parents=[common], help="slowest eigenvalues and the relaxation time", epilog=EXAMPLES["spectrum"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -217,6 +226,7 @@ def _parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("plot", parents=[common], help="figures of a solution directory", epilog=EXAMPLES["plot"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("dir")
+    _add_figure_options(s)
     s.set_defaults(func="plot")
     return p
 

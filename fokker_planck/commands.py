@@ -177,6 +177,7 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
 # -- commands -----------------------------------------------------------------------
 def cmd_solve(args) -> dict:
     case = _case(args.case, args)
+    _figure_formats(args)  # a bad --format is refused before any work
     if not case.kind.spectral:
         raise UsageError(f"{case.source}: kind = {case['system']['kind']!r} has no spectral solver (its orbit is not compact); it works with 'sample' and 'validate'")
     if args.direct:
@@ -223,7 +224,6 @@ def cmd_solve(args) -> dict:
 
 def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> dict:
     from .basis import SpectralLayout
-    from .plotting import plot_density, plot_observables
 
     solver, tsec = case["solver"], case["time"]
     t0 = time.perf_counter()
@@ -291,12 +291,11 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["parameters"] = run_parameters(case, command="solve", direct=evolution is None, steady=steady)
     summary["system"] = case.system.describe()
+    summary["reference"] = _reference_values(case, problem, evolution is not None)
     summary["provenance"] = provenance()
-    if not args.no_plot:
-        plot_density(b.points, problem.density(x), d / "density.png", title=f"{case.name}, t = {t_final:g}")
-        if history is not None:
-            plot_observables(history, d / "observables.png")
     write_json(d / "summary.json", summary)
+    if not args.no_plot:  # from the files just written: the figures 'plot' draws again
+        _so3_figures(d, snapshots=False, formats=_figure_formats(args), scale=getattr(args, "scale", "auto"))
     if steady and evolution is not None and not summary["reached_steady_state"]:
         _not_converged(summary, f"the t_end cap ({case.origin('time', 't_end')}) was reached before the steady-state criterion; raise --t-end: {r.message}")
     elif not summary["converged"]:
@@ -310,6 +309,35 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
         + f"; wrote {d}"
     )
     return summary
+
+
+def _reference_values(case: Case, problem, evolution: bool) -> dict:
+    """Exact values the figures draw as reference lines (summary.json ``reference``): the
+    exact ⟨h⟩ of the invariant law (None when no exact law is known) and, for an evolution,
+    Re λ₁ of the slowest mode of the generator (None when the eigensolver does not converge)."""
+    ref: dict[str, Any] = {"exact_mean_energy": None, "slowest_eigenvalue": None}
+    if problem.exact is not None:
+        ref["exact_mean_energy"] = float(problem.exact.expectation(case.system.hamiltonian.value))
+    if evolution:
+        try:
+            s = problem.spectrum(k=1)
+            if s.converged:
+                ref["slowest_eigenvalue"] = float(np.real(s.eigenvalues[0]))
+        except FokkerPlanckError:
+            pass
+    return ref
+
+
+def _figure_formats(args) -> tuple[str, ...]:
+    """The formats of --format (png by default), or a usage error naming the option."""
+    from .plotting import FORMATS
+
+    text = getattr(args, "formats", None) or "png"
+    formats = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise UsageError(f"--format {text}: expected formats among {', '.join(FORMATS)}, separated by commas")
+    return formats
 
 
 def cmd_spectrum(args) -> dict:
@@ -465,15 +493,50 @@ def _load_observables(path: Path) -> dict[str, np.ndarray]:
     return {k: data[:, i] for i, k in enumerate(OBSERVABLE_NAMES)}
 
 
-def cmd_plot(args) -> dict:
-    from .plotting import plot_density, plot_observables
+def _so3_figures(d: Path, *, snapshots: bool, formats: Sequence[str] = ("png",), scale: str = "auto", foreign_check: bool = False) -> list[Path]:
+    """The figures of an so(3) solve directory, drawn from its files by
+    :func:`fokker_planck.plotting.solution_figures`: ``solve`` calls it on what it has just
+    written, ``plot`` on what it finds, so both draw the same figures; ``snapshots`` adds one
+    figure per snapshots/t=*.npz.  Returns the files written."""
+    from .plotting import figure_paths, solution_figures
 
+    z = _load_npz(d / "solution.npz", ("points", "density", "nlat", "nphi", "time"))
+    try:
+        nlat, nphi = int(z["nlat"]), int(z["nphi"])
+        grids = [(z["points"].reshape(nlat, nphi, 3), z["density"].reshape(nlat, nphi), d / "density.png", float(z["time"]))]
+        for snap in sorted((d / "snapshots").glob("t=*.npz")) if snapshots and (d / "snapshots").is_dir() else []:
+            s = _load_npz(snap, ("points", "density", "time"))
+            grids.append((s["points"].reshape(nlat, nphi, 3), s["density"].reshape(nlat, nphi), snap.with_suffix(".png"), float(s["time"])))
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{d}: the solution files do not fit their grid ({exc}); expected the output of 'fokker-planck solve'") from None
+    obs = d / "observables.csv"
+    history = _load_observables(obs) if obs.is_file() else None
+    summary = None
+    if (d / "summary.json").is_file():
+        try:
+            summary = json.loads((d / "summary.json").read_text())
+        except (OSError, ValueError, UnicodeDecodeError) as exc:
+            raise UsageError(f"{d / 'summary.json'}: not a summary written by 'fokker-planck solve' ({exc})") from None
+    if foreign_check:
+        targets = [p for g in grids for p in figure_paths(g[2], formats)]
+        if history is not None and history["time"].size > 1:
+            targets += figure_paths(d / "observables.png", formats)
+        foreign = foreign_files(d, targets)
+        if foreign:
+            raise UsageError(f"{str(foreign[0])!r} exists and fokker-planck did not write it; it is not overwritten (move it away first)")
+    return solution_figures(d, densities=grids, history=history, summary=summary, formats=formats, scale=scale)
+
+
+def cmd_plot(args) -> dict:
     d = Path(args.dir)
     sol = d / "solution.npz"
     if not sol.is_file():
         raise UsageError(f"{str(d)!r} has no solution.npz; expected the output directory of 'fokker-planck solve'")
-    with np.load(sol, allow_pickle=False) as probe:
-        orbit = str(probe["orbit"]) if "orbit" in probe.files else "sphere"
+    try:
+        with np.load(sol, allow_pickle=False) as probe:
+            orbit = str(probe["orbit"]) if "orbit" in probe.files else "sphere"
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise UsageError(f"{sol}: cannot read it as a solution file ({type(exc).__name__}: {exc}); expected a file written by 'fokker-planck solve'") from None
     if orbit == "sphere-pair":
         from .so4_commands import figure_from_solution
 
@@ -486,23 +549,6 @@ def cmd_plot(args) -> dict:
         made = [figure_from_solution(z, target, f"{d.name}, t = {float(z['time']):g}")]
         record_files(d, made)
         return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
-    z = _load_npz(sol, ("points", "density", "nlat", "nphi", "time"))
-    try:
-        nlat, nphi = int(z["nlat"]), int(z["nphi"])
-        grids = [(z["points"].reshape(nlat, nphi, 3), z["density"].reshape(nlat, nphi), d / "density.png", f"t = {float(z['time']):g}")]
-        for snap in sorted((d / "snapshots").glob("t=*.npz")) if (d / "snapshots").is_dir() else []:
-            s = _load_npz(snap, ("points", "density"))
-            grids.append((s["points"].reshape(nlat, nphi, 3), s["density"].reshape(nlat, nphi), snap.with_suffix(".png"), snap.stem))
-    except (TypeError, ValueError) as exc:
-        raise UsageError(f"{d}: the solution files do not fit their grid ({exc}); expected the output of 'fokker-planck solve'") from None
-    obs = d / "observables.csv"
-    history = _load_observables(obs) if obs.is_file() else None
-    targets = [g[2] for g in grids] + ([d / "observables.png"] if history is not None and history["time"].size > 1 else [])
-    foreign = foreign_files(d, targets)
-    if foreign:
-        raise UsageError(f"{str(foreign[0])!r} exists and fokker-planck did not write it; it is not overwritten (move it away first)")
-    made = [plot_density(points, density, path, title=title) for points, density, path, title in grids]
-    if history is not None and history["time"].size > 1:
-        made.append(plot_observables(history, d / "observables.png"))
+    made = _so3_figures(d, snapshots=True, formats=_figure_formats(args), scale=getattr(args, "scale", "auto"), foreign_check=True)
     record_files(d, made)
     return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
