@@ -454,7 +454,7 @@ def cmd_validate(args) -> dict:
     cases = [_case(c, args) for c in args.cases]
     out = _output(args, args.cases)
     with out as d:
-        report = validate_cases(cases, out=d, mode="full" if args.full else "quick", progress=not args.json and sys.stderr.isatty())
+        report = validate_cases(cases, out=d, mode="full" if args.full else "quick", progress=not args.json)
     lines = []
     for c in report["cases"]:
         own = [k for k in c["checks"] if k["kind"] != "claim"]
