@@ -328,6 +328,7 @@ def parse_case(raw: dict, *, source: str = "<case>", name: str | None = None, op
 
 
 def load_case(path: str | Path) -> Case:
+    """Read and check a case file (TOML): a :class:`Case` with every default filled in, or a CaseError naming the file, key and value at fault."""
     p = Path(path)
     try:
         text = p.read_bytes().decode("utf-8")

@@ -176,6 +176,7 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
 
 # -- commands -----------------------------------------------------------------------
 def cmd_solve(args) -> dict:
+    """``fokker-planck solve``: evolve the case's initial density (or solve for the steady state with --direct) and write solution.npz, summary.json, observables.csv, the snapshots and the figures."""
     case = _case(args.case, args)
     _figure_formats(args)  # a bad --format is refused before any work
     if not case.kind.spectral:
@@ -341,6 +342,7 @@ def _figure_formats(args) -> tuple[str, ...]:
 
 
 def cmd_spectrum(args) -> dict:
+    """``fokker-planck spectrum``: the slowest eigenvalues of the generator and the relaxation time 1/|Re λ₁| (nothing is written)."""
     case = _case(args.case, args)
     if not case.kind.spectral:
         raise UsageError(f"{case.source}: the relaxation spectrum needs the spectral solver, which kind = {case['system']['kind']!r} does not have")
@@ -377,6 +379,7 @@ _MC_KEYS = tuple(("monte-carlo", k) for k in ("particles", "dt", "t_end", "seed"
 
 
 def cmd_sample(args) -> dict:
+    """``fokker-planck sample``: Monte Carlo of the case's SDE; writes samples.npz (final states, snapshots) and summary.json (time averages with standard errors and ESS)."""
     from functools import partial
 
     from .observables import StateObservables
@@ -449,6 +452,7 @@ def cmd_sample(args) -> dict:
 
 
 def cmd_validate(args) -> dict:
+    """``fokker-planck validate``: the validation of each case (solver vs sampler vs exact law) into report.json and report.html; status 1 if a check fails."""
     from .validation import claim_verdict, validate_cases
 
     cases = [_case(c, args) for c in args.cases]
@@ -528,6 +532,7 @@ def _so3_figures(d: Path, *, snapshots: bool, formats: Sequence[str] = ("png",),
 
 
 def cmd_plot(args) -> dict:
+    """``fokker-planck plot``: (re)draw the figures of a solve directory from its files, the same figures ``solve`` draws."""
     d = Path(args.dir)
     sol = d / "solution.npz"
     if not sol.is_file():

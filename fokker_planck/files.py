@@ -67,10 +67,12 @@ def jsonable(x):
 
 
 def write_json(path: Path, obj: dict) -> None:
+    """Write ``obj`` as indented JSON (numpy values converted by :func:`jsonable`, NaN refused) atomically to ``path``."""
     atomic_write_bytes(path, (json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n").encode())
 
 
 def write_npz(path: Path, **arrays) -> None:
+    """Write the named ``arrays`` as an uncompressed .npz file atomically to ``path`` (a reader never sees half of it)."""
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())

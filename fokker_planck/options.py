@@ -128,6 +128,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
 
 
 def schema_text() -> str:
+    """The case-file keys as text, one per line under its [section]: key, expected value, default and help (the epilogue of ``fokker-planck --help``)."""
     lines = []
     for sec, keys in SCHEMA.items():
         lines.append(f"[{sec}]")

@@ -25,6 +25,7 @@ def available_memory_bytes() -> int:
 
 
 def format_bytes(n: float) -> str:
+    """A byte count for a reader, in binary units: 512 B, 3.5 KiB, 1.2 GiB."""
     for unit, size in (("TiB", 1 << 40), ("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
         if n >= size:
             return f"{n / size:.3g} {unit}"

@@ -143,6 +143,7 @@ SDE_SCHEMES: dict[str, SDEScheme] = {
 
 
 def get_sde_scheme(name: str) -> SDEScheme:
+    """The SDE scheme registered as ``name`` in :data:`SDE_SCHEMES`, or an InvalidParameterError listing the valid names."""
     try:
         return SDE_SCHEMES[name]
     except (KeyError, TypeError):

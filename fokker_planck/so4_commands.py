@@ -116,6 +116,7 @@ def solve_so4(d: Path, args, case, problem, steady: bool, direct: bool) -> dict:
 
 
 def spectrum_so4(case, problem, k: int) -> dict:
+    """``fokker-planck spectrum`` on S² × S²: the ``k`` slowest eigenvalues of the generator and the relaxation time, as the summary dict the command line prints."""
     try:
         s = problem.spectrum(k=k)
     except SolverError:

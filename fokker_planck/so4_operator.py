@@ -107,6 +107,7 @@ def so4_memory_bytes(lmax: int, *, krylov_vectors: int = KRYLOV_VECTORS) -> floa
 
 
 def max_so4_lmax_for_memory(*, krylov_vectors: int = KRYLOV_VECTORS) -> int:
+    """The largest degree per sphere whose S² × S² solve (:func:`so4_memory_bytes` with ``krylov_vectors``) fits in the available memory (at least 2, at most 512)."""
     have = available_memory_bytes()
     L = 2
     while so4_memory_bytes(L + 1, krylov_vectors=krylov_vectors) <= have and L < 512:
