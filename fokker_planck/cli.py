@@ -5,6 +5,7 @@
     fokker-planck sample CASE --out DIR
     fokker-planck validate CASE... --out DIR [--full]
     fokker-planck plot DIR
+    fokker-planck compare SOLVE_DIR SAMPLE_DIR [--out DIR]
 
 Every input (case file, options, values) is checked, and the problem built, before the
 output directory is touched; the directory is written aside and put in place at the end
@@ -223,6 +224,15 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--full", action="store_true", help="full mode (paper-size runs); default quick")
     _add_overrides(s, ["particles", "seed", "lmax"])
     s.set_defaults(func="validate")
+
+    s = sub.add_parser("compare", parents=[common], help="a steady-state solve and a sample of the same case side by side",
+                       epilog="example:\n  fokker-planck compare runs/paper runs/mc --out runs/compare\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("solve_dir", metavar="SOLVE_DIR")
+    s.add_argument("sample_dir", metavar="SAMPLE_DIR")
+    s.add_argument("--out", default=None, help="directory for compare.json and the figure (default: print only)")
+    s.add_argument("--force", action="store_true", help=_FORCE_HELP)
+    s.add_argument("--format", dest="formats", default="png", metavar="FMT[,FMT]", help="figure files: png, pdf, svg, comma-separated (default png)")
+    s.set_defaults(func="compare")
 
     s = sub.add_parser("plot", parents=[common], help="figures of a solution directory", epilog=EXAMPLES["plot"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("dir")

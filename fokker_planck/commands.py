@@ -25,7 +25,7 @@ from .files import OutputDirectory, foreign_files, jsonable, record_files, write
 from .options import OBSERVABLE_NAMES
 from .provenance import provenance
 
-__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
+__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "cmd_compare", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
 
 #: version of the layout of solution.npz and of the snapshot files (README "Output files")
 SOLUTION_FORMAT_VERSION = 1
@@ -557,3 +557,25 @@ def cmd_plot(args) -> dict:
     made = _so3_figures(d, snapshots=True, formats=_figure_formats(args), scale=getattr(args, "scale", "auto"), foreign_check=True)
     record_files(d, made)
     return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
+
+
+def cmd_compare(args) -> dict:
+    """``fokker-planck compare``: a steady-state solve and a sample of the same case side by
+    side (:mod:`fokker_planck.compare`); status 1 when a z-score is beyond its Holm bound."""
+    from .compare import compare_figure, compare_runs, compare_text
+
+    formats = _figure_formats(args)
+    out = _output(args, [args.solve_dir, args.sample_dir]) if args.out else None
+    try:
+        result = compare_runs(Path(args.solve_dir), Path(args.sample_dir))
+    except FokkerPlanckError as exc:
+        raise UsageError(str(exc)) from None
+    if out is not None:
+        from .plotting import save
+
+        with out as d:
+            write_json(d / "compare.json", result)
+            save(compare_figure(result), d / "compare.png", formats=formats)
+    result["_text"] = compare_text(result) + (f"\nwrote {out.target}" if out is not None else "")
+    result["_status"] = EXIT_OK if result["passed"] else EXIT_VALIDATION_FAILED
+    return result
