@@ -317,4 +317,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run as `python -m fokker_planck.cli`: use the package's module, whose UsageError the commands raise
+    from fokker_planck.cli import main as _main
+
+    sys.exit(_main())
