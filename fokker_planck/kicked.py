@@ -51,8 +51,8 @@ from numba import njit
 
 from .arguments import integer, real
 from .errors import InvalidParameterError, InvalidTypeError
-from .model import Model
-from .sde_kernels import _cayley, _omega, _rotate, _so3_coefficients
+from .model import HeavyTop, Model
+from .sde_kernels import _act, _act_cayley, _cayley, _ht_coefficients, _ht_generator, _omega, _rotate, _so3_coefficients
 
 __all__ = [
     "KickedRigidBody",
@@ -66,6 +66,7 @@ __all__ = [
     "kicked_attractors",
     "CommonNoiseResult",
     "common_noise_lie_trotter",
+    "common_noise_heavy_top",
 ]
 
 
@@ -268,6 +269,20 @@ def _common_noise_lt(P, xi, dt, A, bvec, Km):
             p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
             p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
             P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
+
+
+@njit(cache=True)
+def _common_noise_ht(X, xi, dt, A, mgchi, theta, casimir_kind):
+    """Heavy-top Lie–Trotter steps with common generators xi (nsteps, 6) = (Σ σ_i ΔW_i, Σ η_i ΔW_i):
+    the Cayley drift action, then the exact action of -xi (the operations of heavy_top_lie_trotter)."""
+    H = _ht_coefficients(A, mgchi, theta, casimir_kind)
+    for s in range(xi.shape[0]):
+        for i in range(X.shape[0]):
+            P0, P1, P2, G0, G1, G2 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
+            x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
+            P0, P1, P2, G0, G1, G2 = _act_cayley(x0, x1, x2, u0, u1, u2, dt, P0, P1, P2, G0, G1, G2)
+            P0, P1, P2, G0, G1, G2 = _act(-xi[s, 0], -xi[s, 1], -xi[s, 2], -xi[s, 3], -xi[s, 4], -xi[s, 5], 1.0, P0, P1, P2, G0, G1, G2)
+            X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = P0, P1, P2, G0, G1, G2
 
 
 # ---------------------------------------------------------------------------------------------
@@ -607,3 +622,30 @@ def common_noise_lie_trotter(model: Model, initial: np.ndarray, *, dt: float, st
         if m in marks:
             snaps[m] = P.copy()
     return CommonNoiseResult(final=P, snapshots=snaps, increments=dW, dt=dt)
+
+
+def common_noise_heavy_top(model: HeavyTop, initial: np.ndarray, *, dt: float, steps: int, seed: int,
+                           snapshot_steps=()) -> CommonNoiseResult:
+    """The heavy top's Lie–Trotter step (:func:`fokker_planck.sde_kernels.heavy_top_lie_trotter`) for the
+    bodies ``initial`` (N, 6) = (Π, Γ), all driven by one noise path ΔW ~ N(0, dt) from ``default_rng(seed)``."""
+    if not isinstance(model, HeavyTop):
+        raise InvalidTypeError(f"model must be a HeavyTop, got {type(model).__name__}")
+    dt = real("dt", dt, minimum=0.0, strict=True)
+    steps = integer("steps", steps, minimum=0)
+    k = model.sigma.shape[0]
+    dW = np.random.default_rng(integer("seed", seed, minimum=0)).standard_normal((steps, k)) * math.sqrt(dt)
+    xi = np.ascontiguousarray(np.hstack([dW @ model.sigma, dW @ model.eta])) if k else np.zeros((steps, 6))
+    X = np.array(initial, dtype=float, order="C", copy=True)
+    if X.ndim != 2 or X.shape[1] != 6:
+        raise InvalidParameterError(f"initial must have shape (N, 6), got {X.shape}")
+    marks = sorted({integer("snapshot step", s, minimum=0) for s in snapshot_steps})
+    snaps, done = {}, 0
+    args = (np.ascontiguousarray(model.inverse_inertia), np.ascontiguousarray(model.mg * model.chi), float(model.theta),
+            0 if model.casimir == "Pi.Gamma" else 1)
+    for m in marks + [steps]:
+        if m > done:
+            _common_noise_ht(X, xi[done:m], dt, *args)
+            done = m
+        if m in marks:
+            snaps[m] = X.copy()
+    return CommonNoiseResult(final=X, snapshots=snaps, increments=dW, dt=dt)
