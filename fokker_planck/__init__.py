@@ -50,6 +50,8 @@ _LAZY = {
     "StateObservables": "observables",
     "lyapunov_exponents": "lyapunov", "LyapunovResult": "lyapunov", "combine_lyapunov_results": "lyapunov",
     "exponent_sum_prediction": "lyapunov", "compare_exponent_sum": "lyapunov",
+    "KickedRigidBody": "kicked", "kicked_map": "kicked", "kicked_lyapunov": "kicked", "kicked_attractors": "kicked",
+    "common_noise_lie_trotter": "kicked", "common_noise_heavy_top": "kicked",
     "Magnet": "magnets", "MagnetModel": "magnets", "MagnetProblem": "magnets", "UniaxialAnisotropy": "magnets",
     "CubicAnisotropy": "magnets", "TensorAnisotropy": "magnets",
 }
@@ -93,5 +95,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
     from .orbits import HeavyTopOrbit, Orbit, Sphere, SpherePair  # noqa: F401
     from .systems import SYSTEMS, system_kind  # noqa: F401
     from .observables import StateObservables  # noqa: F401
+    from .kicked import KickedRigidBody, common_noise_heavy_top, common_noise_lie_trotter, kicked_attractors, kicked_lyapunov, kicked_map  # noqa: F401
     from .lyapunov import LyapunovResult, combine_lyapunov_results, compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents  # noqa: F401
     from .magnets import CubicAnisotropy, Magnet, MagnetModel, MagnetProblem, TensorAnisotropy, UniaxialAnisotropy  # noqa: F401

@@ -288,16 +288,20 @@ def test_ctrl_c_with_worker_processes_is_prompt_and_keeps_finished_streams():
         "m = fp.Model(hamiltonian=fp.rigid_body([1,2,3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))\n"
         "fp.sample(m, particles=64, dt=0.1, t_end=0.2, seed=0, scheme='strang')\n"
         "print('ready', flush=True)\n"
-        "r = fp.sample(m, particles=65536, dt=0.1, t_end=300.0, seed=1, scheme='strang', workers=2, block=1, keep_final=False)\n"
+        "r = fp.sample(m, particles=65536, dt=0.1, t_end=300.0, seed=1, scheme='strang', workers=2, block=1, keep_final=False,\n"
+        "              progress=lambda done, total: print('batch', done, flush=True))\n"
         "print(json.dumps({'interrupted': r.interrupted, 'done': r.particles_done}), flush=True)\n"
     )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert p.stdout.readline().strip() == "ready"
-        time.sleep(3.0)
+        assert p.stdout.readline().startswith("batch")  # a first batch is finished (however loaded the machine)
         t = time.perf_counter()
         os.killpg(p.pid, signal.SIGINT)
-        out = json.loads(p.stdout.readline())
+        line = p.stdout.readline()
+        while line.startswith("batch"):  # batches that finished while the signal was on its way
+            line = p.stdout.readline()
+        out = json.loads(line)
         waited = time.perf_counter() - t
     finally:
         p.kill()
