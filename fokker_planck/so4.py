@@ -190,7 +190,7 @@ class SO4Noise:
         if v.ndim != 2 or v.shape[1] != 6:
             raise InvalidTypeError(f"so(4) noise vectors must have shape (k, 6), got shape {v.shape}")
         if v.shape[0] == 0 or not np.any(v != 0):
-            raise InvalidParameterError(f"so(4) noise needs at least one non-zero 6-vector, got {v.tolist()}")
+            raise InvalidParameterError(f"noise vectors must include at least one non-zero 6-vector, got {v.tolist()}")
         v = v.copy()
         v.setflags(write=False)
         object.__setattr__(self, "vectors", v)

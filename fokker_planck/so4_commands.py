@@ -81,11 +81,13 @@ def solve_so4(d: Path, args, case, problem, steady: bool, direct: bool) -> dict:
             row = problem.observables(x, t=0.0, steady=r.coefficients)
             w.writerow([row[k] for k in SO4_OBSERVABLE_NAMES])
         progress = _Progress("solve", None if not args.json else False)
-        t, ok, reached = 0.0, True, False
+        t, ok, reached, time_error = 0.0, True, False, 0.0
         try:
             for t_next in times:
                 seg = problem.evolve(x, t_end=float(t_next - t), dt=dt)
-                x, t, ok = seg.coefficients[-1], float(t_next), ok and seg.converged
+                # each segment starts from the dt/2 run's state: the errors of the segments add up
+                time_error += seg.counters["time_error"]
+                x, t, ok = seg.coefficients[-1], float(t_next), ok and seg.counters["gmres_converged"]
                 row = problem.observables(x, t=t, steady=r.coefficients)
                 with csv_path.open("a", newline="") as fh:
                     csv.writer(fh).writerow([row[k] for k in SO4_OBSERVABLE_NAMES])
@@ -101,9 +103,15 @@ def solve_so4(d: Path, args, case, problem, steady: bool, direct: bool) -> dict:
             progress.close()
         t_final = t
         dist = row["distance_to_steady_state"]
+        time_ok = time_error <= problem.tol
         summary.update(mode="evolution to steady state" if steady else "evolution", time=t_final, mass=row["mass"], method="sdirk3", dt=dt,
-                       converged=ok and r.converged and (reached or not steady), reached_steady_state=reached, distance_to_steady_state=dist,
-                       residual=problem.operator.residual_norm(x), error_vs_exact=None, message=seg.message + "; reference: " + r.message)
+                       time_error=time_error,
+                       converged=ok and time_ok and r.converged and (reached or not steady), reached_steady_state=reached, distance_to_steady_state=dist,
+                       residual=problem.operator.residual_norm(x), error_vs_exact=None,
+                       message=("SDIRK3 with preconditioned GMRES stages" + ("" if ok else "; a stage's Krylov solve missed its tolerance")
+                                + f"; time error (step doubling, summed over the output intervals) {time_error:.2g}"
+                                + ("" if time_ok else f" > tol {problem.tol:g}: use a smaller [solver] dt")
+                                + "; reference steady state: " + r.message))
     summary["observables"] = problem.observables(x, t=0.0 if direct else t_final)
     _write_solution(d / "solution.npz", problem, x, t_final, model_json)
     if not args.no_plot:

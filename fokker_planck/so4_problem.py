@@ -27,8 +27,11 @@ from typing import Literal
 import numpy as np
 from numpy.polynomial import legendre
 
+import dataclasses
+import warnings
+
 from .arguments import real
-from .errors import InvalidParameterError, InvalidTypeError, SolverError
+from .errors import FokkerPlanckError, InvalidParameterError, InvalidTypeError, SolverError
 from .so4 import SO4Model
 from .so4_operator import SO4Operator, max_so4_lmax_for_memory
 from .so4_solver import SO4EvolutionResult, SO4SpectrumResult, SO4SteadyStateResult, so4_evolve, so4_relaxation_spectrum, so4_steady_state
@@ -39,6 +42,8 @@ __all__ = ["SO4Problem", "AUTO_START", "AUTO_STEP", "AUTO_MAX", "SO4_OBSERVABLE_
 AUTO_START = 8
 AUTO_STEP = 4
 AUTO_MAX = 32
+#: the most SDIRK3 steps one evolution may take
+MAX_STEPS = 10**6
 #: the observables of an SO(4) density, in CSV order
 SO4_OBSERVABLE_NAMES = (
     "time", "mass", "mean_energy", "mean_Pi_plus_1", "mean_Pi_plus_2", "mean_Pi_plus_3",
@@ -56,6 +61,13 @@ class SO4Problem:
     def __init__(self, model: SO4Model, *, lmax: int | Literal["auto"], tol: float = 1e-10) -> None:
         if not isinstance(model, SO4Model):
             raise InvalidTypeError(f"model must be an SO4Model, got {model!r}")
+        for s_, name in ((slice(0, 3), "S²_{r+} (Pi_plus)"), (slice(3, 6), "S²_{r-} (Pi_minus)")):
+            if not np.any(model.noise.split_vectors[:, s_]):
+                raise SolverError(
+                    f"the noise does not act on {name} (every split noise vector has a zero part there): that sphere only "
+                    "drifts, the invariant law on it is set by the start and is not unique, and the solver's per-sphere "
+                    "preconditioner is singular; give noise vectors that move both spheres"
+                )
         self.model = model
         self.tol = real("tol", tol, minimum=0.0, strict=True)
         self._steady: SO4SteadyStateResult | None = None
@@ -107,20 +119,60 @@ class SO4Problem:
         return x
 
     # -- solvers ---------------------------------------------------------------------
+    def _guarded(self, what: str, fn):
+        """fn() with scipy's numerical failures (singular factors, non-finite numbers) as one SolverError."""
+        from scipy.linalg import LinAlgWarning
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", LinAlgWarning)
+                return fn()
+        except FokkerPlanckError:
+            raise
+        except (ValueError, ArithmeticError, LinAlgWarning, np.linalg.LinAlgError) as exc:
+            dim = self.model.noise.lie_algebra_dimension
+            raise SolverError(
+                f"the SO(4) {what} at lmax {self.lmax} failed numerically ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                + (f"; the noise generates a Lie algebra of dimension {dim} < 6, so the law need not be unique" if dim < 6 else "")
+            ) from None
+
     def steady_state(self) -> SO4SteadyStateResult:
         """P∞ by preconditioned GMRES (:func:`fokker_planck.so4_solver.so4_steady_state`), cached."""
         if self._steady is None:
-            self._steady = so4_steady_state(self.operator, tol=self.tol)
+            self._steady = self._guarded("steady state", lambda: so4_steady_state(self.operator, tol=self.tol))
         return self._steady
 
     def spectrum(self, *, k: int = 4, tol: float | None = None) -> SO4SpectrumResult:
         """The ``k`` slowest relaxation rates (:func:`fokker_planck.so4_solver.so4_relaxation_spectrum`);
         ``tol`` defaults to 1e-8 (the inner solves bound what is reachable)."""
-        return so4_relaxation_spectrum(self.operator, k=k, tol=1e-8 if tol is None else tol)
+        return self._guarded("relaxation spectrum", lambda: so4_relaxation_spectrum(self.operator, k=k, tol=1e-8 if tol is None else tol))
 
-    def evolve(self, x0, *, t_end: float, dt: float, save_every: int = 1) -> SO4EvolutionResult:
-        """x(t) from ``x0`` to ``t_end`` by SDIRK3 with step ``dt`` (:func:`fokker_planck.so4_solver.so4_evolve`)."""
-        return so4_evolve(self.operator, self.from_coefficients(x0), t_final=t_end, dt=dt, save_every=save_every)
+    def evolve(self, x0, *, t_end: float, dt: float, save_every: int = 1, time_error: bool = True) -> SO4EvolutionResult:
+        """x(t) from ``x0`` to ``t_end`` by SDIRK3 with step ``dt`` (:func:`fokker_planck.so4_solver.so4_evolve`).
+
+        With ``time_error`` (default) the run is repeated with dt/2 and ``counters["time_error"]`` is the
+        step-doubling (Richardson, order 3) estimate ‖x_dt - x_{dt/2}‖/‖x_{dt/2}‖ · 8/7 of the relative error
+        of the dt run's final state; the dt/2 run is returned (its error is about 1/8 of that, so the
+        estimate is conservative), ``converged`` only when the estimate is ≤ ``tol`` too.  More than
+        :data:`MAX_STEPS` steps are refused.
+        """
+        x0 = self.from_coefficients(x0)
+        t_end = real("t_end", t_end, minimum=0.0, strict=True)
+        dt = real("dt", dt, minimum=0.0, strict=True)
+        steps = t_end / dt * (2 if time_error else 1)
+        if not steps <= MAX_STEPS:
+            raise InvalidParameterError(f"dt = {dt:g} gives {steps:.3g} SDIRK3 steps to t_end = {t_end:g}, more than {MAX_STEPS}; "
+                                        f"expected dt >= {t_end * (2 if time_error else 1) / MAX_STEPS:.3g} (the method is L-stable and of order 3)")
+        run = self._guarded("evolution", lambda: so4_evolve(self.operator, x0, t_final=t_end, dt=dt, save_every=save_every))
+        if not time_error:
+            return dataclasses.replace(run, counters={**run.counters, "gmres_converged": run.converged})
+        fine = self._guarded("evolution", lambda: so4_evolve(self.operator, x0, t_final=t_end, dt=dt / 2, save_every=2 * save_every))
+        a, b = run.coefficients[-1], fine.coefficients[-1]
+        err = float(np.linalg.norm(a - b) / np.linalg.norm(b)) * 8.0 / 7.0
+        ok = run.converged and fine.converged and err <= self.tol
+        msg = fine.message + f"; time error (step doubling) {err:.2g}" + ("" if err <= self.tol else f" > tol {self.tol:g}: NOT CONVERGED, use a smaller dt")
+        return dataclasses.replace(fine, converged=ok, message=msg,
+                                   counters={**fine.counters, "time_error": err, "dt_requested": dt, "gmres_converged": run.converged and fine.converged})
 
     # -- observables -----------------------------------------------------------------------
     @cached_property

@@ -66,3 +66,30 @@ def test_auto_lmax_reaches_the_tolerance():
     r = p.steady_state()
     assert r.converged and p.lmax_choice["chosen"] == p.lmax >= 8
     assert r.error_vs_exact <= 1e-8
+
+
+def test_evolution_with_a_step_too_large_is_not_converged():
+    """Review finding: a fixed-step SDIRK3 run at dt = t_end was 'converged' with ⟨n₊·n₋⟩ 10 % off.
+    The step-doubling estimate now flags it, and a small step passes; absurd step counts are refused."""
+    m = SO4Model(hamiltonian=so4_rigid_body([0.5, 1.0, 2.0, 4.0]), noise=SO4Noise.isotropic(1.0), dissipation=fp.Dissipation(0.5), radii=(1.5, 1.0))
+    p = fp.FokkerPlanckProblem(m, lmax=8, tol=1e-6)
+    coarse = p.evolve(p.initial(), t_end=1.0, dt=1.0)
+    assert not coarse.converged and coarse.counters["time_error"] > 1e-6 and "smaller dt" in coarse.message
+    fine = p.evolve(p.initial(), t_end=1.0, dt=0.02)
+    assert fine.converged and fine.counters["time_error"] <= 1e-6
+    # the estimate is that of the dt run's error (the returned dt/2 state is about 8 times better):
+    # of the right size against the dt = 0.02 reference
+    plain = p.evolve(p.initial(), t_end=1.0, dt=1.0, time_error=False)
+    true = np.linalg.norm(plain.coefficients[-1] - fine.coefficients[-1]) / np.linalg.norm(fine.coefficients[-1])
+    assert 0.3 * true <= coarse.counters["time_error"] <= 3 * true, (coarse.counters["time_error"], true)
+    with pytest.raises(fp.InvalidParameterError, match="more than"):
+        p.evolve(p.initial(), t_end=1.0, dt=1e-300)
+
+
+def test_noise_on_one_sphere_only_is_refused_in_one_line():
+    """Review finding: noise vectors (e_i, e_i) in (Π₁, Π₂) leave Π₋ without noise; the spectrum raised a raw
+    scipy ValueError.  Now a SolverError says why, before any solve."""
+    noise = SO4Noise(vectors=np.hstack([np.eye(3), np.eye(3)]))
+    m = SO4Model(hamiltonian=so4_rigid_body([0.5, 1.0, 2.0, 4.0]), noise=noise, radii=(1.0, 1.0))
+    with pytest.raises(fp.SolverError, match="does not act on S²_{r-}"):
+        fp.FokkerPlanckProblem(m, lmax=6)

@@ -281,14 +281,16 @@ def _so4_transient(case: Case, out: Path | None, tag: str) -> Outcome:
     checks: list[Check] = []
     ts = time.perf_counter()
     x, t, states = problem.initial(), 0.0, {}
-    ok = True
+    ok, time_error = True, 0.0
     for t_next in times:
         seg = problem.evolve(x, t_end=t_next - t, dt=case["solver"]["dt"])
-        x, t, ok = seg.coefficients[-1], t_next, ok and seg.converged
+        x, t, ok = seg.coefficients[-1], t_next, ok and seg.counters["gmres_converged"]
+        time_error += seg.counters["time_error"]
         states[t_next] = x
     timings["solver_s"] = time.perf_counter() - ts
-    checks.append(Check(name="solver evolution converged (every SDIRK3 stage's Krylov solve)", kind="deterministic", statistic=float(not ok),
-                        dof=None, p_value=None, tolerance=0.0, passed=ok, detail=seg.message))
+    checks.append(Check(name="solver evolution converged (Krylov stages; time error by step doubling <= tol)", kind="deterministic",
+                        statistic=time_error, dof=None, p_value=None, tolerance=problem.tol, passed=bool(ok and time_error <= problem.tol),
+                        detail=seg.message))
     ts = time.perf_counter()
     r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=times[-1], seed=seed, scheme=mc["scheme"], snapshot_times=times,
                block=mc["block"], workers=mc["workers"])
