@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Callable, Sequence
@@ -614,14 +614,19 @@ def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, mon
 
 
 def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories, hint, tick=None):
-    """Worker: run the given stream indices; returns (finals, snapshots, accumulators)."""
+    """Worker: run the given stream indices; returns (finals, snapshots, accumulators of each stream).
+
+    Each stream has its own accumulators, merged by the caller stream by stream in stream order,
+    so the sums are associated the same way however the streams were batched."""
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
     kernel = scheme.kernel(system)
     monitor = _GrowthMonitor(system, scheme_name, dt, dt * sum(seg_steps)) if system_kind(system).state_scaled_rates else None
-    accs = [f() for f in acc_factories]
+    per_stream = []
     finals, snaps = {}, {i: {} for i in snapshot_idx}
     for s in streams:
+        accs = [f() for f in acc_factories]
+        per_stream.append(accs)
         lo, hi = s * STREAM_SIZE, min(n_total, (s + 1) * STREAM_SIZE)
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(s,))))
         X = np.array(initial(rng, lo, hi), dtype=float, order="C", copy=True)  # the kernels work in place
@@ -641,7 +646,7 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
             a.end_chunk()
         if keep_final:
             finals[s] = X
-    return finals, snaps, accs
+    return finals, snaps, per_stream
 
 
 def _check_size(*, particles: int, steps: int, dim: int, kept_sets: int, available: int | None) -> None:
@@ -677,6 +682,7 @@ def sample(
     keep_final: bool = True,
     block: int = 16,
     workers: int = 1,
+    executor: Executor | None = None,
     progress: bool | Callable[[int, int], None] = False,
 ) -> SampleResult:
     """Sample ``particles`` independent paths of the SDE of ``system`` up to ``t_end``.
@@ -686,6 +692,10 @@ def sample(
     ``snapshot_times`` are rounded to whole steps.  ``accumulators`` are factories of
     :class:`TimeAverage`, observed every ``record_every`` steps.  ``workers`` processes
     share the streams, ``block`` streams at a time; the numbers do not depend on either.
+    ``executor``: a :class:`concurrent.futures.Executor` (e.g. from
+    :func:`fokker_planck.executors.get_executor`: local processes, Dask) that runs the batches of
+    ``block`` streams instead (``workers`` is then not used; the caller owns and shuts it down);
+    the numbers are the same to the bit whatever the executor.
     Ctrl-C returns the streams that finished (``interrupted=True``).  ``progress``: True for a
     line on stderr, or ``f(done, total)`` called with particle-steps done and in all, about every
     0.1 s within a stream (in this process) and when a stream or batch of streams finishes.
@@ -702,6 +712,8 @@ def sample(
     record_every = integer("record_every", record_every, minimum=1)
     block = integer("block", block, minimum=1)
     workers = integer("workers", workers, minimum=1)
+    if executor is not None and not isinstance(executor, Executor):
+        raise InvalidTypeError(f"executor must be a concurrent.futures.Executor or None, got {type(executor).__name__}")
     seed = integer("seed", seed, minimum=0)
     sch = get_sde_scheme(scheme)
     d, _ = _kernel_args(system)
@@ -786,19 +798,20 @@ def sample(
             for k in snaps:
                 snaps[k][lo:hi] = s[k][st]
             n_done = hi
-        for mine, theirs in zip(accs_total, a):
-            mine.merge(theirs)
+        for accs in a:  # stream by stream, in stream order: the same sums for any batching
+            for mine, theirs in zip(accs_total, accs):
+                mine.merge(theirs)
         if progress:
             report(n_done * nsteps)
 
     try:
-        if workers == 1 or n_streams <= block:
+        if executor is None and (workers == 1 or n_streams <= block):
             for st in range(n_streams):  # one stream at a time: an interrupt loses at most the running one
                 absorb(run([st], tick=_Tick(st) if progress else None), [st])
         else:
             batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
             # workers ignore SIGINT: the parent alone decides, keeps the finished batches and stops the rest
-            ex = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+            ex = executor or ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
             futs, absorbed = [], 0
             try:
                 futs = [(ex.submit(run, b), b) for b in batches]
@@ -812,9 +825,14 @@ def sample(
                             break
                         absorb(fut.result(), b)
                 finally:
-                    _stop_pool(ex)
+                    if executor is None:
+                        _stop_pool(ex)
+                    else:  # the caller's executor: cancel what has not started, leave it running
+                        for fut, _ in futs[absorbed:]:
+                            fut.cancel()
                 raise
-            ex.shutdown(wait=True)
+            if executor is None:
+                ex.shutdown(wait=True)
     except KeyboardInterrupt:
         interrupted = True
     if progress is True:
