@@ -5,6 +5,7 @@
     fokker-planck sample CASE --out DIR
     fokker-planck validate CASE... --out DIR [--full]
     fokker-planck plot DIR
+    fokker-planck sweep CASE --set SECTION.KEY=VALUES... --run NAME --out DIR
 
 Every input (case file, options, values) is checked, and the problem built, before the
 output directory is touched; the directory is written aside and put in place at the end
@@ -168,6 +169,9 @@ EXAMPLES = {
     "sample": "example:\n  fokker-planck sample validation/cases/paper-rigid-body.toml --particles 400000 --dt 0.1 --out runs/mc",
     "validate": "examples:\n  fokker-planck validate validation/cases/*.toml --out runs/validation\n  fokker-planck validate validation/cases/paper-rigid-body.toml --full --out runs/paper-full",
     "plot": "example:\n  fokker-planck plot runs/paper",
+    "sweep": "examples:\n  fokker-planck sweep validation/cases/paper-rigid-body.toml --set dissipation.theta=0:1.5:16 --set noise.sigma=0.05:1.5:16 "
+             "--run lyapunov --particles 2000 --dt 0.01 --t-end 100 --out runs/lyapunov-map\n"
+             "  fokker-planck sweep case.toml --set noise.sigma=0.2,0.5,1 --run steady --executor dask --scheduler tcp://host:8786 --out runs/energy",
 }
 
 
@@ -214,6 +218,25 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--full", action="store_true", help="full mode (paper-size runs); default quick")
     _add_overrides(s, ["particles", "seed", "lmax"])
     s.set_defaults(func="validate")
+
+    s = sub.add_parser("sweep", parents=[common], help="one case over a grid of case-file values: a resumable table and a figure",
+                       epilog=EXAMPLES["sweep"] + "\n\nVALUES: start:stop:num (numpy.linspace, both ends included), a comma list a,b,c, or one value; "
+                       "the grid is the Cartesian product (first --set slowest); point i runs with a seed drawn from the case seed and i. "
+                       "Rerunning the same command with the same --out skips the points already in its sweep.csv.\n\n" + EXIT_TEXT,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("case")
+    s.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUES", help="a swept key and its values (repeat for a grid)")
+    s.add_argument("--run", default="lyapunov", metavar="NAME", help="what each point computes: lyapunov, steady, spectrum, sample (default lyapunov)")
+    s.add_argument("--out", required=True, help="output directory (created; an earlier sweep of the same settings is resumed)")
+    s.add_argument("--force", action="store_true", help=_FORCE_HELP + "; starts the sweep afresh")
+    s.add_argument("--retry-failed", action="store_true", help="run again the points whose status is failed")
+    s.add_argument("--executor", default="local", choices=("local", "serial", "dask"), help="where the points run (default local processes)")
+    s.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (local, dask --local-cluster; default: the number of CPUs)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS", help="address of a dask scheduler (with --executor dask)")
+    s.add_argument("--local-cluster", action="store_true", help="start a dask LocalCluster of --workers processes (with --executor dask)")
+    s.add_argument("--no-plot", action="store_true", help="skip the figure")
+    _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "mc_t_end", "lmax"])
+    s.set_defaults(func="sweep")
 
     s = sub.add_parser("plot", parents=[common], help="figures of a solution directory", epilog=EXAMPLES["plot"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("dir")

@@ -25,7 +25,7 @@ from .files import OutputDirectory, foreign_files, jsonable, record_files, write
 from .options import OBSERVABLE_NAMES
 from .provenance import provenance
 
-__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
+__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "cmd_sweep", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
 
 #: version of the layout of solution.npz and of the snapshot files (README "Output files")
 SOLUTION_FORMAT_VERSION = 1
@@ -506,3 +506,31 @@ def cmd_plot(args) -> dict:
         made.append(plot_observables(history, d / "observables.png"))
     record_files(d, made)
     return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
+
+
+def cmd_sweep(args) -> dict:
+    """``fokker-planck sweep``: :mod:`fokker_planck.sweep` (the grid, seeds, table and resumption)."""
+    from .sweep import plan_sweep, run_sweep
+
+    case = _case(args.case, args)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: expected a positive integer")
+    if args.executor != "dask" and (args.scheduler is not None or args.local_cluster):
+        raise UsageError(f"{'--scheduler' if args.scheduler is not None else '--local-cluster'}: applies only to --executor dask")
+    if args.executor == "dask" and (args.scheduler is None) == (not args.local_cluster):
+        raise UsageError("--executor dask: give either --scheduler ADDRESS or --local-cluster")
+    plan = plan_sweep(case, args.sets, run=args.run)
+    r = run_sweep(plan, args.out, executor=args.executor, workers=args.workers, scheduler=args.scheduler, local_cluster=args.local_cluster,
+                  force=args.force, retry_failed=args.retry_failed, progress=None if not args.json else False, command=args.argv,
+                  inputs=[args.case], figure=not args.no_plot)
+    summary = {
+        "case": case.name, "run": plan.run.name, "keys": [k.name for k in plan.keys], "points": r.points, "done": r.done, "computed": r.computed,
+        "skipped": r.skipped, "failed": r.failed, "not_converged": r.not_converged, "interrupted": r.interrupted, "wall_time_s": r.wall_time_s,
+        "table": str(r.table), "figure": None if r.figure is None else str(r.figure), "message": r.message,
+    }
+    summary["_text"] = f"{case.name}: {r.message}; wrote {r.table}" + ("" if r.figure is None else f" and {r.figure}")
+    if r.interrupted:
+        summary["_status"] = EXIT_INTERRUPTED
+    elif r.failed or r.not_converged:
+        _not_converged(summary, f"{r.failed} point(s) failed and {r.not_converged} did not converge (status column of {r.table})")
+    return summary

@@ -128,6 +128,9 @@ def _check_sampler(case: Case) -> None:
     if case.kind.state_scaled_rates:  # the heavy top: checked at the initial states' scales when it runs
         return
     mc = case["monte-carlo"]
+    if not case.burn_in < case.mc_t_end:
+        raise CaseError(f"{case.origin('monte-carlo', 'burn_in')}: the burn-in must end before t_end = {case.mc_t_end:g} "
+                        "(set it with --set monte-carlo.burn_in=T)")
     drift_rates(case.system).check(mc["dt"], get_sde_scheme(mc["scheme"]), case.mc_t_end)
 
 
@@ -176,8 +179,6 @@ def _run_sample(case: Case) -> dict:
 
     mc = case["monte-carlo"]
     feats = StateObservables(case.system)
-    if not case.burn_in < case.mc_t_end:
-        raise InvalidParameterError(f"{case.origin('monte-carlo', 'burn_in')}: the burn-in must be before t_end = {case.mc_t_end:g} for time averages")
     r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=_initial(case),
                record_every=case["validation"]["record_every"], block=mc["block"], keep_final=False,
                accumulators=[partial(TimeAverage, feats, t_start=case.burn_in, name="observables")])
@@ -663,8 +664,9 @@ def run_sweep(
         fig_path = target / FIGURE
         if foreign_files(target, [fig_path]):
             raise InvalidParameterError(f"{str(fig_path)!r} exists and fokker-planck did not write it; it is not overwritten")
-        plot_sweep(plan, rows, fig_path)
-        record_files(target, [fig_path])
+        fig_path = plot_sweep(plan, rows, fig_path)
+        if fig_path is not None:
+            record_files(target, [fig_path])
     failed = sum(r["status"] == "failed" for r in rows)
     nconv = sum(r["status"] == "not-converged" for r in rows)
     msg = (f"{len(rows)}/{plan.size} points of {plan.run.name} over {' x '.join(f'{k.name} ({len(k.values)})' for k in plan.keys)}: "
@@ -702,13 +704,14 @@ def plot_sweep(plan: SweepPlan, rows: Sequence[Mapping[str, str]], path: str | P
     q = quantity or plan.run.main
     if q not in plan.quantities:
         raise InvalidParameterError(f"quantity {q!r}: expected one of {', '.join(plan.quantities)}")
-    keys = plan.keys
+    pos = [j for j, k in enumerate(plan.keys) if len(k.values) > 1] or [0]  # keys of one value are fixed, not axes
+    keys = [plan.keys[j] for j in pos]
     if len(keys) > 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for k in keys for v in k.values):
         return None
     by_point = {int(r["point"]): r for r in rows}
     label = {"lambda_1": "top exponent λ₁", "mean_energy": "E∞h", "relaxation_time": "relaxation time"}.get(q, q)
     if len(keys) == 1:
-        x = np.array(keys[0].values, dtype=float)
+        x = np.array([pt[pos[0]] for pt in plan.points], dtype=float)
         fig, ax = plt.subplots(figsize=(6, 4))
         shown = [q] + ([p for p in plan.quantities if p != q] if plan.run.name == "lyapunov" else [])
         for p in shown:
@@ -725,13 +728,14 @@ def plot_sweep(plan: SweepPlan, rows: Sequence[Mapping[str, str]], path: str | P
     x, y = (np.array(k.values, dtype=float) for k in keys)
     Z = np.full((len(y), len(x)), np.nan)
     E = np.full((len(y), len(x)), np.nan)
-    for i, (a, b) in enumerate(plan.points):
+    for i, pt in enumerate(plan.points):
+        a, b = pt[pos[0]], pt[pos[1]]
         if i in by_point:
             ia, ib = keys[0].values.index(a), keys[1].values.index(b)
             Z[ib, ia] = _num(by_point[i][q])
             E[ib, ia] = _num(by_point[i][f"{q}_se"])
     has_se = np.isfinite(E).any()
-    fig, axes = plt.subplots(1, 2 if has_se else 1, figsize=(11 if has_se else 6, 4.5), squeeze=False)
+    fig, axes = plt.subplots(1, 2 if has_se else 1, figsize=(12 if has_se else 6, 4.5), squeeze=False, layout="constrained")
     ax = axes[0, 0]
     from matplotlib.colors import TwoSlopeNorm
 

@@ -88,6 +88,28 @@ class Strategy:
         return self.runs[case.kind.name](case, out, tag)
 
 
+# -- picklable features (worker processes receive the accumulators' factories) --------------
+class _Moments:
+    """States (n, d) -> :func:`~fokker_planck.statistics.moment_features` of degree ``degree`` of the
+    columns ``columns`` (a 3-vector per state): a plain object, so it pickles (no closure)."""
+
+    def __init__(self, degree: int, columns: slice = slice(None)) -> None:
+        self.degree, self.columns = int(degree), columns
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return moment_features(self.degree)(X[:, self.columns])
+
+
+class _Columns:
+    """States (n, d) -> the columns ``columns`` (picklable)."""
+
+    def __init__(self, columns: slice) -> None:
+        self.columns = columns
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return X[:, self.columns]
+
+
 # -- so(3): the spectral solver against the sampler ----------------------------------------
 def _steady_state(case: Case, out: Path | None, tag: str, *, energy_law: bool) -> Outcome:
     """The invariant law: solver steady state (and its convergence in lmax when the exact law
@@ -114,8 +136,7 @@ def _steady_state(case: Case, out: Path | None, tag: str, *, energy_law: bool) -
         checks.append(solver_vs_exact_check(st, lmax=problem.lmax))
     checks.append(steady_state_check(st))
     checks.append(burn_in_check(case.burn_in, problem.spectrum(k=2)))
-    feats = moment_features(degree)
-    accs = [lambda: TimeAverage(feats, t_start=case.burn_in, name="moments"), lambda: TimeAverage(bins.one_hot, t_start=case.burn_in, name="bins")]
+    accs = [partial(TimeAverage, _Moments(degree), t_start=case.burn_in, name="moments"), partial(TimeAverage, bins.one_hot, t_start=case.burn_in, name="bins")]
     ts = time.perf_counter()
     r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=seed, scheme=mc["scheme"], accumulators=accs,
                record_every=v["record_every"], block=mc["block"], workers=mc["workers"])
@@ -188,9 +209,8 @@ def _heavy_top(case: Case, out: Path | None, tag: str) -> Outcome:
     degree = v["degree"]
     t_end = case.mc_t_end
     times = sorted({t for t in v["times"] if t < t_end} | {case.burn_in, t_end})
-    feats = moment_features(degree)
-    accs = [lambda: TimeAverage(lambda X: feats(X[:, 3:]), t_start=case.burn_in, name="gamma-moments"),
-            lambda: TimeAverage(lambda X: X[:, 3:], t_start=case.burn_in, name="gamma-mean")]
+    accs = [partial(TimeAverage, _Moments(degree, columns=slice(3, 6)), t_start=case.burn_in, name="gamma-moments"),
+            partial(TimeAverage, _Columns(slice(3, 6)), t_start=case.burn_in, name="gamma-mean")]
     r = sample(ht, particles=mc["particles"], dt=mc["dt"], t_end=t_end, seed=mc["seed"], scheme=mc["scheme"], snapshot_times=times, accumulators=accs,
                record_every=v["record_every"], block=mc["block"], workers=mc["workers"])
     X = r.final
