@@ -814,7 +814,8 @@ def sample(
             ex = executor or ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
             futs, absorbed = [], 0
             try:
-                futs = [(ex.submit(run, b), b) for b in batches]
+                for b in batches:  # one by one: an executor that runs a task at submit (serial) keeps the finished prefix
+                    futs.append((ex.submit(run, b), b))
                 for fut, b in futs:
                     absorb(fut.result(), b)
                     absorbed += 1

@@ -51,6 +51,8 @@ REDUCED = dict(FULL) | {("monte-carlo", "t_end"): 5.0, ("monte-carlo", "burn_in"
 HALF = dict(FULL) | {("monte-carlo", "t_end"): 2.5, ("monte-carlo", "burn_in"): 0.5}
 #: when the full map would take too long: the same grid and time, fewer particles (the claims need t = 100 more than N)
 FEWER = dict(FULL) | {("monte-carlo", "particles"): 500}
+#: beyond the issue's grid, where λ₁ reaches -1 (its deterministic limit is about -5θ/12: θ ≈ 2.4)
+EXTENSION = ["dissipation.theta=1.5:4.5:7", "noise.sigma=0.05:1.5:16"]
 TARGET_S = 360.0
 WORKERS = 2
 
@@ -121,16 +123,18 @@ def claims(th, sg, L, E) -> dict:
     out["theta0_argmax_sigma"] = float(sg[k])
     out["theta0_rises_then_falls"] = bool(0 < k < len(sg) - 1 and col[k] - col[0] > 2 * math.hypot(E[k, 0], E[0, 0]) and col[k] - col[-1] > 2 * math.hypot(E[k, 0], E[-1, 0]))
     out["theta0_min_over_sigma"] = float(np.nanmin(col))
-    for level in (0.0, -1.0):
+    out["contours"] = contours(th, sg, L, (0.0, -0.25, -0.5, -1.0))
+    return out
+
+
+def contours(th, sg, L, levels) -> dict:
+    """For each level: the points (θ, σ) of the line λ₁ = level (one per σ row) and the slope dσ/dθ
+    of a straight-line fit (None with fewer than 3 points)."""
+    out = {}
+    for level in levels:
         pts = _crossings(th, sg, L, level)
-        key = "zero" if level == 0 else "minus_one"
-        out[f"{key}_contour_points"] = [[float(a), float(b)] for a, b in pts]
-        if len(pts) >= 3:
-            x, y = np.array(pts).T
-            slope, icpt = np.polyfit(x, y, 1)
-            out[f"{key}_contour_slope_dsigma_dtheta"] = float(slope)
-        else:
-            out[f"{key}_contour_slope_dsigma_dtheta"] = None
+        slope = float(np.polyfit(*np.array(pts).T, 1)[0]) if len(pts) >= 3 else None
+        out[f"{level:g}"] = {"points": [[float(a), float(b)] for a, b in pts], "slope_dsigma_dtheta": slope}
     return out
 
 
@@ -139,6 +143,7 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="run the full map whatever the extrapolation")
     ap.add_argument("--no-full", action="store_true", help="never run the full map")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--no-extension", action="store_true", help="skip the map beyond θ = 1.5 (where λ₁ reaches -1)")
     args = ap.parse_args()
     res_dir = HERE / "results"
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
@@ -207,6 +212,16 @@ def main() -> None:
         shutil.copy(r.table, res_dir / "benchmarks-sweep.csv")
         print(f"map with {settings[('monte-carlo', 'particles')]} particles per point: {t_full:.0f} s; "
               f"claims: {json.dumps(report['full']['claims'], default=str)[:800]}", flush=True)
+    if not args.no_extension:  # the paper's λ⁺ = -1 line lies beyond θ = 1.5
+        plan = plan_sweep(_case(FEWER), EXTENSION, run="lyapunov")
+        r, t_ext = _run(plan, tmp / "extension", executor="local", workers=WORKERS)
+        th, sg, L, E = _maps(plan, r.rows)
+        report["extension"] = {"grid": EXTENSION, "particles": FEWER[("monte-carlo", "particles")], "wall_s": t_ext, "failed": r.failed,
+                               "theta": th.tolist(), "sigma": sg.tolist(), "lambda_1": L.tolist(), "lambda_1_se": E.tolist(),
+                               "contours": contours(th, sg, L, (-0.5, -0.75, -1.0, -1.25))}
+        if r.figure is not None:
+            shutil.copy(r.figure, res_dir / "benchmarks-sweep-extension.png")
+        print(f"extension {EXTENSION}: {t_ext:.0f} s; contours: {json.dumps(report['extension']['contours'])[:600]}", flush=True)
     write_json(res_dir / "benchmarks-sweep.json", report)
     shutil.rmtree(tmp, ignore_errors=True)
     print(f"wrote {res_dir / 'benchmarks-sweep.json'}")
