@@ -191,22 +191,22 @@ def main() -> None:
     if True:
         plan = plan_sweep(_case(settings), GRID, run="lyapunov")
         out = tmp / "full"
-        report["load_average_before_full"] = list(os.getloadavg())
+        report["load_average_before_map"] = list(os.getloadavg())
         r, t_full = _run(plan, out, executor="local", workers=WORKERS)
         work = plan.size * settings[("monte-carlo", "particles")] * _steps(settings)
-        report["full"] = {"particles": settings[("monte-carlo", "particles")], "wall_s": t_full, "within_target": t_full <= TARGET_S if run_full else None,
+        report["map"] = {"particles": settings[("monte-carlo", "particles")], "wall_s": t_full, "within_target": t_full <= TARGET_S if run_full else None,
                           "failed": r.failed, "not_converged": r.not_converged,
                           "aggregate_M_particle_steps_per_s": work / t_full / 1e6, "load_average_after": list(os.getloadavg())}
         th, sg, L, E = _maps(plan, r.rows)
-        report["full"]["claims"] = claims(th, sg, L, E)
-        report["full"]["theta"] = th.tolist()
-        report["full"]["sigma"] = sg.tolist()
-        report["full"]["lambda_1"] = L.tolist()
-        report["full"]["lambda_1_se"] = E.tolist()
-        report["full"]["lambda_sum"] = [[None] * len(th) for _ in sg]
+        report["map"]["claims"] = claims(th, sg, L, E)
+        report["map"]["theta"] = th.tolist()
+        report["map"]["sigma"] = sg.tolist()
+        report["map"]["lambda_1"] = L.tolist()
+        report["map"]["lambda_1_se"] = E.tolist()
+        report["map"]["lambda_sum"] = [[None] * len(th) for _ in sg]
         for row in r.rows:
             a, b = plan.points[int(row["point"])]
-            report["full"]["lambda_sum"][list(sg).index(b)][list(th).index(a)] = float(row["lambda_sum"]) if row["lambda_sum"] else None
+            report["map"]["lambda_sum"][list(sg).index(b)][list(th).index(a)] = float(row["lambda_sum"]) if row["lambda_sum"] else None
         if r.figure is not None:
             shutil.copy(r.figure, res_dir / "benchmarks-sweep.png")
         shutil.copy(r.table, res_dir / "benchmarks-sweep.csv")
