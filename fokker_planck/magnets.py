@@ -93,6 +93,9 @@ __all__ = [
     "MagnetModel",
     "MagnetProblem",
     "MagnetisationResult",
+    "MagnetisationCurveResult",
+    "magnetisation_curve",
+    "gibbs_magnetisation",
     "RelaxationResult",
     "SusceptibilityResult",
 ]
@@ -583,10 +586,16 @@ class MagnetProblem:
             message=("tau_int by a direct solve" + (f" with {cor.p} slow mode(s) split off" if cor.p else "") + ", tau_ef from the generator")
             if ok else "NOT CONVERGED: " + "; ".join(problems))
 
-    def susceptibility(self, frequencies, *, direction=None, method: Literal["fdt", "direct"] = "fdt") -> SusceptibilityResult:
+    def susceptibility(self, frequencies, *, direction=None, method: Literal["reduced", "fdt", "direct"] = "reduced", checks: int = 2) -> SusceptibilityResult:
         """χ(ω) at angular frequencies ω [rad/s] (n,) ≥ 0 of m·``direction`` to a probe field along it.
 
-        ``method="fdt"``: var(A) - iω⟨A, (iω - 𝓛)⁻¹ δA P∞⟩ with the slow modes split off (module docstring);
+        ``method="reduced"`` (default): the fluctuation–dissipation form var(A) - iω⟨A, (iω - 𝓛)⁻¹ δA P∞⟩ with the
+        slow modes split off, its fast part from a reduced-order model on an extended Krylov space (docs/maths.md
+        §15.3: Galerkin projection on span{r, 𝓛⁻¹r, 𝓛r, 𝓛⁻²r, …}, Schur form once, O(m²) per frequency), grown
+        until two sizes agree to tol on every frequency, then checked against the direct split solve at
+        ``checks`` frequencies (those of the largest last change, and the highest): ``converged`` needs both
+        (with at most 2·``checks`` nonzero frequencies the direct split solves are used instead);
+        ``"fdt"``: the same form with one direct split solve per frequency;
         ``"direct"``: ⟨A, (iω - 𝓛)⁻¹ 𝓛₁ P∞⟩ with 𝓛₁ the generator's derivative in the probe field (no split:
         at high barriers and ω below the slowest rate it is not precise, and says so).
         """
@@ -594,8 +603,9 @@ class MagnetProblem:
         w = finite_array("frequencies [rad/s]", frequencies)
         if w.ndim != 1 or w.size == 0 or np.any(w < 0):
             raise InvalidParameterError(f"frequencies must be a non-empty 1-d array of angular frequencies >= 0 [rad/s], got {frequencies!r}")
-        if method not in ("fdt", "direct"):
-            raise InvalidParameterError(f"method must be 'fdt' or 'direct', got {method!r}")
+        if method not in ("reduced", "fdt", "direct"):
+            raise InvalidParameterError(f"method must be 'reduced', 'fdt' or 'direct', got {method!r}")
+        checks = integer("checks", checks, minimum=1)
         e = self._direction(direction)
         cor = self._correlation(e)
         tau = self.mapping.time_unit
@@ -603,16 +613,25 @@ class MagnetProblem:
         out = np.empty(w.size, complex)
         worst = 0.0
         notes: list[str] = []
-        if method == "fdt":
+        detail = ""
+        if method in ("fdt", "reduced"):
+            if method == "reduced" and np.count_nonzero(wm) > 2 * checks:
+                ru, rGu, err, nt, detail = cor.reduced_solves(wm, checks=checks)
+            else:
+                ru, rGu, err, nt = np.empty(w.size, complex), np.empty(w.size, complex), 0.0, []
+                for i, om in enumerate(wm):
+                    u, Gu, e_i, n_i = cor.solve(om)
+                    ru[i], rGu[i] = cor.inner(u), cor.inner(Gu)
+                    err = max(err, e_i)
+                    nt.extend(n for n in n_i if n not in nt)
             for i, om in enumerate(wm):
                 if om == 0:
                     out[i] = cor.var
                     continue
-                u, Gu, err, nt = cor.solve(om)
-                low = cor.var - 1j * om * cor.inner(u)  # no cancellation while |χ| ≳ var/2 (low frequencies)
-                out[i] = low if abs(low) >= 0.5 * cor.var else -cor.inner(Gu)  # (high frequencies)
-                worst = max(worst, 2 * err)
-                notes.extend(n for n in nt if n not in notes)
+                low = cor.var - 1j * om * ru[i]  # no cancellation while |χ| ≳ var/2 (low frequencies)
+                out[i] = low if abs(low) >= 0.5 * cor.var else -rGu[i]  # (high frequencies)
+            worst = 2 * err
+            notes.extend(n for n in nt if n not in notes)
         else:
             r1 = cor.direct_rhs()
             for i, om in enumerate(wm):
@@ -629,12 +648,148 @@ class MagnetProblem:
         if not worst <= self.tol:
             problems.append(f"estimated relative error {worst:.2g} > {self.tol:g}")
         ok = not problems
+        what = detail or f"resolvent solves on a block of {cor.n_block} unknowns"
         return SusceptibilityResult(
             direction=_frozen(e), frequencies=_frozen(w), reduced_frequencies=_frozen(w * mag.neel_time), reduced=out, volume=scale * out,
             static=cor.var, method=method, slow_modes=cor.p, error=worst, converged=ok, tolerance=self.tol, lmax=self.lmax,
             wall_time_s=time.perf_counter() - t0,
-            message=(f"resolvent solves on a block of {cor.n_block} unknowns" + (f", {cor.p} slow mode(s) split off" if cor.p else "")) if ok
-            else "NOT CONVERGED: " + "; ".join(problems))
+            message=(what + (f", {cor.p} slow mode(s) split off" if cor.p else "")) if ok
+            else "NOT CONVERGED: " + "; ".join(problems + [what]))
+
+
+# -- magnetisation curves ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MagnetisationCurveResult:
+    """⟨m⟩ along a list of applied fields.
+
+    ``fields`` (n, 3) [T]; ``mean`` (n, 3) ⟨m⟩; ``projection`` (n,) ⟨m⟩·u with u the unit vector of ``direction``
+    (the curve's direction); ``quadrature_error`` (n,) |⟨m⟩_fine - ⟨m⟩_coarse| of the Gibbs cubature;
+    ``checked`` the indices whose steady state (:meth:`MagnetProblem.magnetisation`) was computed and
+    ``steady_error`` their |⟨m⟩_steady - ⟨m⟩| (k,); ``converged``: every quadrature error ≤ tol, every
+    checked steady state converged and within tol of the curve.
+    """
+
+    fields: np.ndarray
+    direction: np.ndarray
+    mean: np.ndarray
+    projection: np.ndarray
+    quadrature_error: np.ndarray
+    checked: tuple
+    steady_error: np.ndarray
+    method: str
+    converged: bool
+    tolerance: float
+    lmax: int | None
+    wall_time_s: float
+    message: str
+
+
+def gibbs_magnetisation(magnet: Magnet, fields, *, tol: float = 1e-10, max_nodes: int = 2048) -> tuple[np.ndarray, np.ndarray, int]:
+    """⟨m⟩ (n, 3) under exp(-E/kT) for the magnet in each field B (n, 3) [T], its error estimate (n,) and the
+    number of Gauss–Legendre nodes in cos ϑ used.
+
+    Product cubature: Gauss–Legendre in cos ϑ (N nodes) times the trapezoid rule in φ (2N nodes), both
+    spectrally accurate for the smooth (entire) integrands; N doubles from 64 until the results at N and N/2
+    agree to ``tol`` (the estimate is that difference, an over-estimate of the fine grid's error)."""
+    B = finite_array("fields [T]", fields)
+    if B.ndim != 2 or B.shape[1] != 3:
+        raise InvalidParameterError(f"fields must be an (n, 3) array of fields [T], got shape {B.shape}")
+    tol = real("tol", tol, minimum=0.0, strict=True)
+    kT = magnet.thermal_energy
+
+    def at(N):
+        x, wz = np.polynomial.legendre.leggauss(N)
+        phi = 2 * np.pi * np.arange(2 * N) / (2 * N)
+        st = np.sqrt(1 - x * x)
+        m = np.stack([np.outer(st, np.cos(phi)), np.outer(st, np.sin(phi)), np.outer(x, np.ones(2 * N))], axis=-1).reshape(-1, 3)
+        w = np.repeat(wz, 2 * N) * (np.pi / N)
+        ea = magnet.volume * magnet.anisotropy.energy_density(m) / kT  # (M,)
+        z = (magnet.moment / kT) * (B @ m.T)  # (n, M)
+        a = z - ea[None, :]
+        a -= a.max(axis=1, keepdims=True)
+        p = np.exp(a) * w[None, :]
+        return (p @ m) / p.sum(axis=1, keepdims=True)
+
+    N = 32
+    prev = at(N)
+    while True:
+        N *= 2
+        cur = at(N)
+        err = np.linalg.norm(cur - prev, axis=1)
+        if np.all(err <= tol) or 2 * N > max_nodes:
+            return cur, err, N
+        prev = cur
+
+
+def magnetisation_curve(magnet: Magnet, fields, *, method: Literal["gibbs", "steady"] = "gibbs", checks: int = 3,
+                        lmax: int | Literal["auto"] = "auto", tol: float = 1e-10) -> MagnetisationCurveResult:
+    """⟨m⟩ of ``magnet`` (its own field ignored) in each applied field B (n, 3) [T].
+
+    ``method="gibbs"`` (default): ⟨m⟩ from the exact invariant law exp(-E/kT) by :func:`gibbs_magnetisation`.
+    Every magnet's model (isotropic noise, Casimir dissipation) has this law as its steady state (docs/maths.md
+    §5.2, §15.2), so the steady state of Brown's equation gives the same ⟨m⟩: that is checked at ``checks``
+    fields (the largest, the smallest and then evenly between) by the full steady-state solve
+    (:meth:`MagnetProblem.magnetisation` at ``lmax``, ``tol``), and ``converged`` needs them within tol.
+    ``method="steady"``: the steady-state solve at every field (slow: one factorisation and, at high barriers,
+    one slow-mode repair per field)."""
+    t0 = time.perf_counter()
+    if not isinstance(magnet, Magnet):
+        raise InvalidTypeError(f"magnet must be a fokker_planck.magnets.Magnet, got {magnet!r}")
+    B = finite_array("fields [T]", fields)
+    if B.ndim != 2 or B.shape[1] != 3 or B.shape[0] == 0:
+        raise InvalidParameterError(f"fields must be a non-empty (n, 3) array of fields [T], got shape {B.shape}")
+    if method not in ("gibbs", "steady"):
+        raise InvalidParameterError(f"method must be 'gibbs' or 'steady', got {method!r}")
+    checks = integer("checks", checks, minimum=0)
+    tol = real("tol", tol, minimum=0.0, strict=True)
+    norms = np.linalg.norm(B, axis=1)
+    big = int(np.argmax(norms))
+    u = B[big] / norms[big] if norms[big] > 0 else (np.array(magnet.anisotropy.axis) if isinstance(magnet.anisotropy, UniaxialAnisotropy) else np.array([0.0, 0.0, 1.0]))
+
+    def at(i):
+        return Magnet(anisotropy=magnet.anisotropy, volume=magnet.volume, saturation_magnetisation=magnet.saturation_magnetisation,
+                      temperature=magnet.temperature, damping=magnet.damping, field=B[i], gyromagnetic_ratio=magnet.gyromagnetic_ratio)
+
+    problems: list[str] = []
+    L = None
+    if method == "gibbs":
+        mean, qerr, N = gibbs_magnetisation(magnet, B, tol=tol)
+        if not np.all(qerr <= tol):
+            problems.append(f"Gibbs cubature not settled at {N} nodes: error {qerr.max():.2g} > {tol:g}")
+        order = list(np.argsort(norms, kind="stable"))
+        picks = [big, int(order[0])] + [int(order[j]) for j in np.round(np.linspace(0, len(order) - 1, max(checks, 2))).astype(int)[1:-1]]
+        idx: list[int] = []
+        for i in picks:
+            if i not in idx and len(idx) < checks:
+                idx.append(i)
+        steady_err = []
+        for i in idx:
+            P = MagnetProblem(at(i), lmax=lmax if L is None or lmax != "auto" else L, tol=tol)
+            L = P.lmax if L is None else max(L, P.lmax)
+            r = P.magnetisation()
+            d = float(np.linalg.norm(r.mean - mean[i]))
+            steady_err.append(d)
+            if not r.converged:
+                problems.append(f"steady state at B = {B[i].tolist()} T: {r.message}")
+            if not d <= tol:
+                problems.append(f"steady state and Gibbs law differ by {d:.2g} > {tol:g} at B = {B[i].tolist()} T")
+        detail = f"Gibbs law by a {N} x {2 * N} product cubature; steady state checked at {len(idx)} field(s), within {max(steady_err, default=0.0):.2g}"
+    else:
+        mean, qerr, idx, steady_err = np.empty((B.shape[0], 3)), np.zeros(B.shape[0]), list(range(B.shape[0])), []
+        for i in idx:
+            P = MagnetProblem(at(i), lmax=lmax if L is None else L, tol=tol)
+            L = P.lmax
+            r = P.magnetisation()
+            mean[i] = r.mean
+            steady_err.append(r.error)
+            if not r.converged:
+                problems.append(f"B = {B[i].tolist()} T: {r.message}")
+        detail = f"steady state at every field (lmax {L}), within {max(steady_err, default=0.0):.2g} of the Gibbs law"
+    ok = not problems
+    return MagnetisationCurveResult(fields=_frozen(B), direction=_frozen(u), mean=_frozen(mean), projection=_frozen(mean @ u),
+                                    quadrature_error=_frozen(qerr), checked=tuple(int(i) for i in idx), steady_error=_frozen(np.array(steady_err)),
+                                    method=method, converged=ok, tolerance=tol, lmax=L, wall_time_s=time.perf_counter() - t0,
+                                    message=detail if ok else "NOT CONVERGED: " + "; ".join(problems))
 
 
 # -- linear algebra of the correlation and response ---------------------------------------------
@@ -814,6 +969,159 @@ class _Correlation(_Block):
         if not tail <= math.sqrt(self.mp.tol):
             notes.append(f"the response density is under-resolved at lmax {self.op.lmax}: spectral tail {tail:.2g} > sqrt(tol) = {math.sqrt(self.mp.tol):.2g}")
         return u, Gu, float(err), notes
+
+    #: the extended Krylov space grows by this many vectors (half from 𝓛′⁻¹, half from 𝓛′) per step
+    KRYLOV_STEP = 20
+    #: and stops at this dimension (NOT CONVERGED beyond)
+    KRYLOV_MAX = 600
+
+    def _project(self, v: np.ndarray) -> np.ndarray:
+        if not self.p:
+            return v
+        return v - self.V @ np.linalg.solve(self.WV, self.W.T @ v)
+
+    def reduced_solves(self, oms: np.ndarray, *, checks: int = 2):
+        """⟨A, u(ω)⟩ and ⟨A, 𝓛′u(ω)⟩ (complex (n,)) for u = (iω - 𝓛′)⁻¹ r at model frequencies ``oms``, with
+        the relative error estimate, notes and a description.
+
+        The fast part Pr (P = I - V(WᵀV)⁻¹Wᵀ, or I without slow modes) is solved on Q, an orthonormal basis of
+        the extended Krylov space span{Pr, P𝓛′⁻¹Pr, P𝓛′Pr, (P𝓛′⁻¹)²Pr, …} (P after every step: the slow
+        directions the real LU amplifies are removed), by the Galerkin model H = Qᵀ𝓛′Q = Z T Z* (complex Schur
+        form once; per frequency one triangular solve), u_f ≈ Q Z (iω - T)⁻¹ Z*QᵀPr and 𝓛′u_f ≈ (𝓛′Q)(…).
+        The space grows by :attr:`KRYLOV_STEP` until the model of two successive sizes agrees to tol·var(A) at
+        every frequency; then ``checks`` frequencies (the largest last change and the highest) are compared with
+        the direct split solve (:meth:`solve`).  The slow part is the exact p × p one of :meth:`solve`."""
+        oms = np.asarray(oms, dtype=float)
+        n = self.n_block
+        r = self.rb
+        rf = self._project(r)
+        c2 = self.c * self.c
+        var = self.var
+        tol = self.mp.tol
+        notes: list[str] = []
+        nz = oms != 0
+
+        def model(Q, GQ, sel):
+            """(⟨A,u⟩, ⟨A,𝓛′u⟩) of the fast part at oms[sel]: batched dense solves (few frequencies)."""
+            H = Q.T @ GQ
+            b = Q.T @ rf
+            M = 1j * oms[sel][:, None, None] * np.eye(H.shape[0])[None] - H[None]
+            y = np.linalg.solve(M, np.broadcast_to(b, (M.shape[0], b.size))[..., None])[..., 0]
+            return c2 * (y @ (self.ab @ Q)), c2 * (y @ (self.ab @ GQ))
+
+        def model_all(Q, GQ):
+            """The same at every frequency: complex Schur form H = Z T Z* once, one triangular solve per frequency."""
+            H = Q.T @ GQ
+            T, Z = sla.schur(H.astype(complex), output="complex")
+            b = Z.conj().T @ (Q.T @ rf)
+            aQ, aGQ = c2 * (self.ab @ Q) @ Z, c2 * (self.ab @ GQ) @ Z
+            I = np.eye(T.shape[0])
+            us, Gus = np.zeros(oms.size, complex), np.zeros(oms.size, complex)
+            for i, om in enumerate(oms):
+                y = sla.solve_triangular(1j * om * I - T, b, check_finite=False)
+                us[i], Gus[i] = aQ @ y, aGQ @ y
+            return us, Gus
+
+        # the frequencies watched while the space grows: up to 32, log-spaced over the nonzero ones, both ends
+        pos = np.flatnonzero(nz)
+        if pos.size == 0:
+            us = np.zeros(oms.size, complex)
+            u2, g2 = self._add_slow(oms, us, us.copy())
+            return u2, g2, self._floor_error(), notes, "zero frequency only"
+        order = pos[np.argsort(oms[pos])]
+        sel = np.unique(order[np.round(np.linspace(0, order.size - 1, min(32, order.size))).astype(int)])
+
+        # the extended Krylov basis, grown in steps
+        Q = np.zeros((n, min(n, self.KRYLOV_MAX) + 1))
+        nrm = float(np.linalg.norm(rf))
+        if nrm == 0:
+            us = np.zeros(oms.size, complex)
+            u2, g2 = self._add_slow(oms, us, us.copy())
+            return u2, g2, self._floor_error(), notes, "no fast part"
+        Q[:, 0] = rf / nrm
+        k = 1
+        lo = hi = Q[:, 0]
+        done_lo = done_hi = False
+        prev = None
+        change = math.inf
+        arg = int(sel[0])
+        while True:
+            target = min(k + self.KRYLOV_STEP, Q.shape[1] - 1, n - self.p)
+            while k < target and not (done_lo and done_hi):
+                for kind in (0, 1):
+                    if k >= target or (done_lo if kind == 0 else done_hi):
+                        continue
+                    v = self._project(self.lu.solve(lo) if kind == 0 else self.G @ hi)
+                    v0 = float(np.linalg.norm(v))
+                    for _ in range(2):
+                        v = v - Q[:, :k] @ (Q[:, :k].T @ v)
+                    nv = float(np.linalg.norm(v))
+                    if not nv > 1e-12 * v0:  # the sequence spans an invariant subspace: exact on it
+                        if kind == 0:
+                            done_lo = True
+                        else:
+                            done_hi = True
+                        continue
+                    Q[:, k] = v / nv
+                    if kind == 0:
+                        lo = Q[:, k]
+                    else:
+                        hi = Q[:, k]
+                    k += 1
+            Qk = Q[:, :k]
+            GQ = np.asarray(self.G @ Qk)
+            _, Gs = model(Qk, GQ, sel)
+            exhausted = (done_lo and done_hi) or k >= n - self.p
+            if prev is not None:
+                d = np.abs(Gs - prev)
+                change = float(d.max()) / var
+                arg = int(sel[int(np.argmax(d))])
+            prev = Gs
+            if change <= tol or exhausted or k >= min(n, self.KRYLOV_MAX):
+                break
+        if exhausted:
+            change = 0.0  # the space is invariant (or all of the fast block): the model is exact up to rounding
+        us, Gus = model_all(Qk, GQ)
+        dim = k
+        if not (change <= tol or exhausted):
+            notes.append(f"the reduced model did not settle at dimension {dim}: last change {change:.2g} of var(A) > {tol:g}")
+        us, Gus = self._add_slow(oms, us, Gus)
+        # checks against the direct split solve
+        cand = [arg, int(np.argmax(oms))] + [int(i) for i in np.argsort(-oms)]
+        idx: list[int] = []
+        for i in cand:
+            if oms[i] != 0 and i not in idx:
+                idx.append(i)
+            if len(idx) >= checks:
+                break
+        dev = 0.0
+        for i in idx:
+            u, Gu, _, nt = self.solve(float(oms[i]))
+            dev = max(dev, abs(self.inner(u) - us[i]) * oms[i] / var, abs(self.inner(Gu) - Gus[i]) / var)
+            notes.extend(x for x in nt if x not in notes)
+        err = max(self._floor_error(), dev, change if math.isfinite(change) else 0.0)
+        detail = (f"reduced model of dimension {dim} (extended Krylov on a block of {n} unknowns), "
+                  f"last change {change:.1g}, {len(idx)} direct check(s) within {dev:.1g} of var(A)")
+        return us, Gus, float(err), notes, detail
+
+    def _floor_error(self) -> float:
+        if self.p:
+            return max(self.R_error, EPS * self.gnorm / self.fast_floor)
+        return EPS * self.gnorm / max(self.slowest, 1e-300) if math.isfinite(self.slowest) else EPS
+
+    def _add_slow(self, oms, us, Gus):
+        if not self.p:
+            return us, Gus
+        RT = self.R.T
+        Wr = self.W.T @ self.rb
+        aV = self.c * self.c * (self.ab @ self.V)
+        us, Gus = us.copy(), Gus.copy()
+        for i, om in enumerate(oms):
+            s_ = np.linalg.solve(1j * om * np.eye(self.p) - RT if om else -RT, Wr)
+            z = np.linalg.solve(self.WV, s_)
+            us[i] += aV @ z
+            Gus[i] += aV @ np.linalg.solve(self.WV, RT @ s_)
+        return us, Gus
 
     def tail(self, u: np.ndarray) -> float:
         from .resolution import spectral_tail

@@ -330,3 +330,45 @@ def test_cubic_anisotropy_steady_state_and_relaxation(k1):
     r = P.relaxation(k=0, direction=(0, 0, 1))
     assert r.converged, r.message
     assert 0 < r.effective_time_reduced <= r.integral_time_reduced or r.integral_time_reduced > 0
+
+
+# -- 5. the fast paths: the curve from the Gibbs law, χ(ω) from a reduced model ----------------------------
+def test_magnetisation_curve_gibbs_equals_steady_states():
+    """The curve's ⟨m⟩ (Gibbs law by product cubature) equals the steady state of Brown's equation at every
+    field of a short curve (12 kT, field at 30° to the axis, α = 0.3) to 1e-10, and the curve's own checks pass."""
+    d = np.array([0.5, 0.0, math.sqrt(3) / 2])
+    magnet = uniaxial(12.0, damping=0.3)
+    B = np.outer(np.linspace(0.0, 6.0, 5) * KT / magnet.moment, d)
+    r = mg.magnetisation_curve(magnet, B)
+    assert r.converged, r.message
+    assert len(r.checked) == 3 and np.all(r.steady_error <= 1e-10)
+    s = mg.magnetisation_curve(magnet, B, method="steady")
+    assert s.converged, s.message
+    assert np.max(np.abs(s.mean - r.mean)) <= 1e-10
+    assert np.allclose(r.projection, r.mean @ d, rtol=0, atol=1e-15)
+    assert r.projection[0] == pytest.approx(0.0, abs=1e-13) and 0 < r.projection[-1] < 1
+
+
+def test_magnetisation_curve_refuses_bad_fields():
+    with pytest.raises(InvalidParameterError, match="fields"):
+        mg.magnetisation_curve(uniaxial(5.0), np.zeros((4, 2)))
+    with pytest.raises(InvalidParameterError, match="method"):
+        mg.magnetisation_curve(uniaxial(5.0), np.zeros((4, 3)), method="langevin")
+
+
+def test_reduced_model_susceptibility_equals_direct_solves():
+    """Oblique field and probe (10 kT, field at 30°, α = 0.1: precession couples every m): χ from the reduced
+    model over 80 frequencies equals the per-frequency split solves (method="fdt") to 1e-9 of var(A) at 10 of them,
+    and its direct checks are reported in the message."""
+    d = (0.5, 0.0, math.sqrt(3) / 2)
+    magnet = uniaxial(10.0, damping=0.1, xi=1.5, field_dir=d)
+    P = mg.MagnetProblem(magnet, lmax="auto")
+    w = np.logspace(-8, 3, 80) / magnet.neel_time
+    e = (1.0, 0.0, 1.0)
+    red = P.susceptibility(w, direction=e)
+    assert red.converged, red.message
+    assert "reduced model" in red.message and "direct check" in red.message
+    sub = np.arange(0, 80, 8)
+    ref = P.susceptibility(w[sub], direction=e, method="fdt")
+    assert ref.converged, ref.message
+    assert np.max(np.abs(red.reduced[sub] - ref.reduced)) <= 1e-9 * red.static

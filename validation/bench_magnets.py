@@ -1,5 +1,9 @@
 """Benchmark of the magnet layer (issue 11 targets): a magnetisation curve, τ_int and λ₁ at 40 kT, χ(ω).
 
+The curve takes ⟨m⟩ from the Gibbs law (checked against the steady state at 3 fields inside the call, and at 10
+more here); χ(ω) comes from the reduced model (checked against direct solves at 2 frequencies inside the call,
+and at 10 more here).
+
 Prints its figures and writes them, with the machine and versions, to
 validation/results/benchmarks-magnets.json.  Run:  .venv/bin/python validation/bench_magnets.py
 """
@@ -49,18 +53,22 @@ def timed(fn, repeats=3):
 def main() -> dict:
     res: dict = {"provenance": provenance()}
 
-    # 1. magnetisation curve: 50 fields at 20 kT, field at 30° to the easy axis, steady states to 1e-10
-    direction = (math.sin(math.pi / 6), 0.0, math.cos(math.pi / 6))
+    # 1. magnetisation curve: 50 fields at 20 kT, field at 30° to the easy axis, to 1e-10: the Gibbs law by cubature,
+    #    the steady state (to 1e-10) checked at 3 fields inside the call; then the steady state at 10 fields separately
+    direction = np.array((math.sin(math.pi / 6), 0.0, math.cos(math.pi / 6)))
     xis = np.linspace(0.0, 10.0, 50)
+    base = uniaxial(20.0, direction=direction)
+    fields = np.outer(xis * KT / base.moment, direction)
     L = mg.MagnetProblem(uniaxial(20.0, xi=xis[-1], direction=direction), lmax="auto").lmax  # the most peaked law fixes lmax
-
-    def curve():
-        return [mg.MagnetProblem(uniaxial(20.0, xi=x, direction=direction), lmax=L).magnetisation() for x in xis]
-
-    t, rs = timed(curve, repeats=1)
-    res["magnetisation_curve_20kT"] = {"fields": 50, "lmax": L, "wall_s": t, "target_s": 5.0, "all_converged": all(r.converged for r in rs),
-                                       "max_error_vs_gibbs": max(r.error for r in rs),
-                                       "m_along_field_at_xi_10": float(rs[-1].mean @ np.asarray(direction))}
+    t, cr = timed(lambda: mg.magnetisation_curve(base, fields, lmax=L), repeats=3)
+    sub = np.arange(0, 50, 5)
+    t_st, st = timed(lambda: mg.magnetisation_curve(base, fields[sub], lmax=L, method="steady"), repeats=1)
+    res["magnetisation_curve_20kT"] = {"fields": 50, "lmax": L, "wall_s": t, "target_s": 5.0, "converged": cr.converged, "message": cr.message,
+                                       "max_quadrature_error": float(cr.quadrature_error.max()), "checked_fields": list(cr.checked),
+                                       "max_steady_minus_curve_at_checks": float(cr.steady_error.max()),
+                                       "steady_at_10_fields_wall_s": t_st, "steady_at_10_fields_converged": st.converged,
+                                       "max_steady_minus_curve_at_10_fields": float(np.abs(st.mean - cr.mean[sub]).max()),
+                                       "m_along_field_at_xi_10": float(cr.projection[-1])}
 
     # 2. τ_int and λ₁ at 40 kT to 1e-6
     for damping in (1.0, 0.1):
@@ -82,7 +90,11 @@ def main() -> dict:
         P.relaxation(k=0, direction=e)  # the steady state and the slow split, set up once
         t, chi = timed(lambda: P.susceptibility(w / m.neel_time, direction=e))
         t_setup, _ = timed(lambda: mg.MagnetProblem(m, lmax="auto").susceptibility(w / m.neel_time, direction=e), repeats=1)
-        res[f"susceptibility {name}"] = {"frequencies": 200, "lmax": P.lmax, "block_unknowns": P._correlation(np.asarray(e, float) / np.linalg.norm(e)).n_block,
+        spot = np.arange(0, 200, 20)
+        ref = P.susceptibility(w[spot] / m.neel_time, direction=e, method="fdt")
+        res[f"susceptibility {name}"] = {"method": chi.method, "message": chi.message,
+                                         "max_reduced_minus_direct_at_10_frequencies": float(np.abs(chi.reduced[spot] - ref.reduced).max() / chi.static),
+                                         "frequencies": 200, "lmax": P.lmax, "block_unknowns": P._correlation(np.asarray(e, float) / np.linalg.norm(e)).n_block,
                                          "wall_s": t, "wall_s_with_setup": t_setup, "target_s": 2.0, "converged": chi.converged,
                                          "static_minus_chi_at_lowest": float(abs(chi.reduced[0] - chi.static) / chi.static)}
     OUT.parent.mkdir(parents=True, exist_ok=True)
@@ -93,8 +105,9 @@ def main() -> dict:
 if __name__ == "__main__":
     r = main()
     c = r["magnetisation_curve_20kT"]
-    print(f"magnetisation curve, 50 fields at 20 kT (lmax {c['lmax']}): {c['wall_s']:.2f} s (target 5 s), converged {c['all_converged']}, "
-          f"max |<m> - Gibbs| {c['max_error_vs_gibbs']:.2g}")
+    print(f"magnetisation curve, 50 fields at 20 kT (lmax {c['lmax']}): {c['wall_s']:.2f} s (target 5 s), converged {c['converged']}, "
+          f"steady - curve at the 3 checks {c['max_steady_minus_curve_at_checks']:.2g}, at 10 more fields {c['max_steady_minus_curve_at_10_fields']:.2g} "
+          f"({c['steady_at_10_fields_wall_s']:.1f} s)")
     for a in ("1", "0.1"):
         v = r[f"relaxation_40kT_alpha_{a}"]
         print(f"40 kT, alpha {a}: tau_int/tau_N = {v['tau_int_reduced']:.15g} (exact {v['tau_int_exact']:.15g}, rel. diff {v['tau_int_relative_difference']:.1e}); "
@@ -102,5 +115,6 @@ if __name__ == "__main__":
               f"lambda_1 tau_N block {v['block_lambda1_reduced']:.12g}, spectrum {v['spectrum_lambda1_reduced']:.12g}")
     for k, v in r.items():
         if k.startswith("susceptibility"):
-            print(f"{k}: 200 frequencies {v['wall_s']:.2f} s ({v['wall_s_with_setup']:.2f} s with set-up; target 2 s), block {v['block_unknowns']} unknowns, converged {v['converged']}")
+            print(f"{k}: 200 frequencies {v['wall_s']:.2f} s ({v['wall_s_with_setup']:.2f} s with set-up; target 2 s), block {v['block_unknowns']} unknowns, "
+                  f"converged {v['converged']}, reduced - direct at 10 frequencies {v['max_reduced_minus_direct_at_10_frequencies']:.2g} of var")
     print(f"wrote {OUT}")
