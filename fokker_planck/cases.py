@@ -9,7 +9,9 @@ rigid body, ...) is an error, decided by whether the key was given, not by its v
 
 Layout (all sections optional)::
 
-    [system]       kind, inertia, moments, matrix, field, radius, radii, chi, mg, casimir
+    [system]       kind, inertia, moments, matrix, field, radius, radii, chi, mg, casimir;
+                   magnet: anisotropy, k1, k2, axis, axes, tensor, volume, saturation_magnetisation,
+                   temperature, damping, field [T], gyromagnetic_ratio
     [noise]        sigma | vectors, eta
     [dissipation]  theta, form
     [initial]      kind, mean, kappa
@@ -168,6 +170,14 @@ class Case:
         return system_kind(self.system)
 
     @property
+    def magnet(self):
+        """The :class:`~fokker_planck.magnets.Magnet` of a [system] kind = "magnet" case (SI units), else None;
+        ``system`` is its dimensionless model (:meth:`Magnet.model`, c = σ = 1: θ = α, times in τ_N)."""
+        if self.sections["system"]["kind"] != "magnet":
+            return None
+        return _build_magnet(self.raw, self.sections, self.source, dict(self.options))
+
+    @property
     def is_heavy_top(self) -> bool:
         return self.kind.name == "heavy-top"
 
@@ -232,13 +242,18 @@ APPLIES_TO = {
     ("system", "inertia"): ("rigid-body", "heavy-top"),
     ("system", "moments"): ("so4-rigid-body",),
     ("system", "matrix"): ("quadratic", "so4-rigid-body"),
-    ("system", "field"): ("quadratic", "so4-rigid-body"),
+    ("system", "field"): ("quadratic", "so4-rigid-body", "magnet"),
     ("system", "radius"): ("rigid-body", "quadratic"),
     ("system", "radii"): ("so4-rigid-body",),
     ("system", "chi"): ("heavy-top",),
     ("system", "mg"): ("heavy-top",),
     ("system", "casimir"): ("heavy-top", "so4-rigid-body"),
     ("noise", "eta"): ("heavy-top",),
+    # a magnet: its noise and dissipation follow from the physics (fokker_planck.magnets), its own keys
+    **{("system", k): ("magnet",) for k in ("anisotropy", "k1", "k2", "axis", "axes", "tensor", "volume", "saturation_magnetisation",
+                                              "temperature", "damping", "gyromagnetic_ratio")},
+    **{k: ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body") for k in (("noise", "sigma"), ("noise", "vectors"), ("dissipation", "theta"),
+                                                                            ("dissipation", "form"))},
 }
 
 
@@ -266,8 +281,48 @@ _SYSTEM_KEYS = (("system", "inertia"), ("system", "moments"), ("system", "matrix
                 ("system", "chi"), ("system", "mg"), ("system", "casimir"), ("noise", "sigma"), ("noise", "vectors"), ("noise", "eta"), ("dissipation", "theta"), ("dissipation", "form"))
 
 
+_MAGNET_KEYS = tuple(("system", k) for k in ("anisotropy", "k1", "k2", "axis", "axes", "tensor", "volume", "saturation_magnetisation", "temperature",
+                                              "damping", "field", "gyromagnetic_ratio"))
+#: per anisotropy, the [system] keys it needs and those it refuses
+_MAGNET_ANISOTROPY_KEYS = {"uniaxial": (("k1",), ("k2", "axes", "tensor")), "cubic": (("k1",), ("axis", "tensor")),
+                           "tensor": (("tensor",), ("k1", "k2", "axis", "axes"))}
+
+
+def _build_magnet(raw: dict, sections: dict, source: str, options: dict):
+    """The Magnet of a [system] kind = "magnet" table (SI units; fokker_planck.magnets)."""
+    from .magnets import ELECTRON_GYROMAGNETIC_RATIO, CubicAnisotropy, Magnet, TensorAnisotropy, UniaxialAnisotropy
+
+    s = sections["system"]
+    kind = s["anisotropy"]
+    needs, refuses = _MAGNET_ANISOTROPY_KEYS[kind]
+    missing = [k for k in needs + ("volume", "saturation_magnetisation", "temperature", "damping") if s[k] is None]
+    if missing:
+        raise CaseError(f"{source}: [system] kind = \"magnet\" needs {', '.join(missing)} (SI units; see fokker-planck --help)")
+    for k in refuses:
+        if _given(raw, "system", k):
+            raise CaseError(f"{_where(source, options, 'system', k)}: does not apply to anisotropy = {_q(kind)}; remove it")
+    field = [0.0, 0.0, 0.0] if s["field"] is None else s["field"]
+    if len(field) != 3:
+        _fail(_where(source, options, "system", "field"), field, "the applied field B [T] of a magnet: a list of 3 finite numbers")
+    try:
+        if kind == "uniaxial":
+            an = UniaxialAnisotropy(k1=s["k1"], axis=s["axis"])
+        elif kind == "cubic":
+            an = CubicAnisotropy(k1=s["k1"], k2=s["k2"], axes=np.eye(3) if s["axes"] is None else s["axes"])
+        else:
+            an = TensorAnisotropy(tensor=s["tensor"])
+        return Magnet(anisotropy=an, volume=s["volume"], saturation_magnetisation=s["saturation_magnetisation"], temperature=s["temperature"],
+                      damping=s["damping"], field=field, gyromagnetic_ratio=s["gyromagnetic_ratio"] or ELECTRON_GYROMAGNETIC_RATIO)
+    except FokkerPlanckError as exc:
+        if isinstance(exc, SolverError):
+            raise
+        raise _blame(exc, source, options, raw, sections, _MAGNET_KEYS) from None
+
+
 def _build_system(raw: dict, sections: dict, source: str, options: dict) -> Model | HeavyTop:
     s, noise, diss = sections["system"], sections["noise"], sections["dissipation"]
+    if s["kind"] == "magnet":
+        return _build_magnet(raw, sections, source, options).model().model
     vectors = noise["vectors"]
     sigma = noise["sigma"]
     if vectors is not None and sigma is not None:

@@ -19,6 +19,7 @@ __all__ = [
     "TIME_SCHEME_NAMES",
     "SDE_SCHEME_NAMES",
     "SYSTEM_KINDS",
+    "MAGNET_ANISOTROPIES",
     "VALIDATION_KINDS",
     "OBSERVABLE_NAMES",
     "OUTPUT_MARKER",
@@ -37,7 +38,9 @@ INITIAL_KINDS = ("uniform", "von-mises-fisher")
 TIME_SCHEME_NAMES = ("bdf2", "cnab2", "crank-nicolson", "imex-euler", "implicit-euler", "sbdf2")
 #: the keys of :data:`fokker_planck.sde.SDE_SCHEMES`
 SDE_SCHEME_NAMES = ("lie-trotter", "strang")
-SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body")
+SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body", "magnet")
+#: anisotropies of a magnet (:mod:`fokker_planck.magnets`)
+MAGNET_ANISOTROPIES = ("uniaxial", "cubic", "tensor")
 VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top")
 #: the file that marks a directory as an output of this tool (:class:`fokker_planck.files.OutputDirectory`)
 OUTPUT_MARKER = ".fokker-planck-output"
@@ -66,17 +69,29 @@ TIMES = "list of positive times"
 SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
     "system": {
         "kind": (SYSTEM_KINDS, "rigid-body", "rigid-body: h = ½Π·I⁻¹Π; quadratic: h = ½Π·AΠ + b·Π; heavy-top (sampler only); "
-                 "so4-rigid-body: Π = JΩ + ΩJ on S² × S² (or a quadratic h on R⁶ from matrix and field)"),
+                 "so4-rigid-body: Π = JΩ + ΩJ on S² × S² (or a quadratic h on R⁶ from matrix and field); "
+                 "magnet: a single-domain particle in SI units (Brown's equation; its model has c = σ = 1, θ = α, times in τ_N)"),
         "inertia": (VECTOR3, [1.0, 2.0, 3.0], "principal moments I (rigid-body, heavy-top)"),
         "moments": (VECTOR, [1.0, 2.0, 3.0, 4.0], "J = diag(λ₁, λ₂, λ₃, λ₄) of the SO(4) rigid body (so4-rigid-body)"),
         "matrix": (MATRIX, None, "symmetric A of a quadratic h: 3x3 (quadratic) or 6x6 in (Π₁, Π₂) (so4-rigid-body, instead of moments)"),
-        "field": (VECTOR, None, "linear term b of a quadratic h: 3 (Zeeman field) or 6 numbers; default zero"),
+        "field": (VECTOR, None, "linear term b of a quadratic h: 3 (Zeeman field) or 6 numbers; magnet: the applied field B [T], 3 numbers; default zero"),
         "radius": (POSITIVE, 1.0, "radius c = |Π| of the coadjoint sphere S²_c (so(3); the Casimir is ½c²)"),
         "radii": (VECTOR, [1.0, 1.0], "radii [r₊, r₋] = [|Π₁ + Π₂|, |Π₁ - Π₂|] of the orbit S² × S² (so4-rigid-body)"),
         "chi": (VECTOR3, [0.0, 0.0, 1.0], "centre of mass χ (heavy-top)"),
         "mg": (NUMBER, 1.0, "weight mg (heavy-top)"),
         "casimir": (HEAVY_TOP_CASIMIRS + SO4_CASIMIRS, None, "Casimir of the double bracket: heavy-top Pi.Gamma (default) or Gamma^2; "
                     "so4-rigid-body C2 = Π₁·Π₂ (default) or C1 = ½(|Π₁|² + |Π₂|²)"),
+        "anisotropy": (MAGNET_ANISOTROPIES, "uniaxial", "magnet: uniaxial -K1 (m·axis)²; cubic K1 Σα_i²α_j² + K2 α₁²α₂²α₃² (α_i = m·axes[i]); tensor m·𝒦m"),
+        "k1": (NUMBER, None, "magnet: anisotropy constant K1 [J/m³] (uniaxial, cubic)"),
+        "k2": (NUMBER, 0.0, "magnet: cubic anisotropy constant K2 [J/m³]"),
+        "axis": (VECTOR3, [0.0, 0.0, 1.0], "magnet: the uniaxial axis"),
+        "axes": (MATRIX3, None, "magnet: the cubic crystal axes, three orthonormal rows (default the identity)"),
+        "tensor": (MATRIX3, None, "magnet: the symmetric anisotropy tensor 𝒦 [J/m³] (tensor)"),
+        "volume": (POSITIVE, None, "magnet: particle volume V [m³]"),
+        "saturation_magnetisation": (POSITIVE, None, "magnet: M_s [A/m]"),
+        "temperature": (POSITIVE, None, "magnet: T [K]"),
+        "damping": (POSITIVE, None, "magnet: Gilbert damping α"),
+        "gyromagnetic_ratio": (POSITIVE, None, "magnet: γ [rad/(s T)] (default the electron's, 1.76085963023e11)"),
     },
     "noise": {
         "sigma": (POSITIVE, None, "isotropic noise σ_i = σ e_i, i = 1..3 (1..6 for so4-rigid-body; default 0.5 when no vectors are given)"),
