@@ -215,6 +215,20 @@ def _parser() -> argparse.ArgumentParser:
     _add_overrides(s, ["particles", "seed", "lmax"])
     s.set_defaults(func="validate")
 
+    s = sub.add_parser("magnet", parents=[common], help="a magnet case in SI units: <m>, relaxation times, magnetisation curve, AC susceptibility",
+                       epilog="examples:\n  fokker-planck magnet validation/cases/magnet-uniaxial.toml --curve field=0:0.05:50 --chi 1e3:1e10:200 --out runs/magnet"
+                       "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("case")
+    s.add_argument("--out", required=True, help=_OUT_HELP)
+    s.add_argument("--force", action="store_true", help=_FORCE_HELP)
+    s.add_argument("--curve", metavar="field=B0:B1:N", help="magnetisation curve at N field magnitudes B0..B1 [T] along the case's field (else the axis)")
+    s.add_argument("--chi", metavar="F0:F1:N", help="AC susceptibility at N log-spaced frequencies F0..F1 [Hz]")
+    s.add_argument("--probe", metavar="X,Y,Z", help="direction of the probe field and of m.e (default: the field's, else the axis)")
+    s.add_argument("--k", type=int, default=1, help="eigenvalues of the certified spectrum (default 1; 0 skips it)")
+    s.add_argument("--no-plot", action="store_true", help="skip the figures")
+    _add_overrides(s, ["lmax"])
+    s.set_defaults(func="magnet")
+
     s = sub.add_parser("plot", parents=[common], help="figures of a solution directory", epilog=EXAMPLES["plot"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("dir")
     s.set_defaults(func="plot")

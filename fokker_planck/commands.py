@@ -25,7 +25,7 @@ from .files import OutputDirectory, foreign_files, jsonable, record_files, write
 from .options import OBSERVABLE_NAMES
 from .provenance import provenance
 
-__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
+__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "cmd_magnet", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
 
 #: version of the layout of solution.npz and of the snapshot files (README "Output files")
 SOLUTION_FORMAT_VERSION = 1
@@ -121,7 +121,8 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
 
     [system]       kind and the keys of that kind (rigid-body: inertia, radius; quadratic:
                    matrix, field, radius; heavy-top: inertia, chi, mg, casimir;
-                   so4-rigid-body: moments or matrix and field, radii, casimir).
+                   so4-rigid-body: moments or matrix and field, radii, casimir; magnet: its SI keys,
+                   with its model's noise sigma and dissipation theta).
     [noise]        vectors when given, else sigma (its default 0.5 filled in); eta for the
                    heavy top only (zeros when not given).
     [dissipation]  theta, and form for so(3) (the heavy top takes its Casimir from casimirs).
@@ -171,6 +172,10 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
     else:
         mc = case["monte-carlo"]
         out["monte-carlo"] = {k: (case.mc_t_end if k == "t_end" else mc[k]) for k in ("particles", "dt", "t_end", "seed", "scheme", "block", "workers")}
+    if kind == "magnet":
+        from .magnet_commands import magnet_parameters
+
+        magnet_parameters(case, out)
     return out
 
 
@@ -291,6 +296,7 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["parameters"] = run_parameters(case, command="solve", direct=evolution is None, steady=steady)
     summary["system"] = case.system.describe()
+    _magnet_si(case, summary, "solve")
     summary["provenance"] = provenance()
     if not args.no_plot:
         plot_density(b.points, problem.density(x), d / "density.png", title=f"{case.name}, t = {t_final:g}")
@@ -309,6 +315,7 @@ def _solve_into(d: Path, args, case: Case, problem, steady: bool, evolution) -> 
         + ("error vs exact invariant law: n/a (none known)" if summary["error_vs_exact"] is None else f"max relative error vs the {summary['exact_law']['law']} law: {summary['error_vs_exact']:.3e}")
         + f"; wrote {d}"
     )
+    _magnet_si(case, summary, "solve")
     return summary
 
 
@@ -340,6 +347,7 @@ def cmd_spectrum(args) -> dict:
         + ("" if s.converged else f"\nNOT CONVERGED: {s.message}"),
     }
     _with_resolution(summary, s)
+    _magnet_si(case, summary, "spectrum")
     if not s.converged:
         _not_converged(summary, f"relaxation spectrum: {s.message}")
     return summary
@@ -401,6 +409,7 @@ def cmd_sample(args) -> dict:
         "snapshot_times": sorted(r.snapshots),
         "parameters": run_parameters(case, command="sample"), "system": case.system.describe(), "provenance": provenance(),
     }
+    _magnet_si(case, summary, "sample")
     with out as d:
         times = sorted(r.snapshots)
         snaps = np.stack([r.snapshots[t] for t in times]) if times else np.zeros((0,) + r.final.shape)
@@ -415,6 +424,7 @@ def cmd_sample(args) -> dict:
         lines.append(f"time averages over t in [{burn_in:g}, {r.t_end:g}] ({acc.particles} particles; ± one standard error; ESS):")
         lines += [f"  {name:<16} {v['mean']:+.6f} ± {v['standard_error']:.2g}   ESS {v['effective_sample_size']:.3g}" for name, v in averages.items()]
     summary["_text"] = "\n".join(lines)
+    _magnet_si(case, summary, "sample")
     if r.interrupted:
         summary["_status"] = EXIT_INTERRUPTED
     return summary
@@ -506,3 +516,18 @@ def cmd_plot(args) -> dict:
         made.append(plot_observables(history, d / "observables.png"))
     record_files(d, made)
     return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
+
+
+# -- magnets ([system] kind = "magnet"; fokker_planck.magnet_commands) ---------------------------
+def _magnet_si(case: Case, summary: dict, command: str) -> None:
+    """Add a magnet case's SI quantities to ``summary`` (nothing for other kinds)."""
+    if case["system"]["kind"] == "magnet":
+        from .magnet_commands import add_si
+
+        add_si(case, summary, command)
+
+
+def cmd_magnet(args) -> dict:
+    from .magnet_commands import cmd_magnet as run
+
+    return run(args)
