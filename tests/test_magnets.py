@@ -372,3 +372,177 @@ def test_reduced_model_susceptibility_equals_direct_solves():
     ref = P.susceptibility(w[sub], direction=e, method="fdt")
     assert ref.converged, ref.message
     assert np.max(np.abs(red.reduced[sub] - ref.reduced)) <= 1e-9 * red.static
+
+
+# -- 6. escape rates against the literature's asymptotic formulas (docs/maths.md §15.5) -------------------
+# Time in τ_N throughout (λ₁τ_N → 1 at zero barrier); σ = K₁V/kT, ξ = μB/kT, h = ξ/(2σ).
+def brown_aharoni(s: float, h: float) -> float:
+    """Field along the easy axis, high barriers (Brown, Phys. Rev. 130, 1677 (1963), §4; Aharoni, Phys. Rev. 177,
+    793 (1969), who checked it against the exact eigenvalue), in τ_N units:
+
+        λ₁τ_N ≈ π^{-1/2} σ^{3/2} (1 - h²) [(1 + h) e^{-σ(1+h)²} + (1 - h) e^{-σ(1-h)²}],   0 ≤ h < 1,
+
+    the sum of Kramers' one-dimensional escape rates out of the two wells (re-derived in docs/maths.md §15.5).
+    The Laplace approximations behind it leave a relative error O(1/ΔE), ΔE = σ(1 - h)² the lower barrier."""
+    return s**1.5 / math.sqrt(math.pi) * (1 - h * h) * ((1 + h) * math.exp(-s * (1 + h) ** 2) + (1 - h) * math.exp(-s * (1 - h) ** 2))
+
+
+def saddle_rate(c1: float, c2: float, alpha: float) -> float:
+    """λ₊τ_N, the unstable rate of the linearised Landau–Lifshitz–Gilbert flow at a saddle whose βE has Hessian
+    eigenvalues c₁ < 0 < c₂ (in orthonormal tangent coordinates): (1/(4α))[-α(c₁ + c₂) + √(α²(c₁ - c₂)² - 4c₁c₂)]
+    (docs/maths.md §15.5; with γ'/μ = 1/(2αkTτ_N))."""
+    return (-alpha * (c1 + c2) + math.sqrt(alpha**2 * (c1 - c2) ** 2 - 4 * c1 * c2)) / (4 * alpha)
+
+
+def kramers_langer_transverse(s: float, h: float, alpha: float) -> float:
+    """Field ⟂ the easy axis, intermediate-to-high damping (Langer, Ann. Phys. 54, 258 (1969); for spins Brown,
+    IEEE Trans. Magn. 15, 1196 (1979) and Coffey et al., Phys. Rev. Lett. 80, 5655 (1998)):
+    λ₁ = 2Γ, Γτ_N = (λ₊τ_N/2π) √(det H_min/|det H_saddle|) e^{-σ(1-h)²}, with, for βE = -σm_z² - ξm_x, the saddle
+    at m = x̂ (c₁ = -2σ(1 - h), c₂ = 2σh), the minima at m = (h, 0, ±√(1 - h²)) (det = 4σ²(1 - h²)):
+
+        λ₁τ_N = (σ/(2πα)) [α(1 - 2h) + √(α² + 4h(1 - h))] √((1 + h)/h) e^{-σ(1-h)²}."""
+    return 2 * saddle_rate(-2 * s * (1 - h), 2 * s * h, alpha) / (2 * math.pi) * math.sqrt((1 + h) / h) * math.exp(-s * (1 - h) ** 2)
+
+
+def separatrix_action(s: float, h: float) -> float:
+    """S = ∮ |grad_S βE| dl along the contour βE = βE_saddle around one well (transverse field), so that the
+    energy lost in one undamped turn is ΔE/kT = αS (docs/maths.md §15.5).  By the divergence theorem S is the
+    integral of Δ_S(βE) = 6σ(m_z² - 1/3) + 2ξm_x over the well: S = ∫_{-π}^{π} [2σz(1 - z²) + ξ cos φ (ϑ - sin ϑ cos ϑ)] dφ
+    with sin ϑ(φ) = h cos φ + √(h² cos²φ + 1 - 2h) on the contour and z = cos ϑ."""
+    xi = 2 * s * h
+
+    def f(phi):
+        c = math.cos(phi)
+        sn = min(1.0, h * c + math.sqrt(h * h * c * c + 1 - 2 * h))
+        z = math.sqrt(max(0.0, 1 - sn * sn))
+        return 2 * s * z * (1 - z * z) + xi * c * (math.asin(sn) - sn * z)
+
+    return 2 * q(f, 0.0, math.pi)
+
+
+def depopulation(delta: float) -> float:
+    """Mel'nikov–Meshkov's A(Δ) = exp[(1/π) ∫₀^∞ ln(1 - e^{-Δ(λ² + 1/4)}) dλ/(λ² + 1/4)] (J. Chem. Phys. 85, 1018 (1986))."""
+    return math.exp(quad(lambda x: math.log(-math.expm1(-delta * (x * x + 0.25))) / (x * x + 0.25), 0, np.inf, limit=400)[0] / math.pi)
+
+
+def melnikov_meshkov_transverse(s: float, h: float, alpha: float) -> float:
+    """The turnover formula for two equivalent wells, Γ = [A²(Δ)/A(2Δ)] Γ_IHD, Δ = αS (Mel'nikov, Phys. Rep. 209, 1
+    (1991); for spins Coffey, Garanin and McCarthy, Adv. Chem. Phys. 117, 483 (2001)): Kramers–Langer at α ≫ 1/S,
+    the energy-controlled (VLD) rate ∝ α at α ≪ 1/S."""
+    d = alpha * separatrix_action(s, h)
+    return depopulation(d) ** 2 / depopulation(2 * d) * kramers_langer_transverse(s, h, alpha)
+
+
+def slowest_rate(magnet: mg.Magnet, **kw) -> float:
+    P = mg.MagnetProblem(magnet, lmax="auto", **kw)
+    sp = P.problem.spectrum(k=1)
+    assert sp.converged, sp.message
+    return -sp.eigenvalues[0].real * P.mapping.neel_time_model  # model time is σ²τ_N: λτ_N = λ'·(τ_N in model time)
+
+
+@pytest.mark.parametrize("s", [10.0, 20.0, 30.0])
+def test_brown_aharoni_field_along_the_axis(s):
+    """λ₁ (certified spectrum) against Brown–Aharoni for h = 0.1, 0.3 within 1.5/ΔE (ΔE = σ(1 - h)², the asymptote's
+    O(1/ΔE) error; observed about -1.0/ΔE at σ = 10 … 30, so the difference shrinks like 1/σ and a wrong prefactor or
+    exponent fails)."""
+    for h in (0.1, 0.3):
+        lam = slowest_rate(uniaxial(s, xi=2 * s * h))
+        dE = s * (1 - h) ** 2
+        assert abs(lam / brown_aharoni(s, h) - 1) <= 1.5 / dE, (s, h, lam, brown_aharoni(s, h))
+        assert abs(lam / brown_aharoni(s, h) - 1) >= 0.3 / dE  # the O(1/ΔE) correction is there: the test can see a wrong formula
+
+
+def test_transverse_field_turnover_and_kramers_langer():
+    """Field ⟂ the axis, σ = 10, h = 0.3 (ΔE = σ(1 - h)² = 4.9): λ₁ against Mel'nikov–Meshkov within 1/ΔE at
+    α = 1 … 0.03; Kramers–Langer (IHD) alone agrees at α = 1 but is off by more than 1/ΔE at α = 0.03 (the VLD range
+    αS < 1, S ≈ 41); and in SI (fixed γ, μ, T: the rate is λ₁τ_N · 2αγkT/(μ(1 + α²))) the rate is not monotonic in α
+    (its maximum between α = 1 and 0.03), as the turnover formula says."""
+    s, h = 10.0, 0.3
+    dE = s * (1 - h) ** 2
+    alphas = (1.0, 0.3, 0.1, 0.03)
+    lam = {a: slowest_rate(uniaxial(s, damping=a, xi=2 * s * h, field_dir=(1.0, 0.0, 0.0))) for a in alphas}
+    for a in alphas:
+        assert abs(lam[a] / melnikov_meshkov_transverse(s, h, a) - 1) <= 1 / dE, (a, lam[a], melnikov_meshkov_transverse(s, h, a))
+    assert abs(lam[1.0] / kramers_langer_transverse(s, h, 1.0) - 1) <= 1 / dE
+    assert abs(lam[0.03] / kramers_langer_transverse(s, h, 0.03) - 1) > 1 / dE
+    si = {a: lam[a] * a / (1 + a * a) for a in alphas}  # ∝ the rate in 1/s at fixed γ, μ, T
+    ref = {a: melnikov_meshkov_transverse(s, h, a) * a / (1 + a * a) for a in alphas}
+    best = max(si, key=si.get)
+    assert best not in (alphas[0], alphas[-1]) and best == max(ref, key=ref.get)
+    assert si[0.03] < 0.5 * si[best]
+
+
+@pytest.mark.slow
+def test_transverse_field_at_a_higher_barrier():
+    """σ = 20, h = 0.3 (ΔE = 9.8): Mel'nikov–Meshkov within 1/ΔE at α = 1 and 0.1, and closer than at σ = 10 (O(1/ΔE))."""
+    for a in (1.0, 0.1):
+        lo = slowest_rate(uniaxial(10.0, damping=a, xi=6.0, field_dir=(1.0, 0.0, 0.0))) / melnikov_meshkov_transverse(10.0, 0.3, a) - 1
+        hi = slowest_rate(uniaxial(20.0, damping=a, xi=12.0, field_dir=(1.0, 0.0, 0.0))) / melnikov_meshkov_transverse(20.0, 0.3, a) - 1
+        assert abs(hi) <= 1 / 9.8 and abs(hi) < 0.7 * abs(lo), (a, lo, hi)
+
+
+def _tangent_hessian(f, p: np.ndarray) -> np.ndarray:
+    """The 2 × 2 Hessian of f on the unit sphere at a critical point p, by central differences in the chart
+    m(u) = (p + u₁t₁ + u₂t₂)/|…| (orthonormal t₁, t₂ ⟂ p; at a critical point the chart's curvature does not enter)."""
+    p = p / np.linalg.norm(p)
+    a = np.array([1.0, 0.0, 0.0]) if abs(p[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(p, a)
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(p, t1)
+
+    def g(u1, u2):
+        m = p + u1 * t1 + u2 * t2
+        return float(f(m / np.linalg.norm(m)))
+
+    d = 1e-4
+    H = np.empty((2, 2))
+    H[0, 0] = (g(d, 0) - 2 * g(0, 0) + g(-d, 0)) / d**2
+    H[1, 1] = (g(0, d) - 2 * g(0, 0) + g(0, -d)) / d**2
+    H[0, 1] = H[1, 0] = (g(d, d) - g(d, -d) - g(-d, d) + g(-d, -d)) / (4 * d * d)
+    return H
+
+
+def langer_rate(f, minimum, saddle, alpha: float) -> float:
+    """Γτ_N = (λ₊τ_N/2π) √(det H_min/|det H_saddle|) e^{-(βE_saddle - βE_min)} (Langer 1969; Brown 1979) for βE = f."""
+    Hm, Hs = _tangent_hessian(f, np.asarray(minimum, float)), _tangent_hessian(f, np.asarray(saddle, float))
+    c1, c2 = np.linalg.eigvalsh(Hs)
+    barrier = f(np.asarray(saddle, float) / np.linalg.norm(saddle)) - f(np.asarray(minimum, float) / np.linalg.norm(minimum))
+    return saddle_rate(c1, c2, alpha) / (2 * math.pi) * math.sqrt(np.linalg.det(Hm) / abs(np.linalg.det(Hs))) * math.exp(-barrier)
+
+
+def test_langer_rate_reproduces_the_closed_form():
+    """The numerical-Hessian Langer rate equals the closed transverse-field formula (a check of both)."""
+    s, h, a = 10.0, 0.3, 0.5
+
+    def f(m):
+        return -s * m[2] ** 2 - 2 * s * h * m[0]
+
+    got = 2 * langer_rate(f, (h, 0.0, math.sqrt(1 - h * h)), (1.0, 0.0, 0.0), a)
+    assert got == pytest.approx(kramers_langer_transverse(s, h, a), rel=1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k1,barrier_kT", [(1e4, 15.0), (-1e4, 10.0)])
+def test_cubic_anisotropy_escape_rates(k1, barrier_kT):
+    """Cubic anisotropy, zero field, α = 1 (IHD).  K₁ > 0: six wells along ⟨100⟩, saddles along ⟨110⟩, barrier K₁V/4;
+    hopping at rate Γ between neighbouring wells (octahedron) gives the master-equation rates 4Γ (×3) and 6Γ (×2).
+    K₁ < 0: eight wells along ⟨111⟩, saddles along ⟨110⟩, barrier |K₁|V/12; the cube gives 2Γ, 4Γ, 6Γ (×3, ×3, ×1).
+    Γ from Langer's formula (numerical Hessians); the slow eigenvalues of the m₃ block (Dirichlet form) against them
+    within 1/ΔE, their ratios against the graph's to 1/ΔE."""
+    s = barrier_kT * (4 if k1 > 0 else 12)  # |K₁|V/kT
+    V = s * KT / abs(k1)
+    magnet = mg.Magnet(anisotropy=mg.CubicAnisotropy(k1=k1), volume=V, saturation_magnetisation=MS, temperature=T, damping=1.0)
+
+    def f(m):
+        return magnet.energy(m) / KT
+
+    if k1 > 0:
+        rates, ratios = 4 * langer_rate(f, (0.0, 0.0, 1.0), (1.0, 1.0, 0.0), 1.0), (1.0, 1.5, 1.5)
+    else:
+        rates, ratios = 2 * langer_rate(f, (1.0, 1.0, 1.0), (1.0, 1.0, 0.0), 1.0), (1.0, 2.0, 3.0)
+    P = mg.MagnetProblem(magnet, lmax="auto")
+    r = P.relaxation(k=0, direction=(0.0, 0.0, 1.0))
+    assert r.slow_modes == 3 and r.errors["integral_time"] <= 1e-6, r.message
+    lam = np.sort(-r.block_eigenvalues.real * magnet.neel_time)
+    assert abs(lam[0] / rates - 1) <= 1 / barrier_kT, (lam, rates)
+    assert np.max(np.abs(lam / lam[0] - np.array(ratios))) <= 1 / barrier_kT, lam / lam[0]
