@@ -33,7 +33,9 @@ and σ (default 1: the time unit is τ_N, θ = α); :meth:`Magnet.from_model` in
 
 What magnet users compute (:class:`MagnetProblem`), with A = m·e for a probe direction e:
 
-* ⟨m⟩ from the steady state (compared with the Gibbs law's, by adaptive cubature);
+* ⟨m⟩ from the steady state (compared with the Gibbs law's, by adaptive cubature); along a curve of fields
+  :func:`magnetisation_curve` takes it from the Gibbs law (the steady state of every magnet's model, §5.2) by
+  :func:`gibbs_magnetisation` and checks the steady state at 3 of the fields;
 * the slowest eigenvalues λ_k [1/s] and the relaxation time 1/|Re λ₁| [s];
 * the integral relaxation time τ_int = ∫₀^∞ C(t)/C(0) dt, C(t) = ⟨δA(t) δA(0)⟩ at equilibrium,
 
@@ -45,7 +47,9 @@ What magnet users compute (:class:`MagnetProblem`), with A = m·e for a probe di
 
       χ̃(ω) = var(A) - iω ⟨A, (iω - 𝓛)⁻¹ (δA P∞)⟩,     χ = χ′ - iχ″,
 
-  which follows from 𝓛₁P∞ = β𝓛(δh P∞) (the perturbed law is Gibbs at the same β; §15), and
+  which follows from 𝓛₁P∞ = β𝓛(δh P∞) (the perturbed law is Gibbs at the same β; §15), at many frequencies
+  from a reduced-order model (extended Krylov space, :meth:`_Correlation.reduced_solves`, checked against direct
+  solves), and
   equals the direct ⟨A, (iω - 𝓛)⁻¹ 𝓛₁P∞⟩ (``method="direct"``).  χ̃(0) = var(A); in SI the
   particle's volume susceptibility is χ = μ₀ M_s² V / (kT) · χ̃ (dimensionless, M per H).
 

@@ -3,7 +3,7 @@ checked against formulas no one here computed (docs/maths.md §15).
 
 Reference values are computed in this file from their own formulas with scipy.integrate.quad:
 the exact integral relaxation time of the axially symmetric diffusion (Coffey et al., PRE 49, 1869
-(1994); Garanin, PRE 54, 3250 (1996)), derived again in docs/maths.md §15.5, with or without a
+(1994); Garanin, PRE 54, 3250 (1996)), derived again in docs/maths.md §15.4, with or without a
 field along the axis; the effective time; the low-barrier series of λ₁ and Brown's high-barrier
 asymptote; the Gibbs moments.
 """
@@ -39,14 +39,14 @@ def q(f, a, b, **kw):
 
 
 def tau_int_zero_field(s: float) -> float:
-    """τ_int/τ_N = ∫_{-1}^{1} (e^σ - e^{σz²})² e^{-σz²} / (1 - z²) dz / (2σ² ∫_{-1}^{1} z² e^{σz²} dz) (§15.5), scaled by e^{-σ}."""
+    """τ_int/τ_N = ∫_{-1}^{1} (e^σ - e^{σz²})² e^{-σz²} / (1 - z²) dz / (2σ² ∫_{-1}^{1} z² e^{σz²} dz) (§15.4), scaled by e^{-σ}."""
     num = q(lambda z: (-math.expm1(-s * (1 - z * z))) ** 2 * math.exp(-s * z * z) / (1 - z * z), 0.0, 1.0)
     den = q(lambda z: z * z * math.exp(-s * (1 - z * z)), 0.0, 1.0)
     return math.exp(s) * num / (2 * s * s * den)
 
 
 def tau_int_axial(s: float, xi: float) -> float:
-    """τ_int/τ_N = (2/var) ∫ Φ(z)² / ((1 - z²) p(z)) dz, p ∝ exp(σz² + ξz), Φ(z) = ∫_{-1}^{z} (y - ⟨z⟩) p(y) dy (§15.5)."""
+    """τ_int/τ_N = (2/var) ∫ Φ(z)² / ((1 - z²) p(z)) dz, p ∝ exp(σz² + ξz), Φ(z) = ∫_{-1}^{z} (y - ⟨z⟩) p(y) dy (§15.4)."""
     e0 = s + abs(xi)
     w = lambda z: math.exp(s * z * z + xi * z - e0)  # noqa: E731
     Z = q(w, -1, 1, points=[0.0])
