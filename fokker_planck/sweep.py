@@ -228,6 +228,7 @@ RUNS: dict[str, SweepRun] = {
 
 
 def get_run(run: str | SweepRun) -> SweepRun:
+    """The :class:`SweepRun` named ``run`` in :data:`RUNS` (an InvalidParameterError lists the valid names)."""
     if isinstance(run, SweepRun):
         return run
     try:
