@@ -8,7 +8,8 @@ package, resolved on first use, so reading the registry imports no numerics.
 =============  =======================  =====================  ============================
 name           model                    case-file kinds        orbit
 =============  =======================  =====================  ============================
-``so3``        model.Model              rigid-body, quadratic  Sphere (S²_c)
+``so3``        model.Model              rigid-body, quadratic, Sphere (S²_c)
+                                        magnet
 ``heavy-top``  model.HeavyTop           heavy-top              HeavyTopOrbit (sampler only)
 ``so4``        so4.SO4Model             so4-rigid-body         SpherePair (S² × S²)
 =============  =======================  =====================  ============================
@@ -84,7 +85,7 @@ SYSTEMS: dict[str, SystemKind] = {
     k.name: k
     for k in (
         SystemKind(
-            name="so3", model="model:Model", case_kinds=("rigid-body", "quadratic"),
+            name="so3", model="model:Model", case_kinds=("rigid-body", "quadratic", "magnet"),
             kernels={"lie-trotter": "sde_kernels:so3_lie_trotter", "strang": "sde_kernels:so3_strang"},
             kernel_args="sde:so3_kernel_args", drift_rates="sde:so3_drift_rates", problem="problem:FokkerPlanckProblem",
             tangent_kernels={"lie-trotter": "lyapunov_kernels:so3_lie_trotter_tangent", "strang": "lyapunov_kernels:so3_strang_tangent"},
