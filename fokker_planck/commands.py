@@ -627,6 +627,7 @@ def _magnet_si(case: Case, summary: dict, command: str) -> None:
 
 
 def cmd_magnet(args) -> dict:
+    """``fokker-planck magnet``: :func:`fokker_planck.magnet_commands.cmd_magnet` (SI results of a magnet case)."""
     from .magnet_commands import cmd_magnet as run
 
     return run(args)

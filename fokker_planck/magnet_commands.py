@@ -170,6 +170,8 @@ def _figures(d: Path, curve, chi, f_hz, name: str) -> list[Path]:
 
 
 def cmd_magnet(args) -> dict:
+    """``fokker-planck magnet``: a magnet case in SI units — ⟨m⟩, τ_N, the relaxation times, and on request the
+    magnetisation curve (``--curve``) and χ(ω) with Debye and Cole–Cole figures (``--chi``)."""
     from .commands import _case, _output
     from .magnets import MU_0, MagnetProblem, magnetisation_curve
 
