@@ -100,6 +100,7 @@ __all__ = [
     "MagnetisationCurveResult",
     "magnetisation_curve",
     "gibbs_magnetisation",
+    "PeriodicStateResult",
     "RelaxationResult",
     "SusceptibilityResult",
 ]
@@ -467,6 +468,37 @@ class SusceptibilityResult:
     message: str
 
 
+@dataclass(frozen=True)
+class PeriodicStateResult:
+    """The periodic state under B(t) = B₀ + B₁ e cos ωt (harmonic balance; :meth:`MagnetProblem.periodic_state`).
+
+    ``harmonics`` (K + 1, 3) complex: the Fourier coefficients m_k of ⟨m⟩(t) = Σ_{|k|≤K} m_k e^{ikωt} (m_{-k} = m̄_k),
+    k = 0 … K; ``times`` (n,) [s] one period, ``mean`` (n, 3) ⟨m⟩(t), ``field`` (n, 3) B(t) [T] (the loop is
+    ``mean @ e`` against ``field @ e``); ``loss_per_cycle`` [J] = -μ∮⟨m⟩·dB = -2πμB₁ Im(e·m₁) ≥ 0, ``loss_power`` [W]
+    its rate (× ω/2π); ``harmonic_tail`` ‖P_K‖/‖P₀‖; ``rounding`` the steady solve's rounding sensitivity (the k = 0
+    equation has its conditioning); ``residual`` of the harmonic system.  ``converged``: tail, residual and rounding ≤ tol.
+    """
+
+    direction: np.ndarray
+    amplitude: float
+    frequency: float
+    harmonics: np.ndarray
+    times: np.ndarray
+    mean: np.ndarray
+    field: np.ndarray
+    loss_per_cycle: float
+    loss_power: float
+    harmonic_count: int
+    harmonic_tail: float
+    rounding: float
+    residual: float
+    converged: bool
+    tolerance: float
+    lmax: int
+    wall_time_s: float
+    message: str
+
+
 # -- the problem ------------------------------------------------------------------------------
 class MagnetProblem:
     """Brown's equation for ``magnet`` truncated at ``lmax`` (or "auto"), results to ``tol``.
@@ -547,6 +579,100 @@ class MagnetProblem:
                                                         None if err <= self.tol else f"<m> differs from the Gibbs law's by {err:.2g} > {self.tol:g}"] if p)
         return MagnetisationResult(mean=_frozen(mean), gibbs=_frozen(gibbs), error=err, converged=ok, tolerance=self.tol, lmax=self.lmax,
                                    wall_time_s=time.perf_counter() - t0, message=msg)
+
+    def periodic_state(self, *, amplitude: float, frequency: float, direction=None, harmonics: int | Literal["auto"] = "auto",
+                       points: int = 256) -> PeriodicStateResult:
+        """The periodic state of Brown's equation under B(t) = B₀ + B₁ e cos ωt (B₀ the magnet's field, B₁ =
+        ``amplitude`` [T] along ``direction`` (default as :meth:`relaxation`), ω = ``frequency`` [rad/s] > 0).
+
+        The generator is 𝓛₀ + cos(ωt) 𝓛₁ with 𝓛₁ the drift of h₁ = -κμB₁ e·Π/c (h is linear in B).  The periodic
+        density P(t) = Σ_{|k|≤K} P_k e^{ikωt} satisfies, for each k (harmonic balance, exact for the truncated
+        operator up to the harmonic truncation),
+
+            ikω P_k = 𝓛₀ P_k + ½ 𝓛₁ (P_{k-1} + P_{k+1}),   P_{±(K+1)} = 0,   mass(P₀) = 1, mass(P_{k≠0}) = 0,
+
+        one sparse solve of size (2K + 1) × (lmax + 1)²; P(t) is analytic in t, so ‖P_k‖ decays geometrically.
+        ``harmonics="auto"``: K = 8, then the K the geometric decay of ‖P_k‖ predicts (+4), … (≤ 256), until
+        ‖P_K‖/‖P₀‖ ≤ tol.  Cost: a sparse LU of that size (seconds at lmax 26, K = 20; no slow-mode split).  At high barriers the k = 0 equation has
+        the steady state's rounding sensitivity (no slow-mode split here): reported, and above tol NOT CONVERGED."""
+        t0 = time.perf_counter()
+        from .operators import FokkerPlanckOperator
+
+        B1 = real("amplitude [T]", amplitude, minimum=0.0, strict=True)
+        w = real("frequency [rad/s]", frequency, minimum=0.0, strict=True)
+        e = self._direction(direction)
+        points = integer("points", points, minimum=8)
+        if harmonics != "auto":
+            harmonics = integer("harmonics", harmonics, minimum=1)
+        op = self.problem.operator
+        model = self.mapping.model
+        c = model.radius
+        kappa = 1.0 / self.mapping.energy_unit
+        mu = self.magnet.moment
+        h1 = QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=-kappa * mu * B1 * e / c)
+        L1 = FokkerPlanckOperator(Model(hamiltonian=h1, noise=model.noise, dissipation=model.dissipation, radius=c), lmax=op.lmax).drift_matrix
+        L0 = op.matrix
+        n = op.size
+        st, x, _, _ = self._steady
+        om = w * self.mapping.time_unit  # model frequency
+        mass0 = float(x[0])
+
+        def solve(K):
+            m = 2 * K + 1
+            r0 = K * n  # the mass row of P₀ (zero in 𝓛₀ and 𝓛₁: mass is conserved) becomes mass(P₀) = x[0]
+            freq = sp.diags(np.repeat(1j * om * np.arange(-K, K + 1), n), format="csc")
+            A = (freq - sp.kron(sp.identity(m, format="csc"), L0, format="csc")
+                 - sp.kron(sp.diags([np.ones(m - 1), np.ones(m - 1)], [-1, 1], format="csc"), 0.5 * L1, format="csc")
+                 + sp.csc_matrix(([1.0], ([r0], [r0])), shape=(m * n, m * n))).tocsc()
+            rhs = np.zeros(m * n, complex)
+            rhs[r0] = mass0
+            y = spla.splu(A, permc_spec="COLAMD").solve(rhs)
+            res = float(np.linalg.norm(A @ y - rhs) / abs(mass0))
+            P = y.reshape(m, n)
+            return P[K:], res  # k = 0 … K
+
+        if harmonics == "auto":
+            K = 8
+            while True:
+                P, res = solve(K)
+                tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
+                if tail <= self.tol or K >= 256:
+                    break
+                # the geometric decay of ‖P_k‖ over the upper half predicts the K that meets tol (a margin of 4)
+                rho = (np.linalg.norm(P[K]) / max(np.linalg.norm(P[K // 2]), 1e-300)) ** (2.0 / K)
+                guess = K + int(math.ceil(math.log(self.tol / tail) / math.log(rho))) + 4 if 0 < rho < 1 else 2 * K
+                K = int(min(256, max(K + 4, guess)))
+        else:
+            K = harmonics
+            P, res = solve(K)
+            tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
+        a = [_unit_coefficients(op.lmax, u) for u in np.eye(3)]
+        mk = np.array([[c * c * (a[j] @ P[k]) for j in range(3)] for k in range(K + 1)])  # (K+1, 3)
+        tt = np.arange(points) / points * (2 * np.pi / w)
+        ph = np.exp(1j * np.outer(tt * w, np.arange(K + 1)))  # (n, K+1)
+        mean = (ph[:, :1] @ mk[:1]).real + 2 * (ph[:, 1:] @ mk[1:]).real
+        field = np.asarray(self.magnet.field)[None, :] + B1 * np.cos(w * tt)[:, None] * e[None, :]
+        loss = float(-2 * np.pi * mu * B1 * (e @ mk[1]).imag) if K >= 1 else 0.0
+        rounding = float(st.counters.get("rounding_sensitivity", 0.0))
+        problems = []
+        if not tail <= self.tol:
+            problems.append(f"harmonic tail {tail:.2g} > {self.tol:g} at K = {K}")
+        if not res <= self.tol:
+            problems.append(f"residual {res:.2g} > {self.tol:g}")
+        if not rounding <= self.tol:
+            problems.append(f"the k = 0 equation is ill-conditioned (rounding sensitivity {rounding:.2g} of the steady solve: slow modes)")
+        from .resolution import spectral_tail
+
+        stail = max(spectral_tail(np.real(P[k]), op.lmax) + spectral_tail(np.imag(P[k]), op.lmax) for k in range(min(K, 1) + 1))  # P₀, P₁
+        if not stail <= math.sqrt(self.tol):
+            problems.append(f"the periodic densities are under-resolved at lmax {op.lmax}: spectral tail {stail:.2g}")
+        ok = not problems
+        return PeriodicStateResult(direction=_frozen(e), amplitude=B1, frequency=w, harmonics=mk, times=_frozen(tt), mean=_frozen(mean),
+                                   field=_frozen(field), loss_per_cycle=loss, loss_power=loss * w / (2 * np.pi), harmonic_count=K,
+                                   harmonic_tail=tail, rounding=rounding, residual=res, converged=ok, tolerance=self.tol, lmax=self.lmax,
+                                   wall_time_s=time.perf_counter() - t0,
+                                   message=(f"harmonic balance with K = {K} harmonics, tail {tail:.2g}, residual {res:.2g}" if ok
+                                            else "NOT CONVERGED: " + "; ".join(problems)))
 
     def _correlation(self, e: np.ndarray) -> "_Correlation":
         cache = self.__dict__.setdefault("_corr", {})

@@ -546,3 +546,42 @@ def test_cubic_anisotropy_escape_rates(k1, barrier_kT):
     lam = np.sort(-r.block_eigenvalues.real * magnet.neel_time)
     assert abs(lam[0] / rates - 1) <= 1 / barrier_kT, (lam, rates)
     assert np.max(np.abs(lam / lam[0] - np.array(ratios))) <= 1 / barrier_kT, lam / lam[0]
+
+
+# -- 7. an AC field: the periodic state by harmonic balance -----------------------------------------------
+def _ac_problem():
+    return mg.MagnetProblem(uniaxial(2.0, damping=0.3, xi=0.5, field_dir=(1.0, 0.0, 1.0)), lmax="auto")
+
+
+def test_periodic_state_small_amplitude_is_linear_response():
+    """B₁ ≪ kT/μ (ξ₁ = 1e-3): the first harmonic of ⟨m₃⟩(t) is ½ξ₁χ̃(ω) of the susceptibility (an independent
+    code path: the fluctuation–dissipation resolvent) to O(ξ₁²) (here 10ξ₁² relative), the mean is the steady
+    state's to O(ξ₁²), and the loss per cycle is πμB₁ξ₁χ̃″ (linear response) to the same order."""
+    P = _ac_problem()
+    m = P.magnet
+    xi1 = 1e-3
+    w = 0.5 / m.neel_time
+    r = P.periodic_state(amplitude=xi1 * KT / m.moment, frequency=w, direction=(0.0, 0.0, 1.0), harmonics=4)
+    assert r.converged, r.message
+    chi = P.susceptibility(np.array([w]), direction=(0.0, 0.0, 1.0), method="fdt").reduced[0]
+    assert abs(r.harmonics[1, 2] / (0.5 * xi1 * chi) - 1) <= 10 * xi1**2
+    assert np.max(np.abs(r.harmonics[0].real - P.magnetisation().mean)) <= 10 * xi1**2
+    assert r.loss_per_cycle == pytest.approx(math.pi * m.moment * (xi1 * KT / m.moment) * xi1 * (-chi.imag), rel=10 * xi1**2)
+
+
+@pytest.mark.slow
+def test_periodic_state_large_amplitude_loop():
+    """ξ₁ = 0.5 (nonlinear): K chosen automatically (tail ≤ tol; the same result with K + 8 to 1e-12), the loss per
+    cycle from the first harmonic equals -μ∮⟨m⟩·dB by the (spectrally accurate) periodic trapezoid rule on the loop,
+    and it is positive; the third harmonic is present (nonlinear response, the particle-imaging signal)."""
+    P = _ac_problem()
+    m = P.magnet
+    B1, w = 0.5 * KT / m.moment, 0.5 / m.neel_time
+    r = P.periodic_state(amplitude=B1, frequency=w, direction=(0.0, 0.0, 1.0))
+    assert r.converged, r.message
+    r2 = P.periodic_state(amplitude=B1, frequency=w, direction=(0.0, 0.0, 1.0), harmonics=r.harmonic_count + 8)
+    assert np.max(np.abs(r2.harmonics[: r.harmonic_count + 1] - r.harmonics)) <= 1e-12
+    dBdt = -B1 * w * np.sin(w * r.times)
+    loop = -m.moment * np.sum(r.mean[:, 2] * dBdt) * (r.times[1] - r.times[0])
+    assert loop == pytest.approx(r.loss_per_cycle, rel=1e-10) and r.loss_per_cycle > 0
+    assert abs(r.harmonics[3, 2]) > 1e-6
