@@ -89,7 +89,7 @@ def main() -> dict:
         P = mg.MagnetProblem(m, lmax="auto")
         P.relaxation(k=0, direction=e)  # the steady state and the slow split, set up once
         t, chi = timed(lambda: P.susceptibility(w / m.neel_time, direction=e))
-        t_setup, _ = timed(lambda: mg.MagnetProblem(m, lmax="auto").susceptibility(w / m.neel_time, direction=e), repeats=1)
+        t_setup, _ = timed(lambda: mg.MagnetProblem(m, lmax=P.lmax).susceptibility(w / m.neel_time, direction=e), repeats=1)
         spot = np.arange(0, 200, 20)
         ref = P.susceptibility(w[spot] / m.neel_time, direction=e, method="fdt")
         res[f"susceptibility {name}"] = {"method": chi.method, "message": chi.message,
