@@ -406,10 +406,6 @@ def cmd_sample(args) -> dict:
     burn_in = case.burn_in
     averaging = burn_in < case.mc_t_end  # else only the final states and snapshots (said in the summary)
     snapshot_times = [t for t in case["time"]["snapshots"] if t <= case.mc_t_end * (1 + 1e-12)]
-    off = [t for t in snapshot_times if abs(round(t / mc["dt"]) * mc["dt"] - t) > 1e-9 * max(t, mc["dt"])]
-    if off:
-        raise UsageError(f"{case.origin('time', 'snapshots')}: {off[0]:g} is not a whole number of steps of {case.origin('monte-carlo', 'dt')}; "
-                         "expected a step that divides every snapshot time (or remove the snapshots)")
     progress = _Progress("sample", None if not args.json else False)
     try:
         r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init,

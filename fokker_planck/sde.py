@@ -42,6 +42,7 @@ from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import HeavyTop, Model
 from .orbits import ORBIT_RTOL as _ORBIT_RTOL
+from .orbits import Sphere
 from .systems import system_kind
 from .resources import available_memory_bytes, format_bytes
 
@@ -327,9 +328,8 @@ def so4_drift_rates(system) -> DriftRates:
 
 # -- initial distributions ----------------------------------------------------------------
 def uniform_on_sphere(rng: np.random.Generator, n: int, radius: float = 1.0) -> np.ndarray:
-    """n points uniform on the sphere of the given radius, shape (n, 3)."""
-    x = rng.standard_normal((n, 3))
-    return radius * x / np.linalg.norm(x, axis=1, keepdims=True)
+    """n points uniform on the sphere of the given radius, shape (n, 3) (the orbit's uniform start)."""
+    return Sphere(radius).uniform(rng, n)
 
 
 def von_mises_fisher_sample(rng: np.random.Generator, n: int, *, mean, kappa: float, radius: float = 1.0) -> np.ndarray:
@@ -751,7 +751,7 @@ def sample(
         if not (0 < float(t) <= t_end * (1 + 1e-12)):
             raise InvalidParameterError(f"snapshot time {t} is outside (0, t_end = {t_end}]")
         if abs(k * dt - float(t)) > 1e-9 * max(float(t), dt):
-            raise InvalidParameterError(f"snapshot time {t} is not a whole number of steps dt = {dt:g}; expected a multiple of dt")
+            raise InvalidParameterError(f"snapshots: time {t} is not a whole number of steps dt = {dt:g}; expected a multiple of dt")
     snap_steps = sorted({int(round(float(t) / dt)) for t in snapshot_times})
     _check_size(particles=particles, steps=nsteps, dim=d, kept_sets=int(keep_final) + len(snap_steps), available=available_memory_bytes())
     records = set(range(record_every, nsteps + 1, record_every)) if accumulators else set()

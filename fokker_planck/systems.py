@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from .errors import InvalidTypeError
 
-__all__ = ["SystemKind", "SYSTEMS", "system_kind", "case_system_kind", "resolve"]
+__all__ = ["SystemKind", "SYSTEMS", "system_kind", "resolve"]
 
 
 def resolve(ref: str):
@@ -116,10 +116,3 @@ def system_kind(system) -> SystemKind:
     names = ", ".join(k.model.split(":")[1] for k in SYSTEMS.values())
     raise InvalidTypeError(f"system must be one of {names}, got {system!r}")
 
-
-def case_system_kind(case_kind: str) -> SystemKind:
-    """The registry entry of a case file's [system] kind."""
-    for kind in SYSTEMS.values():
-        if case_kind in kind.case_kinds:
-            return kind
-    raise KeyError(case_kind)

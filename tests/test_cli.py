@@ -106,7 +106,8 @@ def test_spectrum_and_sample(tmp_path, capsys):
     assert s["relaxation_time"] == pytest.approx(4.218, rel=1e-3) and len(s["eigenvalues"]) == 3
     out = tmp_path / "mc"
     assert main(["sample", PAPER, "--particles", "5000", "--dt", "0.1", "--t-end", "1.0", "--seed", "4", "--out", str(out)]) == 2
-    assert "snapshots = [0.25, 1.0, 4.0]: 0.25 is not a whole number of steps of --dt 0.1" in capsys.readouterr().err
+    err = capsys.readouterr().err  # both the option and the case key are named, by the blame mechanism
+    assert "--dt 0.1" in err and "[time] snapshots = [0.25, 1.0, 4.0]" in err and "0.25 is not a whole number of steps" in err
     assert main(["sample", PAPER, "--particles", "5000", "--dt", "0.05", "--t-end", "1.0", "--seed", "4", "--out", str(out)]) == 0
     z = np.load(out / "samples.npz")
     assert z["points"].shape == (5000, 3) and int(z["seed"]) == 4 and float(z["time"]) == pytest.approx(1.0)
