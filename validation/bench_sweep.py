@@ -143,6 +143,7 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="run the full map whatever the extrapolation")
     ap.add_argument("--no-full", action="store_true", help="never run the full map")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--dask-full", action="store_true", help="also run the map on a 2-worker Dask LocalCluster and compare it bit for bit")
     ap.add_argument("--no-extension", action="store_true", help="skip the map beyond θ = 1.5 (where λ₁ reaches -1)")
     args = ap.parse_args()
     res_dir = HERE / "results"
@@ -210,8 +211,14 @@ def main() -> None:
         if r.figure is not None:
             shutil.copy(r.figure, res_dir / "benchmarks-sweep.png")
         shutil.copy(r.table, res_dir / "benchmarks-sweep.csv")
+        if args.dask_full:
+            r_d, t_d = _run(plan, tmp / "full-dask", executor="dask", local_cluster=True, workers=WORKERS, figure=False)
+            cols_f = [c for c in plan.columns if c not in ("wall_time_s",)]
+            report["map"]["wall_s_dask_2"] = t_d
+            report["map"]["dask_identical"] = _numbers(r_d.rows, cols_f) == _numbers(r.rows, cols_f)
+            print(f"map on a 2-worker Dask LocalCluster: {t_d:.0f} s, identical to the local run: {report['map']['dask_identical']}", flush=True)
         print(f"map with {settings[('monte-carlo', 'particles')]} particles per point: {t_full:.0f} s; "
-              f"claims: {json.dumps(report['full']['claims'], default=str)[:800]}", flush=True)
+              f"claims: {json.dumps(report['map']['claims'], default=str)[:800]}", flush=True)
     if not args.no_extension:  # the paper's λ⁺ = -1 line lies beyond θ = 1.5
         plan = plan_sweep(_case(FEWER), EXTENSION, run="lyapunov")
         r, t_ext = _run(plan, tmp / "extension", executor="local", workers=WORKERS)
