@@ -553,11 +553,13 @@ def cmd_plot(args) -> dict:
 
         z = _load_npz(sol, ("nlat", "nphi", "time", "marginal_plus_points", "marginal_plus_density", "marginal_minus_points",
                             "marginal_minus_density", "correlation_u", "correlation_density"))
-        target = d / "solution.png"
-        foreign = foreign_files(d, [target])
+        from .plotting import figure_paths
+
+        formats = _figure_formats(args)
+        foreign = foreign_files(d, figure_paths(d / "solution.png", formats))
         if foreign:
             raise UsageError(f"{str(foreign[0])!r} exists and fokker-planck did not write it; it is not overwritten (move it away first)")
-        made = [figure_from_solution(z, target, f"{d.name}, t = {float(z['time']):g}")]
+        made = figure_from_solution(z, d / "solution.png", f"{d.name}, t = {float(z['time']):g}", formats=formats, scale=getattr(args, "scale", "auto"))
         record_files(d, made)
         return {"figures": [str(p) for p in made], "_text": "wrote " + ", ".join(str(p) for p in made)}
     made = _so3_figures(d, snapshots=True, formats=_figure_formats(args), scale=getattr(args, "scale", "auto"), foreign_check=True)

@@ -364,14 +364,16 @@ def solution_figures(directory: Path, *, densities: Sequence[tuple], history: di
 
 
 # -- S² × S² --------------------------------------------------------------------------------------
-def sphere_pair_figure(marginals, u: np.ndarray, f_u: np.ndarray, *, title: str = ""):
-    """An S² × S² density: its marginals on S²_{r₊} and S²_{r₋} (maps, each with its colour bar)
-    and the law f(u) of the correlation u = n₊·n₋ (uniform law: 1/2, dashed)."""
+def sphere_pair_figure(marginals, u: np.ndarray, f_u: np.ndarray, *, title: str = "", scale: str = "auto"):
+    """An S² × S² density: its marginals on S²_{r₊} and S²_{r₋} (maps, each with its colour bar,
+    on the colour ``scale`` of the module docstring) and the law f(u) of the correlation
+    u = n₊·n₋ (uniform law: 1/2, dashed)."""
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
     for ax, (points, dens), name in zip(axes[:2], marginals, ("Π₊", "Π₋")):
-        im = _map(ax, points, dens, f"marginal on S²({name})", coordinate=f"{name}₃/r")
+        norm = _norm(dens, scale)
+        im = _map(ax, points, dens, f"marginal on S²({name})", norm=norm, coordinate=f"{name}₃/r")
         cb = fig.colorbar(im, ax=ax, fraction=0.046)
-        cb.set_label("marginal density per unit area [1/r²]", fontsize=8)
+        cb.set_label("marginal density per unit area [1/r²]" + (" (log scale)" if isinstance(norm, mcolors.LogNorm) else ""), fontsize=8)
     ax = axes[2]
     ax.plot(u, f_u, label="f(u)")
     ax.axhline(0.5, ls="--", color="0.5", label="uniform law (1/2)")
@@ -385,6 +387,7 @@ def sphere_pair_figure(marginals, u: np.ndarray, f_u: np.ndarray, *, title: str 
     return fig
 
 
-def plot_sphere_pair(marginals, u: np.ndarray, f_u: np.ndarray, path: Path, *, title: str = "", formats: Sequence[str] = ("png",)) -> Path:
-    """Write :func:`sphere_pair_figure` to ``path``; returns the first file."""
-    return save(sphere_pair_figure(marginals, u, f_u, title=title), path, formats=formats)
+def plot_sphere_pair(marginals, u: np.ndarray, f_u: np.ndarray, path: Path, *, title: str = "", formats: Sequence[str] = ("png",),
+                     scale: str = "auto") -> Path:
+    """Write :func:`sphere_pair_figure` to ``path`` in each of ``formats``; returns the first file."""
+    return save(sphere_pair_figure(marginals, u, f_u, title=title, scale=scale), path, formats=formats)

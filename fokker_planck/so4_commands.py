@@ -43,13 +43,15 @@ def _write_solution(path: Path, problem, x, t: float, model_json: str) -> None:
               correlation_density=problem.correlation_law(x, u), normalisation=SO4_SOLUTION_NORMALISATION, parameters=model_json, format_version=1)
 
 
-def figure_from_solution(z, path: Path, title: str) -> Path:
-    """The S² × S² figure (marginals and correlation law) from a solution file's arrays."""
-    from .plotting import plot_sphere_pair
+def figure_from_solution(z, path: Path, title: str, *, formats=("png",), scale: str = "auto") -> list[Path]:
+    """The S² × S² figure (marginals and correlation law) from a solution file's arrays, in each of
+    ``formats`` (``path``'s suffix replaced); returns the files written."""
+    from .plotting import figure_paths, plot_sphere_pair
 
     nlat, nphi = int(z["nlat"]), int(z["nphi"])
     marg = [(z[f"marginal_{s}_points"].reshape(nlat, nphi, 3), z[f"marginal_{s}_density"].reshape(nlat, nphi)) for s in ("plus", "minus")]
-    return plot_sphere_pair(marg, z["correlation_u"], z["correlation_density"], path, title=title)
+    plot_sphere_pair(marg, z["correlation_u"], z["correlation_density"], path, title=title, formats=formats, scale=scale)
+    return figure_paths(path, formats)
 
 
 def solve_so4(d: Path, args, case, problem, steady: bool, direct: bool) -> dict:
@@ -116,7 +118,10 @@ def solve_so4(d: Path, args, case, problem, steady: bool, direct: bool) -> dict:
     _write_solution(d / "solution.npz", problem, x, t_final, model_json)
     if not args.no_plot:
         with np.load(d / "solution.npz") as z:
-            figure_from_solution(z, d / "solution.png", f"{case.name}, t = {t_final:g}, lmax {problem.lmax}")
+            from .commands import _figure_formats
+
+            figure_from_solution(z, d / "solution.png", f"{case.name}, t = {t_final:g}, lmax {problem.lmax}", formats=_figure_formats(args),
+                                 scale=getattr(args, "scale", "auto"))
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["system"] = case.system.describe()
     summary["provenance"] = provenance()

@@ -141,3 +141,40 @@ def test_solve_and_plot_draw_the_same_figures(tmp_path):
     assert main(["plot", str(out)]) == 0
     assert {f: (out / f).read_bytes() for f in first} == first
     assert main(["plot", str(out), "--format", "gif"]) == 2
+
+
+def test_so4_solve_and_plot_take_format_and_scale(tmp_path):
+    """On S² × S², solve and plot honour --format and --scale as on S² (they were ignored): every format
+    asked is written, a log scale labels both marginal colour bars, and plot never overwrites a file it did
+    not write in a format it was not asked for before."""
+    import matplotlib.colors as mcolors
+
+    from fokker_planck import plotting as pl
+    from fokker_planck.cli import main
+
+    case = tmp_path / "so4.toml"
+    case.write_text('[system]\nkind = "so4-rigid-body"\nmoments = [0.5, 1.0, 2.0, 4.0]\nradii = [1.5, 1.0]\ncasimir = "C2"\n'
+                    '[noise]\nsigma = 0.5\n[dissipation]\ntheta = 0.5\n[solver]\nlmax = 16\n')
+    out = tmp_path / "run"
+    assert main(["solve", str(case), "--direct", "--out", str(out), "--format", "png,svg"]) == 0
+    assert (out / "solution.png").is_file() and (out / "solution.svg").is_file()
+    (out / "solution.pdf").write_bytes(b"mine")
+    assert main(["plot", str(out), "--format", "pdf"]) == 2  # a file it did not write
+    assert (out / "solution.pdf").read_bytes() == b"mine"
+    (out / "solution.pdf").unlink()
+    assert main(["plot", str(out), "--format", "pdf", "--scale", "linear"]) == 0
+    assert (out / "solution.pdf").stat().st_size > 1000
+    seen = []
+    real = pl.sphere_pair_figure
+
+    def spy(*a, **kw):
+        fig = real(*a, **kw)
+        seen.append([type(c.norm) for ax in fig.axes if ax.get_title().startswith("marginal") for c in ax.collections])
+        return fig
+
+    pl.sphere_pair_figure = spy
+    try:
+        assert main(["plot", str(out), "--scale", "log"]) == 0
+    finally:
+        pl.sphere_pair_figure = real
+    assert seen and seen[0] == [mcolors.LogNorm, mcolors.LogNorm]
