@@ -2,7 +2,7 @@
 
     fokker-planck solve CASE --out DIR [--steady | --direct] [overrides]
     fokker-planck spectrum CASE [--k K]
-    fokker-planck sample CASE --out DIR
+    fokker-planck sample CASE --out DIR [--executor local|serial|dask] [--workers N] [--scheduler ADDRESS | --local-cluster]
     fokker-planck validate CASE... --out DIR [--full]
     fokker-planck plot DIR
     fokker-planck compare SOLVE_DIR SAMPLE_DIR [--out DIR]
@@ -171,11 +171,24 @@ def _given_options(args) -> dict[str, str]:
     return {k: getattr(args, k) for k in _OVERRIDES if getattr(args, k, None) is not None}
 
 
+def _add_sample_executor_options(p: argparse.ArgumentParser) -> None:
+    """Where ``sample`` runs its batches of streams (the names of :mod:`fokker_planck.executors`, as ``sweep``)."""
+    g = p.add_argument_group("where the streams run (the numbers are the same to the bit on every executor)")
+    g.add_argument("--executor", default=None, choices=("local", "serial", "dask"),
+                   help="local: --workers processes; serial: this process; dask: a Dask cluster (--scheduler or --local-cluster); "
+                        "default: [monte-carlo] workers processes (1: this process), or local when --workers is given")
+    g.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes of --executor local (default: the number of CPUs) or of a dask --local-cluster; instead of [monte-carlo] workers")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS", help="address of a running dask scheduler, e.g. tcp://host:8786 (with --executor dask)")
+    g.add_argument("--local-cluster", action="store_true", help="start a dask LocalCluster of --workers processes for this run (with --executor dask)")
+
+
 # -- parser ------------------------------------------------------------------------
 EXAMPLES = {
     "solve": "examples:\n  fokker-planck solve validation/cases/paper-rigid-body.toml --steady --out runs/paper\n  fokker-planck solve case.toml --direct --lmax 48 --out runs/direct --json",
     "spectrum": "example:\n  fokker-planck spectrum validation/cases/paper-rigid-body.toml --lmax 48 --k 4",
-    "sample": "example:\n  fokker-planck sample validation/cases/paper-rigid-body.toml --particles 400000 --dt 0.1 --out runs/mc",
+    "sample": "examples:\n  fokker-planck sample validation/cases/paper-rigid-body.toml --particles 400000 --dt 0.1 --out runs/mc\n"
+              "  fokker-planck sample validation/cases/paper-rigid-body.toml --particles 4000000 --executor dask --scheduler tcp://host:8786 --out runs/mc-big",
     "validate": "examples:\n  fokker-planck validate validation/cases/*.toml --out runs/validation\n  fokker-planck validate validation/cases/paper-rigid-body.toml --full --out runs/paper-full",
     "plot": "example:\n  fokker-planck plot runs/paper",
     "sweep": "examples:\n  fokker-planck sweep validation/cases/paper-rigid-body.toml --set dissipation.theta=0:1.5:16 --set noise.sigma=0.05:1.5:16 "
@@ -219,6 +232,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help=_OUT_HELP)
     s.add_argument("--force", action="store_true", help=_FORCE_HELP)
     _add_overrides(s, ["particles", "mc_dt", "seed", "scheme", "theta", "sigma", "radius", "mc_t_end"])
+    _add_sample_executor_options(s)
     s.set_defaults(func="sample")
 
     s = sub.add_parser("validate", parents=[common], help="solver vs sampler vs exact law, with a report", epilog=EXAMPLES["validate"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)

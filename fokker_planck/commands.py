@@ -386,6 +386,32 @@ def cmd_spectrum(args) -> dict:
 _MC_KEYS = tuple(("monte-carlo", k) for k in ("particles", "dt", "t_end", "seed", "scheme", "block", "workers")) + (("time", "t_end"),)
 
 
+def _sample_executor_choice(args) -> dict | None:
+    """The executor of ``sample`` asked for on the command line, checked (UsageError naming the
+    flag): None when neither --executor nor --workers is given (then [monte-carlo] workers
+    processes, 1 being this process), else the keywords of
+    :func:`fokker_planck.executors.get_executor`; --workers alone means --executor local."""
+    name, workers = getattr(args, "executor", None), getattr(args, "workers", None)
+    scheduler, local_cluster = getattr(args, "scheduler", None), bool(getattr(args, "local_cluster", False))
+    if workers is not None and workers < 1:
+        raise UsageError(f"--workers {workers}: expected a positive integer")
+    if name is None and (scheduler is not None or local_cluster):
+        raise UsageError(f"{'--scheduler' if scheduler is not None else '--local-cluster'}: applies only to --executor dask")
+    if name is None and workers is None:
+        return None
+    name = name or "local"
+    if name != "dask" and (scheduler is not None or local_cluster):
+        raise UsageError(f"{'--scheduler' if scheduler is not None else '--local-cluster'}: applies only to --executor dask, not {name}")
+    if name == "serial" and workers not in (None, 1):
+        raise UsageError(f"--workers {workers}: --executor serial runs one stream at a time in this process; use --executor local for {workers} processes")
+    if name == "dask":
+        if (scheduler is None) == (not local_cluster):
+            raise UsageError("--executor dask: give either --scheduler ADDRESS or --local-cluster")
+        if scheduler is not None and workers is not None:
+            raise UsageError(f"--workers {workers}: a running scheduler has the workers it has; --workers applies to --local-cluster")
+    return {"name": name, "workers": workers, "scheduler": scheduler, "local_cluster": local_cluster}
+
+
 def cmd_sample(args) -> dict:
     """``fokker-planck sample``: Monte Carlo of the case's SDE; writes samples.npz (final states, snapshots) and summary.json (time averages with standard errors and ESS)."""
     from functools import partial
@@ -393,7 +419,10 @@ def cmd_sample(args) -> dict:
     from .observables import StateObservables
     from .sde import TimeAverage, VonMisesFisherInitial, sample
 
+    from .executors import get_executor, stop_executor
+
     case = _case(args.case, args)
+    choice = _sample_executor_choice(args)
     out = _output(args, [args.case])
     mc = case["monte-carlo"]
     init: Any = "uniform"
@@ -407,11 +436,15 @@ def cmd_sample(args) -> dict:
     averaging = burn_in < case.mc_t_end  # else only the final states and snapshots (said in the summary)
     snapshot_times = [t for t in case["time"]["snapshots"] if t <= case.mc_t_end * (1 + 1e-12)]
     progress = _Progress("sample", None if not args.json else False)
+    # the executor is made last, after every input is checked; ours to stop (at once when the run did not finish)
+    ex = None if choice is None else get_executor(choice["name"], workers=choice["workers"], scheduler=choice["scheduler"], local_cluster=choice["local_cluster"])
+    finished = False
     try:
         r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init,
-                   block=mc["block"], workers=mc["workers"], progress=progress, snapshot_times=snapshot_times,
+                   block=mc["block"], workers=mc["workers"], executor=ex, progress=progress, snapshot_times=snapshot_times,
                    record_every=case["validation"]["record_every"],
                    accumulators=[partial(TimeAverage, features, t_start=burn_in, name="observables")] if averaging else [])
+        finished = not r.interrupted
     except SolverError:
         raise
     except FokkerPlanckError as exc:
@@ -420,6 +453,15 @@ def cmd_sample(args) -> dict:
         raise case.blame(MemoryError("out of memory; use fewer particles or a smaller block"), *_MC_KEYS) from None
     finally:
         progress.close()
+        if ex is not None:
+            if finished:
+                ex.shutdown(wait=True)
+            else:
+                stop_executor(ex)
+    if choice is None:
+        executor_info = {"name": "in-process" if mc["workers"] == 1 else "processes", "workers": mc["workers"], "from": case.origin("monte-carlo", "workers")}
+    else:
+        executor_info = {"name": choice["name"], "workers": ex.workers} | ({"scheduler": ex.address} if choice["name"] == "dask" else {})
     acc = r.accumulators[0] if averaging else None
     averages = {}
     if acc is not None and acc.particles >= 2:
@@ -435,6 +477,7 @@ def cmd_sample(args) -> dict:
                           "note": "" if averaging else f"none: the burn-in {case.origin('monte-carlo', 'burn_in')} is not before t_end = {r.t_end:g}"},
         "snapshot_times": sorted(r.snapshots),
         "parameters": run_parameters(case, command="sample"), "system": case.system.describe(), "provenance": provenance(),
+        "executor": executor_info,
     }
     _magnet_si(case, summary, "sample")
     with out as d:
