@@ -138,6 +138,192 @@ def contours(th, sg, L, levels) -> dict:
     return out
 
 
+# -- the paper's "slope ≈ 0.4 of the λ⁺ = -1 line" (§5.4): why our map never reaches -1 (docs/maths.md §13.5) --------------
+#: the paper's rigid-body equation (RB-diss) as printed: +θ Π × (Π × Ω) on the left-hand side, i.e. energy-INCREASING
+#: dissipation (MATH.md §7).  In law it is the package's SDE with h → -h (drift -Π×Ω - θΠ×(Π×Ω); the noise sign is W → -W):
+#: a quadratic h with A = -I⁻¹, whose stable equilibrium is the maximum-energy axis e₁ (I₁ = 1) instead of e₃.
+PRINTED_SIGN_BASE = {"system": {"kind": "quadratic", "matrix": [[-1.0, 0.0, 0.0], [0.0, -0.5, 0.0], [0.0, 0.0, -1.0 / 3.0]], "radius": 1.0},
+                     "noise": {"sigma": 0.5}, "dissipation": {"theta": 0.5, "form": "casimir"}, "monte-carlo": {"seed": 1}}
+#: where the printed-sign map's λ₁ = -1 line lies (its σ → 0 end is θ = 12/7)
+PRINTED_SIGN_GRID = ["dissipation.theta=1:4:7", "noise.sigma=0.05:1.5:16"]
+#: the package's sign beyond the saved extension (its σ → 0 end of λ₁ = -1 is θ = 5.77)
+BEYOND_GRID = ["dissipation.theta=5:8:4", "noise.sigma=0.05:1.5:16"]
+#: the paper's words: "the slope of the line λ⁺ = -1 ... is close to 0.4"; read off a spline-smoothed figure sampled in
+#: steps of 0.1, so "close" is taken as ± 0.1
+PAPER_SLOPE, PAPER_SLOPE_TOL = 0.4, 0.1
+
+
+def _linearised_parts(*, inertia=(1.0, 2.0, 3.0), radius: float = 1.0, sign: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(J₀, J₁), each (2, 2): the drift's Jacobian on the tangent plane at the stable equilibrium is J₀ + θJ₁
+    (:func:`linearised_exponents`)."""
+    A = sign * np.diag(1.0 / np.asarray(inertia, dtype=float))
+    k = int(np.argmin(np.diag(A)))
+    P = radius * np.eye(3)[k]
+    g = A @ P
+    E = [np.eye(3)[j] for j in range(3) if j != k]
+    J0 = np.array([[ei @ (np.cross(ej, g) + np.cross(P, A @ ej)) for ej in E] for ei in E])
+    J1 = np.array([[ei @ (np.cross(ej, np.cross(P, g)) + np.cross(P, np.cross(ej, g)) + np.cross(P, np.cross(P, A @ ej))) for ej in E] for ei in E])
+    return J0, J1
+
+
+def linearised_exponents(theta, *, inertia=(1.0, 2.0, 3.0), radius: float = 1.0, sign: float = 1.0) -> np.ndarray:
+    """The σ → 0 limit of (λ₁, λ₂), shape (2,) (or (n, 2) for n values of θ), largest first: the real parts of the
+    eigenvalues of the drift b(Π) = Π × g + θ Π × (Π × g), g = AΠ, A = sign·I⁻¹, linearised at its stable
+    equilibrium c·e_k, e_k the axis of the smallest eigenvalue of A (the minimum of h = ½Π·AΠ).  sign = +1: the
+    package's SDE (MATH.md §2); sign = -1: the paper's (RB-diss) as printed (:data:`PRINTED_SIGN_BASE`).  On the
+    tangent plane (the other two axes) Db δ = δ × g + Π × Aδ + θ[δ × (Π × g) + Π × (δ × g) + Π × (Π × Aδ)] = (J₀ + θJ₁)δ,
+    whose eigenvalues are tr/2 ± √(tr²/4 - det)."""
+    J0, J1 = _linearised_parts(inertia=inertia, radius=radius, sign=sign)
+    t = np.atleast_1d(np.asarray(theta, dtype=float))[:, None, None]
+    J = J0 + t * J1
+    tr = J[:, 0, 0] + J[:, 1, 1]
+    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+    root = np.sqrt((0.25 * tr * tr - det).astype(complex)).real
+    out = np.stack([0.5 * tr + root, 0.5 * tr - root], axis=-1)
+    return out[0] if np.ndim(theta) == 0 else out
+
+
+def linearised_theta_at(level: float, *, sign: float = 1.0, theta_max: float = 50.0, **kw) -> float | None:
+    """The smallest θ > 0 at which the σ → 0 limit of λ₁ (:func:`linearised_exponents`) reaches ``level``
+    (bisection to 1e-10 after a scan in steps of 1e-3), None if not up to ``theta_max``."""
+    grid = np.arange(1e-3, theta_max, 1e-3)
+    vals = linearised_exponents(grid, sign=sign, **kw)[:, 0]
+    below = np.nonzero(vals <= level)[0]
+    if below.size == 0:
+        return None
+    i = int(below[0])
+    if i == 0:
+        return float(grid[0])
+    a, b = grid[i - 1], grid[i]
+    while b - a > 1e-10:
+        mid = 0.5 * (a + b)
+        a, b = (a, mid) if linearised_exponents(mid, sign=sign, **kw)[0] <= level else (mid, b)
+    return float(b)
+
+
+def _linearised_minimum(lo: float, hi: float, **kw) -> tuple[float, float]:
+    """(min, argmin) of the σ → 0 limit of λ₁ over θ ∈ [lo, hi]: a scan in 3000 steps, then a bounded
+    minimisation around the scan's best point (the minimum can be a cusp, where the complex pair splits)."""
+    from scipy.optimize import minimize_scalar
+
+    grid = np.linspace(lo, hi, 3001)
+    vals = linearised_exponents(grid, **kw)[:, 0]
+    i = int(np.argmin(vals))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+    r = minimize_scalar(lambda t: linearised_exponents(t, **kw)[0], bounds=(a, b), method="bounded", options={"xatol": 1e-10})
+    return (float(r.fun), float(r.x)) if r.fun < vals[i] else (float(vals[i]), float(grid[i]))
+
+
+def lambda_line_claim(m: dict, *, level: float = -1.0, sign: float = 1.0, inertia=(1.0, 2.0, 3.0), radius: float = 1.0) -> dict:
+    """The paper's claim "the slope of the line λ⁺ = ``level`` is close to 0.4" checked on a map ``m`` (a dict with
+    theta (nθ,), sigma (nσ,), lambda_1 and lambda_1_se (nσ, nθ), as the 'map' and 'extension' entries of
+    benchmarks-sweep.json; ``sign`` and ``inertia`` say which system the map is of, for its σ → 0 limit).
+
+    Returns: whether the map reaches the level (some λ₁ below it by 2 s.e.); the line's points (one per σ row,
+    :func:`contours`) and its slopes dσ/dθ and d(σ²)/dθ with the standard error of the fit; the σ → 0 limit of
+    λ₁ (:func:`linearised_exponents`): its minimum over the map's θ range and the θ at which it reaches the level,
+    and the largest |z| of the map's smallest-σ row against it; a verdict (holds / fails / not testable) and why."""
+    th, sg = np.asarray(m["theta"], float), np.asarray(m["sigma"], float)
+    L, E = np.asarray(m["lambda_1"], float), np.asarray(m["lambda_1_se"], float)
+    reached = bool(np.any(L < level - 2 * E))
+    lin_min, lin_at = _linearised_minimum(th.min(), th.max(), sign=sign, inertia=inertia, radius=radius)
+    row0 = linearised_exponents(th, sign=sign, inertia=inertia, radius=radius)[:, 0]
+    z0 = (L[0] - row0) / np.maximum(E[0], 1e-300)
+    theta_level = linearised_theta_at(level, sign=sign, inertia=inertia, radius=radius)
+    pts = _crossings(th, sg, L, level)
+    out: dict = {
+        "level": level, "sign": sign, "reached": reached,
+        "lambda_1_min": float(np.nanmin(L)), "lambda_1_min_se": float(E.flat[int(np.nanargmin(L))]),
+        "linearisation": {"min_over_theta_range": lin_min, "at_theta": lin_at,
+                          "theta_where_it_reaches_level": theta_level,
+                          "smallest_sigma": float(sg[0]), "max_abs_z_of_smallest_sigma_row": float(np.nanmax(np.abs(z0[th > 0]))) if np.any(th > 0) else None,
+                          "max_abs_difference_of_smallest_sigma_row": float(np.nanmax(np.abs((L[0] - row0)[th > 0]))) if np.any(th > 0) else None},
+        "points": [[float(a), float(b)] for a, b in pts],
+    }
+    if len(pts) >= 3:
+        x, y = np.array(pts).T
+        (k, c0), cov = np.polyfit(x, y, 1, cov=True)
+        (k2, _), cov2 = np.polyfit(x, y ** 2, 1, cov=True)
+        out["slope_dsigma_dtheta"] = float(k)
+        out["slope_se"] = float(math.sqrt(cov[0, 0]))
+        out["slope_dsigma2_dtheta"] = float(k2)
+        out["slope_dsigma2_dtheta_se"] = float(math.sqrt(cov2[0, 0]))
+        ok = abs(k - PAPER_SLOPE) <= PAPER_SLOPE_TOL
+        out["verdict"] = "holds" if ok else "fails"
+        out["why"] = (f"the line λ₁ = {level:g} runs from θ = {x[0]:.3g} at σ = {y[0]:.3g} with dσ/dθ = {k:.3f} ± {out['slope_se']:.3f} "
+                      f"(paper: ≈ {PAPER_SLOPE} ± {PAPER_SLOPE_TOL}); its σ → 0 end is the linearisation's θ = {theta_level:.4g}")
+    else:
+        out["slope_dsigma_dtheta"] = None
+        out["verdict"] = "not testable"
+        floor = out["linearisation"]["min_over_theta_range"]
+        out["why"] = (f"λ₁ = {level:g} is not crossed on enough σ rows ({len(pts)}); λ₁ ≥ {out['lambda_1_min']:.3f} on this map "
+                      f"(θ ≤ {th.max():g}), and its σ → 0 limit is ≥ {floor:.3f} there: the linearisation reaches {level:g} only at "
+                      + (f"θ = {theta_level:.4g}" if theta_level is not None else "no θ ≤ 50"))
+    return out
+
+
+def _map_of(plan, rows) -> dict:
+    th, sg, L, E = _maps(plan, rows)
+    return {"theta": th.tolist(), "sigma": sg.tolist(), "lambda_1": L.tolist(), "lambda_1_se": E.tolist()}
+
+
+def lambda_line_main() -> None:
+    """``python validation/bench_sweep.py --lambda-line``: the λ₁ = -1 claim on the saved maps (no run), then two
+    small maps (500 paths per point to t = 100, dt = 0.01, Strang, as the saved 'map'; about a minute each on 2
+    workers): the paper's equation as printed (:data:`PRINTED_SIGN_GRID`) and the package's beyond θ = 4.5
+    (:data:`BEYOND_GRID`).  Writes validation/results/benchmarks-sweep-lambda-line.json and -lambda-line.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res_dir = HERE / "results"
+    saved = json.loads((res_dir / "benchmarks-sweep.json").read_text())
+    report: dict = {"provenance": provenance(), "load_average_at_start": list(os.getloadavg()),
+                    "settings": {f"{s}.{k}": v for (s, k), v in FEWER.items()},
+                    "linearisation": {"package_sign": {"lambda_1_min": _linearised_minimum(0.0, 5.0)[0],
+                                                       "theta_at_minus_1": linearised_theta_at(-1.0)},
+                                      "printed_sign": {"theta_at_minus_1": linearised_theta_at(-1.0, sign=-1.0)}},
+                    "saved_map": lambda_line_claim(saved["map"]), "saved_extension": lambda_line_claim(saved["extension"])}
+    tmp = Path(tempfile.mkdtemp(prefix="bench-lambda-line-"))
+    maps = {}
+    for name, base, grid, sign in (("printed_sign", PRINTED_SIGN_BASE, PRINTED_SIGN_GRID, -1.0), ("beyond", BASE, BEYOND_GRID, 1.0)):
+        raw = json.loads(json.dumps(base))
+        for (sec, key), v in FEWER.items():
+            raw.setdefault(sec, {})[key] = v
+        plan = plan_sweep(parse_case(raw, source="bench_sweep", name=f"rigid-body-I123-{name}"), grid, run="lyapunov")
+        r, wall = _run(plan, tmp / name, executor="local", workers=WORKERS, figure=False)
+        maps[name] = _map_of(plan, r.rows)
+        report[name] = {"grid": grid, "wall_s": wall, "failed": r.failed, "not_converged": r.not_converged, **maps[name],
+                        "claim": lambda_line_claim(maps[name], sign=sign),
+                        "contours": contours(np.array(maps[name]["theta"]), np.array(maps[name]["sigma"]), np.array(maps[name]["lambda_1"]),
+                                             (-0.5, -0.75, -1.0, -1.25))}
+        print(f"{name} {grid}: {wall:.0f} s; λ₁ = -1: {report[name]['claim']['verdict']}: {report[name]['claim']['why']}", flush=True)
+    report["load_average_at_end"] = list(os.getloadavg())
+    write_json(res_dir / "benchmarks-sweep-lambda-line.json", report)
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, (name, title) in zip(axes, (("printed_sign", "paper's (RB-diss) as printed (energy-increasing; h → -h)"),
+                                        ("beyond", "package's SDE (energy-decreasing), θ ≥ 5"))):
+        mm = maps[name]
+        th, sg, L = np.array(mm["theta"]), np.array(mm["sigma"]), np.array(mm["lambda_1"])
+        im = ax.pcolormesh(th, sg, L, shading="nearest", cmap="viridis")
+        cs = ax.contour(th, sg, L, levels=[-1.25, -1.0, -0.75, -0.5], colors="w", linewidths=0.8)
+        ax.clabel(cs, fmt="%g", fontsize=7)
+        c = report[name]["claim"]
+        ax.set_title(f"{title}\nλ₁ = -1: dσ/dθ = " + ("—" if c["slope_dsigma_dtheta"] is None else f"{c['slope_dsigma_dtheta']:.2f} ± {c['slope_se']:.2f}"),
+                     fontsize=9)
+        ax.set_xlabel("θ")
+        ax.set_ylabel("σ")
+        fig.colorbar(im, ax=ax, label="λ₁")
+    fig.suptitle("top exponent, I = (1, 2, 3), c = 1, 500 paths per point to t = 100 (Strang, dt = 0.01)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(res_dir / "benchmarks-sweep-lambda-line.png", dpi=120)
+    plt.close(fig)
+    shutil.rmtree(tmp, ignore_errors=True)
+    print(f"wrote {res_dir / 'benchmarks-sweep-lambda-line.json'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--full", action="store_true", help="run the full map whatever the extrapolation")
@@ -228,4 +414,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:] == ["--lambda-line"]:
+        lambda_line_main()
+    else:
+        main()
