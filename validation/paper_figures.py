@@ -8,9 +8,9 @@ Writes into validation/results/:
 * kicked-basins.png      the initial conditions coloured by the attractor they reach;
 * random-attractor.png   400,000 bodies from the uniform law, one noise path, θ = σ = 0.5, log density;
 * heavy-top-attractor.png  the heavy top's attractor (one noise path) projected on Γ, Π/|Π| and |Π|;
-* paper-figures.json     the numbers.
+* paper-figures.json     the numbers (heavy_top.chi_axes: the heavy top's exponents for χ along e₁, e₂, e₃).
 
-Run:  .venv/bin/python validation/paper_figures.py [kicked] [snapshots] [random] [heavy]   (default: all)
+Run:  .venv/bin/python validation/paper_figures.py [kicked] [snapshots] [random] [heavy] [heavy-chi]   (default: all)
 """
 
 from __future__ import annotations
@@ -43,6 +43,16 @@ JSON = RESULTS / "paper-figures.json"
 #: the paper's regime boundaries ε₀ … ε₄ in its ‖σ‖
 PAPER_BOUNDARIES = [0.2, 0.8, 1.1, 1.3, 1.7]
 SQRT3 = math.sqrt(3.0)
+#: the heavy top's centre of mass χ (body frame, from the fixed point) in the §6.5 figure.  The paper does not give it:
+#: the caption has θ = 0.2, σ = 0.1, I = diag(1, 2, 3), "g = 1", 20,000 bodies, the start uniform on the part
+#: |Π|² = 1 of one orbit; the text before it restricts to "the simple generic case" in which χ is an eigenvector
+#: ("eigenvalue", a misprint) of I, the equilibria then being Ω ∥ Γ ∥ χ; and the paper's only numerical χ is
+#: (0, 0, 1) "in accordance with our choice of inertia tensor" (§7.2, the spring pendulum built on the heavy
+#: top).  So χ = e₃, |χ| = 1, with m = 1 (mg = 1): the axis of the largest moment.  :func:`heavy_top_chi_axes`
+#: measures the exponents for each principal axis, so that the figure's conclusion does not rest on the choice.
+HEAVY_TOP_CHI = (0.0, 0.0, 1.0)
+HEAVY_TOP_CHI_SOURCE = ("not given in §6.5; its 'simple generic case' has χ along a principal axis of I, and the paper's only "
+                        "numerical χ is (0, 0, 1) (§7.2); mg = 1 from the caption's g = 1 with m = 1")
 
 
 def _update_json(key, value):
@@ -195,9 +205,35 @@ def random_attractor(n=400_000, dt=0.01, times=(2.0, 5.0, 10.0, 20.0), seed=11):
 
 
 # ------------------------------------------------------------------------------------------------
+def _paper_heavy_top(chi=HEAVY_TOP_CHI) -> fp.HeavyTop:
+    """The §6.5 heavy top: I = (1, 2, 3), θ = 0.2 with the Π·Γ bracket (the paper's §6.5 equations), isotropic σ = 0.1,
+    no Γ-noise, mg = 1, centre of mass ``chi`` (:data:`HEAVY_TOP_CHI`)."""
+    return fp.HeavyTop(inertia=np.array([1.0, 2.0, 3.0]), chi=np.array(chi, dtype=float), mg=1.0, sigma=0.1 * np.eye(3), theta=0.2, casimir="Pi.Gamma")
+
+
+def heavy_top_chi_axes(particles=500, dt=0.005, t_end=100.0, burn_in=20.0, seed=4) -> dict:
+    """The four exponents of the §6.5 heavy top for χ along each principal axis e₁, e₂, e₃ (same settings as the
+    figure's: Lie–Trotter, start Π = Γ uniform), written under heavy_top.chi_axes of paper-figures.json."""
+    out = {}
+    for k, name in enumerate(("e1", "e2", "e3")):
+        chi = np.eye(3)[k]
+        t0 = time.perf_counter()
+        ly = fp.lyapunov_exponents(_paper_heavy_top(chi), particles=particles, dt=dt, t_end=t_end, burn_in=burn_in, seed=seed)
+        out[name] = {"chi": chi.tolist(), "exponents": ly.exponents.tolist(), "standard_errors": ly.standard_errors.tolist(), "sum": ly.sum,
+                     "sum_se": ly.sum_standard_error, "all_negative": bool(np.all(ly.exponents + 3 * ly.standard_errors < 0)),
+                     "wall_time_s": time.perf_counter() - t0, "message": ly.message}
+        print(f"heavy top, chi = {name}: " + ", ".join(f"{x:+.4f}±{e:.4f}" for x, e in zip(ly.exponents, ly.standard_errors)), flush=True)
+    data = json.loads(JSON.read_text()) if JSON.exists() else {}
+    entry = data.get("heavy_top", {})
+    entry["chi_axes"] = out
+    entry["chi"] = list(HEAVY_TOP_CHI)
+    entry["chi_source"] = HEAVY_TOP_CHI_SOURCE
+    _update_json("heavy_top", entry)
+    return out
+
+
 def heavy_top(n=20_000, dt=0.005, times=(20.0, 40.0), seed=21):
-    sigma = 0.1 * np.eye(3)
-    ht = fp.HeavyTop(inertia=np.array([1.0, 2.0, 3.0]), chi=np.array([0.0, 0.0, 1.0]), mg=1.0, sigma=sigma, theta=0.2, casimir="Pi.Gamma")
+    ht = _paper_heavy_top()
     rng = np.random.default_rng(seed)
     G = rng.standard_normal((n, 3))
     G /= np.linalg.norm(G, axis=1, keepdims=True)
@@ -219,7 +255,8 @@ def heavy_top(n=20_000, dt=0.005, times=(20.0, 40.0), seed=21):
         row[2].hist(np.linalg.norm(S[:, :3], axis=1), bins=100, color="0.3")
         row[2].set_title(f"t = {t:g}: |Π|", fontsize=9)
     e = ly.exponents
-    fig.suptitle(f"heavy top attractor, one noise path: {n} bodies, I = (1,2,3), χ = e₃, mg = 1, θ = 0.2 (Π·Γ bracket), σ = 0.1 isotropic, dt = {dt}\n"
+    fig.suptitle(f"heavy top attractor, one noise path: {n} bodies, I = (1,2,3), χ = e₃ (not given in the paper: its generic case, a principal axis), "
+                 f"mg = 1, θ = 0.2 (Π·Γ bracket), σ = 0.1 isotropic, dt = {dt}\n"
                  f"exponents (500 particles, t ≤ 100): " + ", ".join(f"{x:+.4f}±{s:.4f}" for x, s in zip(e, ly.standard_errors))
                  + f"; sum {ly.sum:+.4f}", fontsize=9)
     fig.tight_layout()
@@ -227,14 +264,16 @@ def heavy_top(n=20_000, dt=0.005, times=(20.0, 40.0), seed=21):
     plt.close(fig)
     C1 = np.linalg.norm(res.final[:, 3:], axis=1)
     C2 = np.sum(res.final[:, :3] * res.final[:, 3:], axis=1)
-    _update_json("heavy_top", {"bodies": n, "dt": dt, "times": list(times), "wall_time_s": wall,
+    previous = json.loads(JSON.read_text()).get("heavy_top", {}) if JSON.exists() else {}
+    _update_json("heavy_top", {"bodies": n, "dt": dt, "times": list(times), "wall_time_s": wall, "chi": list(HEAVY_TOP_CHI), "chi_source": HEAVY_TOP_CHI_SOURCE,
+                               **({"chi_axes": previous["chi_axes"]} if "chi_axes" in previous else {}),
                                "casimir_drift": {"|Gamma|-1": float(np.max(np.abs(C1 - 1))), "Pi.Gamma-1": float(np.max(np.abs(C2 - 1)))},
                                "lyapunov": {"exponents": e.tolist(), "standard_errors": ly.standard_errors.tolist(), "sum": ly.sum,
                                             "sum_se": ly.sum_standard_error, "message": ly.message}})
 
 
 if __name__ == "__main__":
-    parts = sys.argv[1:] or ["kicked", "snapshots", "random", "heavy"]
+    parts = sys.argv[1:] or ["kicked", "snapshots", "random", "heavy", "heavy-chi"]
     if "kicked" in parts:
         rows, bounds = kicked_scan()
         kicked_exponent_figure(rows, bounds)
@@ -244,3 +283,5 @@ if __name__ == "__main__":
         random_attractor()
     if "heavy" in parts:
         heavy_top()
+    if "heavy-chi" in parts:
+        heavy_top_chi_axes()
