@@ -9,6 +9,11 @@ replaced by kicks, dW → Σ_n δ(t - nT): between kicks the deterministic dampe
 
     Π ← R Π,    R = exp(-σ̂)  (σ̂ v = σ × v),                                        (K.2)
 
+(``flow_sign = -1`` replaces f by -f: the paper's (RB-diss) as printed, energy-increasing, the
+package's SDE with h → -h, docs/maths.md §13.5; its stable equilibria are the maximum-energy poles).
+The paper's own kick, from dΠ + Π × σ ∘ dW = 0, is the inverse rotation exp(σ̂) (``sign=-1`` in
+:meth:`KickedRigidBody.paper`); with it A⁻ lies around -(1, 1, 1), where the paper puts it.
+
 the SDE's exact noise rotation with ΔW = 1: the rotation by the angle ‖σ‖ about -σ/‖σ‖.
 So ‖σ‖ is the rotation angle when σ = ‖σ‖ u with u a *unit* vector, u = (1, 1, 1)/√3 for the
 paper's direction (the paper's "σ = ‖σ‖(1, 1, 1)" has norm √3‖σ‖; :meth:`KickedRigidBody.paper`
@@ -87,7 +92,8 @@ def kick_rotation(kick) -> np.ndarray:
 @dataclass(frozen=True)
 class KickedRigidBody:
     """The kicked damped rigid body (module docstring): ``inertia`` (3,) > 0, ``theta`` ≥ 0,
-    ``kick`` σ (3,), ``period`` T > 0, ``radius`` c > 0, ``substeps`` RK4 steps per period."""
+    ``kick`` σ (3,), ``period`` T > 0, ``radius`` c > 0, ``substeps`` RK4 steps per period;
+    ``flow_sign`` +1 (the flow (K.1)) or -1 (its reversal -f: the paper's printed sign)."""
 
     inertia: np.ndarray
     theta: float
@@ -95,6 +101,7 @@ class KickedRigidBody:
     period: float = 1.0
     radius: float = 1.0
     substeps: int = 100
+    flow_sign: float = 1.0
 
     def __post_init__(self) -> None:
         I = np.asarray(self.inertia, dtype=float)
@@ -111,15 +118,20 @@ class KickedRigidBody:
         object.__setattr__(self, "period", real("period", self.period, minimum=0.0, strict=True))
         object.__setattr__(self, "radius", real("radius", self.radius, minimum=0.0, strict=True))
         object.__setattr__(self, "substeps", integer("substeps", self.substeps, minimum=1))
+        if isinstance(self.flow_sign, bool) or self.flow_sign not in (1, -1):
+            raise InvalidParameterError(f"flow_sign must be +1 or -1, got {self.flow_sign!r}")
+        object.__setattr__(self, "flow_sign", float(self.flow_sign))
 
     @classmethod
-    def paper(cls, kick_norm: float, *, sign: float = 1.0, substeps: int = 100) -> "KickedRigidBody":
-        """Paper §5.5: I = (1, 2, 3), θ = 0.2, T = 1, c = 1, σ = sign·‖σ‖(1, 1, 1)/√3 (‖σ‖ = rotation angle)."""
+    def paper(cls, kick_norm: float, *, sign: float = 1.0, substeps: int = 100, flow_sign: float = 1.0) -> "KickedRigidBody":
+        """Paper §5.5: I = (1, 2, 3), θ = 0.2, T = 1, c = 1, σ = sign·‖σ‖(1, 1, 1)/√3 (‖σ‖ = rotation angle);
+        ``flow_sign = -1, sign = -1`` is the paper's equation taken literally (printed dissipation sign, kick
+        Π ← exp(σ̂)Π from dΠ + Π × σ ∘ dW = 0)."""
         kick_norm = real("kick_norm", kick_norm, minimum=0.0)
         if sign not in (1.0, -1.0):
             raise InvalidParameterError(f"sign must be +1 or -1, got {sign!r}")
         return cls(inertia=np.array([1.0, 2.0, 3.0]), theta=0.2, kick=sign * kick_norm * np.ones(3) / math.sqrt(3.0),
-                   period=1.0, radius=1.0, substeps=substeps)
+                   period=1.0, radius=1.0, substeps=substeps, flow_sign=flow_sign)
 
     @property
     def rotation(self) -> np.ndarray:
@@ -129,14 +141,15 @@ class KickedRigidBody:
     def drift(self, P: np.ndarray) -> np.ndarray:
         """f(Π) of (K.1) at states P (..., 3)."""
         P = np.asarray(P, dtype=float)
-        W = P / self.inertia
+        W = self.flow_sign * P / self.inertia
         c = np.cross(P, W)
         return c + self.theta * np.cross(P, c)
 
     def poles(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A⁺ pole, A⁻ pole): the minimum-energy equilibria ±c e_k (k = argmax I), the first where the
-        flow's linearisation and the kick rotate in the same sense about the outward normal."""
-        k = int(np.argmax(self.inertia))
+        """(A⁺ pole, A⁻ pole): the stable equilibria ±c e_k (the minimum-energy axis k = argmax I; with
+        ``flow_sign = -1`` the maximum-energy axis k = argmin I), the first where the flow's linearisation
+        and the kick rotate in the same sense about the outward normal."""
+        k = int(np.argmax(self.inertia) if self.flow_sign > 0 else np.argmin(self.inertia))
         e = np.zeros(3)
         e[k] = self.radius
         # the flow's rotation sense about the outward normal n at n: n·(u × Df u) + n·(w × Df w)
@@ -316,7 +329,7 @@ def _initial_states(system: KickedRigidBody, initial, bodies, seed) -> np.ndarra
 
 def _advance(system: KickedRigidBody, P, V, logs, kicks, tangent):
     h = system.period / system.substeps
-    a = np.ascontiguousarray(1.0 / system.inertia)
+    a = np.ascontiguousarray(system.flow_sign / system.inertia)  # f is linear in A = I⁻¹: -f is A → -A
     _periods(P, V, logs, kicks, system.substeps, h, a, float(system.theta), np.ascontiguousarray(system.rotation), float(system.radius), tangent)
 
 

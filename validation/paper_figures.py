@@ -10,7 +10,9 @@ Writes into validation/results/:
 * heavy-top-attractor.png  the heavy top's attractor (one noise path) projected on Γ, Π/|Π| and |Π|;
 * paper-figures.json     the numbers (heavy_top.chi_axes: the heavy top's exponents for χ along e₁, e₂, e₃).
 
-Run:  .venv/bin/python validation/paper_figures.py [kicked] [snapshots] [random] [heavy] [heavy-chi]   (default: all)
+Run:  .venv/bin/python validation/paper_figures.py [kicked] [snapshots] [random] [heavy] [heavy-chi] [kicked-printed] [kicked-conventions]
+(default: all but the last two: the regimes of the paper's equation taken literally, printed sign and kick exp(σ̂), and
+where A⁻ lies under each of the four sign conventions)
 """
 
 from __future__ import annotations
@@ -71,11 +73,14 @@ def _signature(r):
 
 
 # ------------------------------------------------------------------------------------------------
-def kicked_scan(step=0.05, s_max=3.5, bodies=60):
+def kicked_scan(step=0.05, s_max=3.5, bodies=60, *, sign=1.0, flow_sign=1.0, key="kicked"):
+    """The regimes of the kicked body against the kick angle s (``KickedRigidBody.paper(s, sign=, flow_sign=)``), into
+    paper-figures.json under ``key``; ``sign = flow_sign = -1`` ("kicked_printed_sign"): the paper's equation taken
+    literally (docs/maths.md §13.5)."""
     rows = []
     t0 = time.perf_counter()
     for s in np.round(np.arange(0.0, s_max + 1e-9, step), 4):
-        r = kicked_attractors(KickedRigidBody.paper(float(s)), bodies=bodies, seed=1, transient=1500, kicks=500, window=60)
+        r = kicked_attractors(KickedRigidBody.paper(float(s), sign=sign, flow_sign=flow_sign), bodies=bodies, seed=1, transient=1500, kicks=500, window=60)
         rows.append({"angle": float(s), "paper_norm_unit": float(s), "paper_norm_literal": float(s / SQRT3), "signature": _signature(r),
                      "attractors": [{"label": a.label, "kind": a.kind, "period": a.period, "bodies": int(a.bodies.size),
                                      "top": float(a.exponents[0]), "top_se": float(a.standard_errors[0]),
@@ -86,11 +91,31 @@ def kicked_scan(step=0.05, s_max=3.5, bodies=60):
     for a, b in zip(rows[:-1], rows[1:]):
         if a["signature"] != b["signature"]:
             bounds.append({"between": [a["angle"], b["angle"]], "from": a["signature"], "to": b["signature"]})
-    _update_json("kicked", {"system": "I = (1, 2, 3), theta = 0.2, T = 1, c = 1, kick = s (1,1,1)/sqrt(3), s = rotation angle; "
+    _update_json(key, {"sign": sign, "flow_sign": flow_sign,
+                       "system": "I = (1, 2, 3), theta = 0.2, T = 1, c = 1, kick = s (1,1,1)/sqrt(3), s = rotation angle; "
                                       "RK4 100 substeps/period; 60 uniform bodies + 2 pole seeds, transient 1500 kicks, exponents over 500 kicks (10 blocks)",
                             "rows": rows, "boundaries": bounds, "paper_boundaries": PAPER_BOUNDARIES,
                             "wall_time_s": time.perf_counter() - t0})
     return rows, bounds
+
+
+def kicked_conventions(angles=(2.1, 2.5), bodies=60):
+    """Where A⁻ lies for each of the four sign conventions (flow_sign: the dissipation and Euler sign together; sign: the
+    kick's sense, -1 being the paper's literal Π ← exp(σ̂)Π) at kick angles in the period-3 and limit-cycle regimes; the
+    paper puts them around the kicking axis (-1, -1, -1) (docs/maths.md §13.5).  Into paper-figures.json, kicked_conventions."""
+    out = []
+    for flow_sign in (1.0, -1.0):
+        for sign in (1.0, -1.0):
+            for s in angles:
+                r = kicked_attractors(KickedRigidBody.paper(float(s), sign=sign, flow_sign=flow_sign), bodies=bodies, seed=1, transient=1500, kicks=500, window=60)
+                am = [a for a in r.attractors if a.label in ("A-", "A+=A-")]
+                c = am[0].centroid if am else None
+                out.append({"flow_sign": flow_sign, "sign": sign, "angle": float(s), "signature": _signature(r),
+                            "A_minus_centroid": None if c is None else c.tolist(),
+                            "A_minus_side_of_111": None if c is None else ("+(1,1,1)" if float(np.sum(c)) > 0 else "-(1,1,1)")})
+                print(out[-1], flush=True)
+    _update_json("kicked_conventions", out)
+    return out
 
 
 def kicked_exponent_figure(rows, bounds):
@@ -274,6 +299,10 @@ def heavy_top(n=20_000, dt=0.005, times=(20.0, 40.0), seed=21):
 
 if __name__ == "__main__":
     parts = sys.argv[1:] or ["kicked", "snapshots", "random", "heavy", "heavy-chi"]
+    if "kicked-printed" in parts:
+        kicked_scan(sign=-1.0, flow_sign=-1.0, key="kicked_printed_sign")
+    if "kicked-conventions" in parts:
+        kicked_conventions()
     if "kicked" in parts:
         rows, bounds = kicked_scan()
         kicked_exponent_figure(rows, bounds)
