@@ -17,6 +17,10 @@ point to t = 100 with dt = 0.01 (Strang; burn-in 20, exponents averaged over [20
 
 Writes validation/results/benchmarks-sweep.json and benchmarks-sweep.png (the heat map with the
 zero contour and the standard-error map).  Run: python validation/bench_sweep.py [--full] [--no-dask]
+
+``python validation/bench_sweep.py --lambda-line`` runs only the λ₁ = -1 question (docs/maths.md §13.5):
+:func:`lambda_line_claim` on the saved maps and two small maps (the paper's printed sign, the package's
+beyond θ = 4.5), into benchmarks-sweep-lambda-line.json and .png (≈ 4 min on 2 loaded cores).
 """
 
 from __future__ import annotations
