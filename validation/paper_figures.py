@@ -8,9 +8,11 @@ Writes into validation/results/:
 * kicked-basins.png      the initial conditions coloured by the attractor they reach;
 * random-attractor.png   400,000 bodies from the uniform law, one noise path, θ = σ = 0.5, log density;
 * heavy-top-attractor.png  the heavy top's attractor (one noise path) projected on Γ, Π/|Π| and |Π|;
-* paper-figures.json     the numbers.
+* paper-figures.json     the numbers (heavy_top.chi_axes: the heavy top's exponents for χ along e₁, e₂, e₃).
 
-Run:  .venv/bin/python validation/paper_figures.py [kicked] [snapshots] [random] [heavy]   (default: all)
+Run:  .venv/bin/python validation/paper_figures.py [kicked] [snapshots] [random] [heavy] [heavy-chi] [kicked-printed] [kicked-conventions]
+(default: all but the last two: the regimes of the paper's equation taken literally, printed sign and kick exp(σ̂), and
+where A⁻ lies under each of the four sign conventions)
 """
 
 from __future__ import annotations
@@ -43,6 +45,16 @@ JSON = RESULTS / "paper-figures.json"
 #: the paper's regime boundaries ε₀ … ε₄ in its ‖σ‖
 PAPER_BOUNDARIES = [0.2, 0.8, 1.1, 1.3, 1.7]
 SQRT3 = math.sqrt(3.0)
+#: the heavy top's centre of mass χ (body frame, from the fixed point) in the §6.5 figure.  The paper does not give it:
+#: the caption has θ = 0.2, σ = 0.1, I = diag(1, 2, 3), "g = 1", 20,000 bodies, the start uniform on the part
+#: |Π|² = 1 of one orbit; the text before it restricts to "the simple generic case" in which χ is an eigenvector
+#: ("eigenvalue", a misprint) of I, the equilibria then being Ω ∥ Γ ∥ χ; and the paper's only numerical χ is
+#: (0, 0, 1) "in accordance with our choice of inertia tensor" (§7.2, the spring pendulum built on the heavy
+#: top).  So χ = e₃, |χ| = 1, with m = 1 (mg = 1): the axis of the largest moment.  :func:`heavy_top_chi_axes`
+#: measures the exponents for each principal axis, so that the figure's conclusion does not rest on the choice.
+HEAVY_TOP_CHI = (0.0, 0.0, 1.0)
+HEAVY_TOP_CHI_SOURCE = ("not given in §6.5; its 'simple generic case' has χ along a principal axis of I, and the paper's only "
+                        "numerical χ is (0, 0, 1) (§7.2); mg = 1 from the caption's g = 1 with m = 1")
 
 
 def _update_json(key, value):
@@ -61,11 +73,14 @@ def _signature(r):
 
 
 # ------------------------------------------------------------------------------------------------
-def kicked_scan(step=0.05, s_max=3.5, bodies=60):
+def kicked_scan(step=0.05, s_max=3.5, bodies=60, *, sign=1.0, flow_sign=1.0, key="kicked"):
+    """The regimes of the kicked body against the kick angle s (``KickedRigidBody.paper(s, sign=, flow_sign=)``), into
+    paper-figures.json under ``key``; ``sign = flow_sign = -1`` ("kicked_printed_sign"): the paper's equation taken
+    literally (docs/maths.md §13.5)."""
     rows = []
     t0 = time.perf_counter()
     for s in np.round(np.arange(0.0, s_max + 1e-9, step), 4):
-        r = kicked_attractors(KickedRigidBody.paper(float(s)), bodies=bodies, seed=1, transient=1500, kicks=500, window=60)
+        r = kicked_attractors(KickedRigidBody.paper(float(s), sign=sign, flow_sign=flow_sign), bodies=bodies, seed=1, transient=1500, kicks=500, window=60)
         rows.append({"angle": float(s), "paper_norm_unit": float(s), "paper_norm_literal": float(s / SQRT3), "signature": _signature(r),
                      "attractors": [{"label": a.label, "kind": a.kind, "period": a.period, "bodies": int(a.bodies.size),
                                      "top": float(a.exponents[0]), "top_se": float(a.standard_errors[0]),
@@ -76,11 +91,31 @@ def kicked_scan(step=0.05, s_max=3.5, bodies=60):
     for a, b in zip(rows[:-1], rows[1:]):
         if a["signature"] != b["signature"]:
             bounds.append({"between": [a["angle"], b["angle"]], "from": a["signature"], "to": b["signature"]})
-    _update_json("kicked", {"system": "I = (1, 2, 3), theta = 0.2, T = 1, c = 1, kick = s (1,1,1)/sqrt(3), s = rotation angle; "
+    _update_json(key, {"sign": sign, "flow_sign": flow_sign,
+                       "system": "I = (1, 2, 3), theta = 0.2, T = 1, c = 1, kick = s (1,1,1)/sqrt(3), s = rotation angle; "
                                       "RK4 100 substeps/period; 60 uniform bodies + 2 pole seeds, transient 1500 kicks, exponents over 500 kicks (10 blocks)",
                             "rows": rows, "boundaries": bounds, "paper_boundaries": PAPER_BOUNDARIES,
                             "wall_time_s": time.perf_counter() - t0})
     return rows, bounds
+
+
+def kicked_conventions(angles=(2.1, 2.5), bodies=60):
+    """Where A⁻ lies for each of the four sign conventions (flow_sign: the dissipation and Euler sign together; sign: the
+    kick's sense, -1 being the paper's literal Π ← exp(σ̂)Π) at kick angles in the period-3 and limit-cycle regimes; the
+    paper puts them around the kicking axis (-1, -1, -1) (docs/maths.md §13.5).  Into paper-figures.json, kicked_conventions."""
+    out = []
+    for flow_sign in (1.0, -1.0):
+        for sign in (1.0, -1.0):
+            for s in angles:
+                r = kicked_attractors(KickedRigidBody.paper(float(s), sign=sign, flow_sign=flow_sign), bodies=bodies, seed=1, transient=1500, kicks=500, window=60)
+                am = [a for a in r.attractors if a.label in ("A-", "A+=A-")]
+                c = am[0].centroid if am else None
+                out.append({"flow_sign": flow_sign, "sign": sign, "angle": float(s), "signature": _signature(r),
+                            "A_minus_centroid": None if c is None else c.tolist(),
+                            "A_minus_side_of_111": None if c is None else ("+(1,1,1)" if float(np.sum(c)) > 0 else "-(1,1,1)")})
+                print(out[-1], flush=True)
+    _update_json("kicked_conventions", out)
+    return out
 
 
 def kicked_exponent_figure(rows, bounds):
@@ -195,9 +230,35 @@ def random_attractor(n=400_000, dt=0.01, times=(2.0, 5.0, 10.0, 20.0), seed=11):
 
 
 # ------------------------------------------------------------------------------------------------
+def _paper_heavy_top(chi=HEAVY_TOP_CHI) -> fp.HeavyTop:
+    """The §6.5 heavy top: I = (1, 2, 3), θ = 0.2 with the Π·Γ bracket (the paper's §6.5 equations), isotropic σ = 0.1,
+    no Γ-noise, mg = 1, centre of mass ``chi`` (:data:`HEAVY_TOP_CHI`)."""
+    return fp.HeavyTop(inertia=np.array([1.0, 2.0, 3.0]), chi=np.array(chi, dtype=float), mg=1.0, sigma=0.1 * np.eye(3), theta=0.2, casimir="Pi.Gamma")
+
+
+def heavy_top_chi_axes(particles=500, dt=0.005, t_end=100.0, burn_in=20.0, seed=4) -> dict:
+    """The four exponents of the §6.5 heavy top for χ along each principal axis e₁, e₂, e₃ (same settings as the
+    figure's: Lie–Trotter, start Π = Γ uniform), written under heavy_top.chi_axes of paper-figures.json."""
+    out = {}
+    for k, name in enumerate(("e1", "e2", "e3")):
+        chi = np.eye(3)[k]
+        t0 = time.perf_counter()
+        ly = fp.lyapunov_exponents(_paper_heavy_top(chi), particles=particles, dt=dt, t_end=t_end, burn_in=burn_in, seed=seed)
+        out[name] = {"chi": chi.tolist(), "exponents": ly.exponents.tolist(), "standard_errors": ly.standard_errors.tolist(), "sum": ly.sum,
+                     "sum_se": ly.sum_standard_error, "all_negative": bool(np.all(ly.exponents + 3 * ly.standard_errors < 0)),
+                     "wall_time_s": time.perf_counter() - t0, "message": ly.message}
+        print(f"heavy top, chi = {name}: " + ", ".join(f"{x:+.4f}±{e:.4f}" for x, e in zip(ly.exponents, ly.standard_errors)), flush=True)
+    data = json.loads(JSON.read_text()) if JSON.exists() else {}
+    entry = data.get("heavy_top", {})
+    entry["chi_axes"] = out
+    entry["chi"] = list(HEAVY_TOP_CHI)
+    entry["chi_source"] = HEAVY_TOP_CHI_SOURCE
+    _update_json("heavy_top", entry)
+    return out
+
+
 def heavy_top(n=20_000, dt=0.005, times=(20.0, 40.0), seed=21):
-    sigma = 0.1 * np.eye(3)
-    ht = fp.HeavyTop(inertia=np.array([1.0, 2.0, 3.0]), chi=np.array([0.0, 0.0, 1.0]), mg=1.0, sigma=sigma, theta=0.2, casimir="Pi.Gamma")
+    ht = _paper_heavy_top()
     rng = np.random.default_rng(seed)
     G = rng.standard_normal((n, 3))
     G /= np.linalg.norm(G, axis=1, keepdims=True)
@@ -219,7 +280,8 @@ def heavy_top(n=20_000, dt=0.005, times=(20.0, 40.0), seed=21):
         row[2].hist(np.linalg.norm(S[:, :3], axis=1), bins=100, color="0.3")
         row[2].set_title(f"t = {t:g}: |Π|", fontsize=9)
     e = ly.exponents
-    fig.suptitle(f"heavy top attractor, one noise path: {n} bodies, I = (1,2,3), χ = e₃, mg = 1, θ = 0.2 (Π·Γ bracket), σ = 0.1 isotropic, dt = {dt}\n"
+    fig.suptitle(f"heavy top attractor, one noise path: {n} bodies, I = (1,2,3), χ = e₃ (not given in the paper: its generic case, a principal axis), "
+                 f"mg = 1, θ = 0.2 (Π·Γ bracket), σ = 0.1 isotropic, dt = {dt}\n"
                  f"exponents (500 particles, t ≤ 100): " + ", ".join(f"{x:+.4f}±{s:.4f}" for x, s in zip(e, ly.standard_errors))
                  + f"; sum {ly.sum:+.4f}", fontsize=9)
     fig.tight_layout()
@@ -227,14 +289,20 @@ def heavy_top(n=20_000, dt=0.005, times=(20.0, 40.0), seed=21):
     plt.close(fig)
     C1 = np.linalg.norm(res.final[:, 3:], axis=1)
     C2 = np.sum(res.final[:, :3] * res.final[:, 3:], axis=1)
-    _update_json("heavy_top", {"bodies": n, "dt": dt, "times": list(times), "wall_time_s": wall,
+    previous = json.loads(JSON.read_text()).get("heavy_top", {}) if JSON.exists() else {}
+    _update_json("heavy_top", {"bodies": n, "dt": dt, "times": list(times), "wall_time_s": wall, "chi": list(HEAVY_TOP_CHI), "chi_source": HEAVY_TOP_CHI_SOURCE,
+                               **({"chi_axes": previous["chi_axes"]} if "chi_axes" in previous else {}),
                                "casimir_drift": {"|Gamma|-1": float(np.max(np.abs(C1 - 1))), "Pi.Gamma-1": float(np.max(np.abs(C2 - 1)))},
                                "lyapunov": {"exponents": e.tolist(), "standard_errors": ly.standard_errors.tolist(), "sum": ly.sum,
                                             "sum_se": ly.sum_standard_error, "message": ly.message}})
 
 
 if __name__ == "__main__":
-    parts = sys.argv[1:] or ["kicked", "snapshots", "random", "heavy"]
+    parts = sys.argv[1:] or ["kicked", "snapshots", "random", "heavy", "heavy-chi"]
+    if "kicked-printed" in parts:
+        kicked_scan(sign=-1.0, flow_sign=-1.0, key="kicked_printed_sign")
+    if "kicked-conventions" in parts:
+        kicked_conventions()
     if "kicked" in parts:
         rows, bounds = kicked_scan()
         kicked_exponent_figure(rows, bounds)
@@ -244,3 +312,5 @@ if __name__ == "__main__":
         random_attractor()
     if "heavy" in parts:
         heavy_top()
+    if "heavy-chi" in parts:
+        heavy_top_chi_axes()
