@@ -572,6 +572,38 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class _SigintDeferred:
+    """A block Ctrl-C cannot cut in two: SIGINT inside it is held and raised as KeyboardInterrupt at its end.
+
+    Absorbing a finished batch (copying its states, merging its accumulators, counting it) must happen
+    wholly or not at all; an interrupt between the merge and the count made the interrupt handler merge
+    the batch a second time (doubled particle counts, standard errors √2 too small).  Outside the main
+    thread, where signal handlers cannot be set, the block is plain.
+    """
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self._caught = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            def hold(signum, frame):
+                self._caught = True
+
+            self._old = signal.signal(signal.SIGINT, hold)
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        if self._caught and exc[0] is None:
+            raise KeyboardInterrupt
+        return False
+
+
 def _stop_pool(ex: ProcessPoolExecutor) -> None:
     """Cancel the queued batches and end the worker processes now (not when they finish)."""
     procs = list(getattr(ex, "_processes", {}).values())  # CPython's pool keeps them here
@@ -789,19 +821,27 @@ def sample(
             if self.work < self.size:  # the stream's end is reported when it is absorbed
                 report(n_done * nsteps + self.work)
 
+    absorbed_streams: set[int] = set()
+
     def absorb(res, streams):
+        """Keep a finished batch, once: the states, the accumulators and the count change together
+        (:class:`_SigintDeferred`), and a batch already kept is not kept again."""
         nonlocal n_done
+        if absorbed_streams.issuperset(streams):
+            return
         f, s, a = res
-        for st in streams:
-            lo, hi = st * STREAM_SIZE, min(particles, (st + 1) * STREAM_SIZE)
-            if keep_final:
-                final[lo:hi] = f[st]
-            for k in snaps:
-                snaps[k][lo:hi] = s[k][st]
-            n_done = hi
-        for accs in a:  # stream by stream, in stream order: the same sums for any batching
-            for mine, theirs in zip(accs_total, accs):
-                mine.merge(theirs)
+        with _SigintDeferred():
+            for st in streams:
+                lo, hi = st * STREAM_SIZE, min(particles, (st + 1) * STREAM_SIZE)
+                if keep_final:
+                    final[lo:hi] = f[st]
+                for k in snaps:
+                    snaps[k][lo:hi] = s[k][st]
+                n_done = hi
+            for accs in a:  # stream by stream, in stream order: the same sums for any batching
+                for mine, theirs in zip(accs_total, accs):
+                    mine.merge(theirs)
+            absorbed_streams.update(streams)
         if progress:
             report(n_done * nsteps)
 

@@ -138,14 +138,17 @@ def test_ctrl_c_stops_the_local_processes_and_keeps_the_finished_streams(case_fi
     status, stopped = _interrupted_run(case_file, tmp_path / "cut", monkeypatch)
     assert status == 130 and stopped == ["LocalExecutor"]
     with np.load(tmp_path / "cut" / "samples.npz") as z:
-        assert z["points"].shape == (STREAM_SIZE, 3)  # the first stream, whole
+        kept, dim = z["points"].shape
+    # whole streams only (the first, and the second when it had finished by then), never the unfinished last one
+    assert dim == 3 and kept in (STREAM_SIZE, 2 * STREAM_SIZE)
     assert "interrupted" in json.loads((tmp_path / "cut" / "summary.json").read_text())["message"]
 
 
-@pytest.mark.xfail(strict=True, reason="fokker_planck/sde.py sample(): an interrupt raised inside absorb() after the batch's accumulators are "
-                                       "merged (the progress report) leaves `absorbed` unchanged, and the interrupt handler absorbs the batch again")
 def test_an_interrupted_run_averages_each_finished_particle_once(case_file, tmp_path, monkeypatch):
     status, _ = _interrupted_run(case_file, tmp_path / "cut", monkeypatch)
     assert status == 130
     s = json.loads((tmp_path / "cut" / "summary.json").read_text())
-    assert s["time_averages"]["particles"] == s["particles"] == STREAM_SIZE
+    # each kept particle averaged once (a double merge of the first batch counted it twice)
+    assert s["time_averages"]["particles"] == s["particles"] and s["particles"] in (STREAM_SIZE, 2 * STREAM_SIZE)
+    with np.load(tmp_path / "cut" / "samples.npz") as z:
+        assert z["points"].shape[0] == s["particles"]
