@@ -470,13 +470,16 @@ class SusceptibilityResult:
 
 @dataclass(frozen=True)
 class PeriodicStateResult:
-    """The periodic state under B(t) = B₀ + B₁ e cos ωt (harmonic balance; :meth:`MagnetProblem.periodic_state`).
+    """The periodic state under B(t) = B₀ + B₁(e cos ωt + e′ sin ωt) (harmonic balance; :meth:`MagnetProblem.periodic_state`).
 
-    ``harmonics`` (K + 1, 3) complex: the Fourier coefficients m_k of ⟨m⟩(t) = Σ_{|k|≤K} m_k e^{ikωt} (m_{-k} = m̄_k),
-    k = 0 … K; ``times`` (n,) [s] one period, ``mean`` (n, 3) ⟨m⟩(t), ``field`` (n, 3) B(t) [T] (the loop is
-    ``mean @ e`` against ``field @ e``); ``loss_per_cycle`` [J] = -μ∮⟨m⟩·dB = -2πμB₁ Im(e·m₁) ≥ 0, ``loss_power`` [W]
-    its rate (× ω/2π); ``harmonic_tail`` ‖P_K‖/‖P₀‖; ``rounding`` the steady solve's rounding sensitivity (the k = 0
-    equation has its conditioning); ``residual`` of the harmonic system.  ``converged``: tail, residual and rounding ≤ tol.
+    ``direction`` e, ``sine_direction`` e′ (None: linear polarisation); ``harmonics`` (K + 1, 3) complex: the Fourier
+    coefficients m_k of ⟨m⟩(t) = Σ_{|k|≤K} m_k e^{ikωt} (m_{-k} = m̄_k), k = 0 … K; ``times`` (n,) [s] one period,
+    ``mean`` (n, 3) ⟨m⟩(t), ``field`` (n, 3) B(t) [T] (the loop is ``mean @ e`` against ``field @ e``);
+    ``loss_per_cycle`` [J] = -μ∮⟨m⟩·dB = -2πμB₁[Im(e·m₁) + Re(e′·m₁)] ≥ 0, ``loss_power`` [W] its rate (× ω/2π);
+    ``harmonic_tail`` ‖P_K‖/‖P₀‖; ``rounding`` the rounding sensitivity of the harmonic system's solve (statistical
+    condition estimation, :func:`fokker_planck.steady.rounding_sensitivity`); ``residual`` of the harmonic system;
+    ``symmetric`` whether it was solved on the half-period-symmetric sector; ``unknowns`` its size.
+    ``converged``: tail, residual, rounding and the densities' spectral tail ≤ tol.
     """
 
     direction: np.ndarray
@@ -497,6 +500,9 @@ class PeriodicStateResult:
     lmax: int
     wall_time_s: float
     message: str
+    sine_direction: np.ndarray | None = None
+    symmetric: bool = False
+    unknowns: int = 0
 
 
 # -- the problem ------------------------------------------------------------------------------
@@ -580,61 +586,157 @@ class MagnetProblem:
         return MagnetisationResult(mean=_frozen(mean), gibbs=_frozen(gibbs), error=err, converged=ok, tolerance=self.tol, lmax=self.lmax,
                                    wall_time_s=time.perf_counter() - t0, message=msg)
 
-    def periodic_state(self, *, amplitude: float, frequency: float, direction=None, harmonics: int | Literal["auto"] = "auto",
-                       points: int = 256) -> PeriodicStateResult:
-        """The periodic state of Brown's equation under B(t) = B₀ + B₁ e cos ωt (B₀ the magnet's field, B₁ =
-        ``amplitude`` [T] along ``direction`` (default as :meth:`relaxation`), ω = ``frequency`` [rad/s] > 0).
-
-        The generator is 𝓛₀ + cos(ωt) 𝓛₁ with 𝓛₁ the drift of h₁ = -κμB₁ e·Π/c (h is linear in B).  The periodic
-        density P(t) = Σ_{|k|≤K} P_k e^{ikωt} satisfies, for each k (harmonic balance, exact for the truncated
-        operator up to the harmonic truncation),
-
-            ikω P_k = 𝓛₀ P_k + ½ 𝓛₁ (P_{k-1} + P_{k+1}),   P_{±(K+1)} = 0,   mass(P₀) = 1, mass(P_{k≠0}) = 0,
-
-        one sparse solve of size (2K + 1) × (lmax + 1)²; P(t) is analytic in t, so ‖P_k‖ decays geometrically.
-        ``harmonics="auto"``: K = 8, then the K the geometric decay of ‖P_k‖ predicts (+4), … (≤ 256), until
-        ‖P_K‖/‖P₀‖ ≤ tol.  Cost: a sparse LU of that size (seconds at lmax 26, K = 20; no slow-mode split).  At high barriers the k = 0 equation has
-        the steady state's rounding sensitivity (no slow-mode split here): reported, and above tol NOT CONVERGED."""
-        t0 = time.perf_counter()
+    def _field_drift(self, B: np.ndarray) -> sp.csr_matrix:
+        """The drift matrix (size, size) of h₁ = -κμB·Π/c, the part of 𝓛 linear in a field B [T] (3,)."""
         from .operators import FokkerPlanckOperator
+
+        model = self.mapping.model
+        c = model.radius
+        h1 = QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=-(self.magnet.moment / self.mapping.energy_unit) * np.asarray(B, float) / c)
+        return FokkerPlanckOperator(Model(hamiltonian=h1, noise=model.noise, dissipation=model.dissipation, radius=c),
+                                    lmax=self.problem.operator.lmax).drift_matrix
+
+    def periodic_state(self, *, amplitude: float, frequency: float, direction=None, sine_direction=None,
+                       harmonics: int | Literal["auto"] = "auto", points: int = 256) -> PeriodicStateResult:
+        """The periodic state of Brown's equation under B(t) = B₀ + B₁(e cos ωt + e′ sin ωt): B₀ the magnet's field,
+        B₁ = ``amplitude`` [T], e = ``direction`` (default as :meth:`relaxation`), e′ = ``sine_direction`` (default
+        none: a linearly polarised field; e′ ⟂ e: a rotating field), ω = ``frequency`` [rad/s] > 0.
+
+        h is linear in B, so the generator is 𝓛₀ + cos(ωt)𝓛₁ + sin(ωt)𝓛₂ (𝓛₁, 𝓛₂ the drifts of B₁e, B₁e′).  The
+        periodic density P(t) = Σ_{|k|≤K} P_k e^{ikωt} (P_{-k} = P̄_k) satisfies the harmonic balance
+
+            ikω P_k = 𝓛₀ P_k + C₋ P_{k-1} + C₊ P_{k+1},   C∓ = ½(𝓛₁ ∓ i𝓛₂),   P_{±(K+1)} = 0,          (*)
+
+        mass(P₀) = 1, mass(P_{k≠0}) = 0 (docs/maths.md §15.6).  When a rotation by π maps the anisotropy and B₀ to
+        themselves and the oscillating field to minus itself (B₀ = 0, uniaxial: any e; a rotating field about the
+        axis), (*) commutes with "rotate and shift by half a period", P_k ↦ (-1)^k S P_k: it is solved on the even
+        sector only (the components of the sparsity graph of (*) that hold the mass), where the slow inter-well
+        mode, odd under the rotation, does not appear: the solve is well conditioned at any barrier.  Without such
+        a symmetry (B₀ ≠ 0 at high barriers) the k = 0 equation carries that mode; its rounding sensitivity is
+        reported, and above tol the state is NOT CONVERGED.  One sparse LU of the sector.
+        ``harmonics="auto"``: K = 8, then the K the geometric decay of ‖P_k‖ predicts (+4), … (≤ 256), until
+        ‖P_K‖/‖P₀‖ ≤ tol.  ``converged``: harmonic tail, residual, rounding sensitivity and the spectral tail of
+        every P_k (relative to ‖P₀‖) ≤ tol."""
+        t0 = time.perf_counter()
+        from .resolution import spectral_tail
+        from .steady import ROUNDING_FACTOR
 
         B1 = real("amplitude [T]", amplitude, minimum=0.0, strict=True)
         w = real("frequency [rad/s]", frequency, minimum=0.0, strict=True)
         e = self._direction(direction)
+        e2 = None if sine_direction is None else _unit("sine_direction", sine_direction)
         points = integer("points", points, minimum=8)
         if harmonics != "auto":
             harmonics = integer("harmonics", harmonics, minimum=1)
         op = self.problem.operator
-        model = self.mapping.model
-        c = model.radius
-        kappa = 1.0 / self.mapping.energy_unit
-        mu = self.magnet.moment
-        h1 = QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=-kappa * mu * B1 * e / c)
-        L1 = FokkerPlanckOperator(Model(hamiltonian=h1, noise=model.noise, dissipation=model.dissipation, radius=c), lmax=op.lmax).drift_matrix
-        L0 = op.matrix
+        c = op.model.radius
         n = op.size
-        st, x, _, _ = self._steady
+        L0 = op.matrix.tocsr()
+        L1 = self._field_drift(B1 * e)
+        L2 = self._field_drift(B1 * e2) if e2 is not None else None
+        Cm = (0.5 * L1).astype(complex) if L2 is None else (0.5 * (L1 - 1j * L2)).tocsr()
+        Cp = Cm.conj().tocsr()
+        # the sector: components of the graph on (j, parity of k) that hold the mass (j = 0, k = 0)
+        pattern = (abs(L1) + (abs(L2) if L2 is not None else 0 * abs(L1))).tocsr()
+        D = sp.bmat([[abs(L0), pattern], [pattern, abs(L0)]], format="csr")
+        _, labels = csgraph.connected_components(D, directed=True, connection="weak")
+        inside = labels == labels[0]
+        idx = (np.flatnonzero(inside[:n]), np.flatnonzero(inside[n:]))
+        symmetric = not np.any(inside[:n] & inside[n:])
+        sub0 = [L0[i][:, i].tocsc() for i in idx]
+        subm = {(p, q): Cm[idx[p]][:, idx[q]] for p in (0, 1) for q in (0, 1)}
+        subp = {(p, q): Cp[idx[p]][:, idx[q]] for p in (0, 1) for q in (0, 1)}
+        abs0, absm, absp = [abs(M) for M in sub0], {k: abs(M) for k, M in subm.items()}, {k: abs(M) for k, M in subp.items()}
         om = w * self.mapping.time_unit  # model frequency
-        mass0 = float(x[0])
+        mass0 = 1.0 / (c * c * math.sqrt(4.0 * math.pi))
 
-        def solve(K):
-            m = 2 * K + 1
-            r0 = K * n  # the mass row of P₀ (zero in 𝓛₀ and 𝓛₁: mass is conserved) becomes mass(P₀) = x[0]
-            freq = sp.diags(np.repeat(1j * om * np.arange(-K, K + 1), n), format="csc")
-            A = (freq - sp.kron(sp.identity(m, format="csc"), L0, format="csc")
-                 - sp.kron(sp.diags([np.ones(m - 1), np.ones(m - 1)], [-1, 1], format="csc"), 0.5 * L1, format="csc")
-                 + sp.csc_matrix(([1.0], ([r0], [r0])), shape=(m * n, m * n))).tocsc()
-            rhs = np.zeros(m * n, complex)
+        lus: dict = {}
+
+        def block_solve(k, v):
+            """(ikω - 𝓛₀)⁻¹ v on the sector of harmonic k (k = 0: the mass row replaced); P_{-k} by conjugation."""
+            a = abs(k)
+            if a not in lus:
+                M = -sub0[a % 2]
+                if a:
+                    M = (1j * a * om) * sp.identity(M.shape[0], format="csc") + M
+                else:
+                    M = M + sp.csc_matrix(([1.0], ([0], [0])), shape=M.shape)
+                lus[a] = spla.splu(M.tocsc(), permc_spec="COLAMD")
+            lu = lus[a]
+            if a == 0:
+                return lu.solve(np.ascontiguousarray(v.real)) + 1j * lu.solve(np.ascontiguousarray(v.imag))
+            return lu.solve(v) if k > 0 else np.conj(lu.solve(np.conj(v)))
+
+        def system(K):
+            """The harmonic-balance operator (*) on the stacked sectors of k = -K … K (mass row of P₀ replaced),
+            |operator| (for the rounding estimate), the block-Jacobi preconditioner and the offsets."""
+            ks = np.arange(-K, K + 1)
+            sizes = [idx[k % 2].size for k in ks]
+            offs = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+            N = int(offs[-1])
+            r0 = int(offs[K])
+
+            def apply(y, absolute=False):
+                """(*) applied to y (N,), or with ``absolute`` |(*)| applied to y (real entries ≥ 0)."""
+                d0, dm, dp = (abs0, absm, absp) if absolute else (sub0, subm, subp)
+                sign = 1.0 if absolute else -1.0
+                out = np.empty(N, complex)
+                for a, k in enumerate(ks):
+                    p = k % 2
+                    ya = y[offs[a]:offs[a + 1]]
+                    o = (abs(k * om) if absolute else 1j * k * om) * ya + sign * (d0[p] @ ya)
+                    if a > 0:
+                        o = o + sign * (dm[p, 1 - p] @ y[offs[a - 1]:offs[a]])
+                    if a + 1 < len(ks):
+                        o = o + sign * (dp[p, 1 - p] @ y[offs[a + 1]:offs[a + 2]])
+                    out[offs[a]:offs[a + 1]] = o
+                out[r0] += abs(y[r0]) if absolute else y[r0]
+                return out.real if absolute else out
+
+            def precondition(v):
+                out = np.empty(N, complex)
+                for a, k in enumerate(ks):
+                    out[offs[a]:offs[a + 1]] = block_solve(int(k), v[offs[a]:offs[a + 1]].astype(complex))
+                return out
+
+            return apply, precondition, offs, N, r0
+
+        def krylov(apply, precondition, N, b, y0=None):
+            """Right-preconditioned GMRES (:func:`_gmres`) to a true residual ≤ 1e-15‖b‖ (restarts from the true residual)."""
+            y = np.zeros(N, complex) if y0 is None else y0.astype(complex)
+            nb = float(np.linalg.norm(b))
+            its = 0
+            for _ in range(6):
+                r = b - apply(y)
+                if not np.linalg.norm(r) > 1e-15 * nb:
+                    break
+                d, k = _gmres(apply, precondition, r, rtol=1e-15 * nb / float(np.linalg.norm(r)), maxiter=120)
+                y = y + d
+                its += k
+            return y, its
+
+        def solve(K, start=None):
+            apply, precondition, offs, N, r0 = system(K)
+            rhs = np.zeros(N, complex)
             rhs[r0] = mass0
-            y = spla.splu(A, permc_spec="COLAMD").solve(rhs)
-            res = float(np.linalg.norm(A @ y - rhs) / abs(mass0))
-            P = y.reshape(m, n)
-            return P[K:], res  # k = 0 … K
+            y0 = None
+            if start is not None:  # the state at a smaller K: its harmonics, zero above
+                y0 = np.zeros(N, complex)
+                Kp = start.shape[0] - 1
+                for k in range(-min(K, Kp), min(K, Kp) + 1):
+                    v = start[abs(k)] if k >= 0 else np.conj(start[-k])
+                    y0[offs[K + k]:offs[K + k + 1]] = v[idx[k % 2]]
+            y, its = krylov(apply, precondition, N, rhs, y0)
+            res = float(np.linalg.norm(apply(y) - rhs) / np.linalg.norm(y))
+            P = np.zeros((K + 1, n), complex)
+            for k in range(K + 1):
+                P[k, idx[k % 2]] = y[offs[K + k]:offs[K + k + 1]]
+            return P, res, (apply, precondition, N, y, its)
 
         if harmonics == "auto":
-            K = 8
+            K, P = 8, None
             while True:
-                P, res = solve(K)
+                P, res, sysinfo = solve(K, P)
                 tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
                 if tail <= self.tol or K >= 256:
                     break
@@ -644,35 +746,53 @@ class MagnetProblem:
                 K = int(min(256, max(K + 4, guess)))
         else:
             K = harmonics
-            P, res = solve(K)
+            P, res, sysinfo = solve(K)
             tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
+        # statistical condition estimation as for the steady state (fokker_planck.steady.rounding_sensitivity):
+        # δ = 16ε s∘(|A||y|) with random signs, ‖A⁻¹δ‖/‖y‖ (two draws)
+        apply, precondition, N, y, its = sysinfo
+        rng = np.random.default_rng(0)
+        ay = apply(np.abs(y).astype(complex), absolute=True)
+        rounding = 0.0
+        for _ in range(2):
+            delta = ROUNDING_FACTOR * EPS * rng.choice([-1.0, 1.0], size=N) * ay
+            z, _ = krylov(apply, precondition, N, delta.astype(complex))
+            rounding = max(rounding, float(np.linalg.norm(z) / np.linalg.norm(y)))
         a = [_unit_coefficients(op.lmax, u) for u in np.eye(3)]
         mk = np.array([[c * c * (a[j] @ P[k]) for j in range(3)] for k in range(K + 1)])  # (K+1, 3)
         tt = np.arange(points) / points * (2 * np.pi / w)
         ph = np.exp(1j * np.outer(tt * w, np.arange(K + 1)))  # (n, K+1)
         mean = (ph[:, :1] @ mk[:1]).real + 2 * (ph[:, 1:] @ mk[1:]).real
-        field = np.asarray(self.magnet.field)[None, :] + B1 * np.cos(w * tt)[:, None] * e[None, :]
-        loss = float(-2 * np.pi * mu * B1 * (e @ mk[1]).imag) if K >= 1 else 0.0
-        rounding = float(st.counters.get("rounding_sensitivity", 0.0))
+        osc = np.cos(w * tt)[:, None] * e[None, :] + (np.sin(w * tt)[:, None] * e2[None, :] if e2 is not None else 0.0)
+        field = np.asarray(self.magnet.field)[None, :] + B1 * osc
+        mu = self.magnet.moment
+        # -μ∮⟨m⟩·dB over a period: dB/dt = B₁ω(-e sin ωt + e′ cos ωt) picks Im(e·m₁) and Re(e′·m₁)
+        lead = (e @ mk[1]).imag + ((e2 @ mk[1]).real if e2 is not None else 0.0)
+        loss = float(-2 * np.pi * mu * B1 * lead)
+        n0 = float(np.linalg.norm(P[0]))
+        stail = max(spectral_tail(np.real(P[k]), op.lmax) * np.linalg.norm(np.real(P[k])) + spectral_tail(np.imag(P[k]), op.lmax) * np.linalg.norm(np.imag(P[k]))
+                    for k in range(K + 1)) / n0
         problems = []
         if not tail <= self.tol:
             problems.append(f"harmonic tail {tail:.2g} > {self.tol:g} at K = {K}")
         if not res <= self.tol:
             problems.append(f"residual {res:.2g} > {self.tol:g}")
         if not rounding <= self.tol:
-            problems.append(f"the k = 0 equation is ill-conditioned (rounding sensitivity {rounding:.2g} of the steady solve: slow modes)")
-        from .resolution import spectral_tail
-
-        stail = max(spectral_tail(np.real(P[k]), op.lmax) + spectral_tail(np.imag(P[k]), op.lmax) for k in range(min(K, 1) + 1))  # P₀, P₁
-        if not stail <= math.sqrt(self.tol):
-            problems.append(f"the periodic densities are under-resolved at lmax {op.lmax}: spectral tail {stail:.2g}")
+            problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} "
+                            + ("(the slow inter-well mode is in the harmonic system: no rotation by pi maps the anisotropy and the static "
+                               "field to themselves and the oscillating field to minus itself, e.g. B0 != 0 at a high barrier)" if not symmetric else ""))
+        if not stail <= self.tol:
+            problems.append(f"the periodic densities are under-resolved at lmax {op.lmax}: spectral tail {stail:.2g} of |P_0| > {self.tol:g}")
         ok = not problems
+        how = (f"harmonic balance with K = {K} harmonics on the {'half-period-symmetric sector' if symmetric else 'block'} of "
+               f"{N} unknowns, {its} preconditioned GMRES steps")
         return PeriodicStateResult(direction=_frozen(e), amplitude=B1, frequency=w, harmonics=mk, times=_frozen(tt), mean=_frozen(mean),
                                    field=_frozen(field), loss_per_cycle=loss, loss_power=loss * w / (2 * np.pi), harmonic_count=K,
                                    harmonic_tail=tail, rounding=rounding, residual=res, converged=ok, tolerance=self.tol, lmax=self.lmax,
                                    wall_time_s=time.perf_counter() - t0,
-                                   message=(f"harmonic balance with K = {K} harmonics, tail {tail:.2g}, residual {res:.2g}" if ok
-                                            else "NOT CONVERGED: " + "; ".join(problems)))
+                                   message=(how + f", tail {tail:.2g}, residual {res:.2g}, rounding sensitivity {rounding:.2g}, "
+                                            f"spectral tail {stail:.2g}") if ok else "NOT CONVERGED: " + "; ".join(problems) + f" ({how})",
+                                   sine_direction=None if e2 is None else _frozen(e2), symmetric=symmetric, unknowns=N)
 
     def _correlation(self, e: np.ndarray) -> "_Correlation":
         cache = self.__dict__.setdefault("_corr", {})
@@ -1326,6 +1446,35 @@ def _grid_weights(grid) -> np.ndarray:
     if not np.allclose(x[::-1], grid.cos_theta, rtol=0, atol=1e-12):
         raise AssertionError("the grid is not the Gauss–Legendre grid")
     return np.outer(w[::-1], np.full(grid.nphi, 2.0 * np.pi / grid.nphi)) * grid.radius**2
+
+
+def _gmres(apply, precondition, b: np.ndarray, *, rtol: float, maxiter: int) -> tuple[np.ndarray, int]:
+    """x ≈ A⁻¹b (complex (N,)) by GMRES with the right preconditioner M (x = M z; Arnoldi on AM, classical
+    Gram–Schmidt twice), stopping when the least-squares residual is ≤ rtol‖b‖ or after ``maxiter`` steps."""
+    nb = float(np.linalg.norm(b))
+    if nb == 0:
+        return np.zeros_like(b), 0
+    V = np.zeros((maxiter + 1, b.size), complex)
+    H = np.zeros((maxiter + 1, maxiter), complex)
+    V[0] = b / nb
+    g = np.zeros(maxiter + 1, complex)
+    g[0] = nb
+    y = np.zeros(0, complex)
+    j = 0
+    for j in range(maxiter):
+        w = apply(precondition(V[j]))
+        Vj = V[: j + 1]
+        for _ in range(2):
+            h = np.conj(Vj @ np.conj(w))
+            w = w - h @ Vj
+            H[: j + 1, j] += h
+        H[j + 1, j] = np.linalg.norm(w)
+        if H[j + 1, j] > 0:
+            V[j + 1] = w / H[j + 1, j]
+        y, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], g[: j + 2], rcond=None)
+        if np.linalg.norm(H[: j + 2, : j + 1] @ y - g[: j + 2]) <= rtol * nb or H[j + 1, j] == 0:
+            break
+    return precondition(V[: j + 1].T @ y), j + 1
 
 
 def _block_inverse(solve, n: int, q: int, *, seed: int, iters: int, converge: bool = False) -> np.ndarray | None:
