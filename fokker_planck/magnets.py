@@ -896,7 +896,10 @@ class MagnetProblem:
         if not cor.steady_ok:
             problems.append("steady state: " + cor.steady_message)
         if not worst <= self.tol:
-            problems.append(f"estimated relative error {worst:.2g} > {self.tol:g}")
+            hint = ""
+            if cor.p and cor.slow_tail > 0 and 2 * cor.slow_tail >= worst:
+                hint = f" (the slow modes' spectral tail {cor.slow_tail:.2g} at lmax {self.lmax} bounds it: raise lmax)"
+            problems.append(f"estimated relative error {worst:.2g} > {self.tol:g}{hint}")
         ok = not problems
         what = detail or f"resolvent solves on a block of {cor.n_block} unknowns"
         return SusceptibilityResult(
@@ -1187,7 +1190,11 @@ class _Block:
                 # E(f, g) = ½ Σ_i ∫ (A_i f)(A_i g) π dA = ½ Σ_ab S_ab ∫ (L_a f)(L_b g) π dA
                 E[i, j] = 0.5 * sum(S[a, b] * np.sum(wpi * LF[i][a] * LF[j][b]) for a in range(3) for b in range(3) if S[a, b] != 0)
                 T[i, j] = np.sum(wpi * F[i] * X[j])
-        return np.linalg.solve(M, -E + T)
+        # X_h is tangent to the level sets of h and divergence-free, so div(πX_h) = 0 and T is exactly antisymmetric
+        # (T = 0 for p = 1); its quadrature, of a non-polynomial integrand that cancels, is not: at 20 kT, α = 0.1 and
+        # an oblique field the computed T₁₁ was 1e-10 – 4e-10 of E₁₁ and moved R by that much between lmax 61 … 76,
+        # while -E/M agreed to 3e-12.  Only the exact antisymmetric part is kept.
+        return np.linalg.solve(0.5 * (M + M.T), -0.5 * (E + E.T) + 0.5 * (T - T.T))
 
 
 class _Correlation(_Block):
@@ -1359,14 +1366,14 @@ class _Correlation(_Block):
                 change = float(d.max()) / var
                 arg = int(sel[int(np.argmax(d))])
             prev = Gs
-            if change <= tol or exhausted or k >= min(n, self.KRYLOV_MAX):
+            if change <= 0.5 * tol or exhausted or k >= min(n, self.KRYLOV_MAX):  # ½: χ's error is twice this (|χ| ≥ var/2)
                 break
         if exhausted:
             change = 0.0  # the space is invariant (or all of the fast block): the model is exact up to rounding
         us, Gus = model_all(Qk, GQ)
         dim = k
-        if not (change <= tol or exhausted):
-            notes.append(f"the reduced model did not settle at dimension {dim}: last change {change:.2g} of var(A) > {tol:g}")
+        if not (change <= 0.5 * tol or exhausted):
+            notes.append(f"the reduced model did not settle at dimension {dim}: last change {change:.2g} of var(A) > tol/2 = {0.5 * tol:g}")
         us, Gus = self._add_slow(oms, us, Gus)
         # checks against the direct split solve
         cand = [arg, int(np.argmax(oms))] + [int(i) for i in np.argsort(-oms)]
