@@ -701,16 +701,16 @@ class MagnetProblem:
 
             return apply, precondition, offs, N, r0
 
-        def krylov(apply, precondition, N, b, y0=None):
-            """Right-preconditioned GMRES (:func:`_gmres`) to a true residual ≤ 1e-15‖b‖ (restarts from the true residual)."""
+        def krylov(apply, precondition, N, b, y0=None, rtol=1e-13):
+            """Right-preconditioned GMRES (:func:`_gmres`) to a true residual ≤ rtol‖b‖ (restarts from the true residual)."""
             y = np.zeros(N, complex) if y0 is None else y0.astype(complex)
             nb = float(np.linalg.norm(b))
             its = 0
             for _ in range(6):
                 r = b - apply(y)
-                if not np.linalg.norm(r) > 1e-15 * nb:
+                if not np.linalg.norm(r) > rtol * nb:
                     break
-                d, k = _gmres(apply, precondition, r, rtol=1e-15 * nb / float(np.linalg.norm(r)), maxiter=120)
+                d, k = _gmres(apply, precondition, r, rtol=rtol * nb / float(np.linalg.norm(r)), maxiter=120)
                 y = y + d
                 its += k
             return y, its
@@ -731,7 +731,7 @@ class MagnetProblem:
             P = np.zeros((K + 1, n), complex)
             for k in range(K + 1):
                 P[k, idx[k % 2]] = y[offs[K + k]:offs[K + k + 1]]
-            return P, res, (apply, precondition, N, y, its)
+            return P, res, (apply, precondition, N, y, its, rhs)
 
         if harmonics == "auto":
             K, P = 8, None
@@ -750,14 +750,17 @@ class MagnetProblem:
             tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
         # statistical condition estimation as for the steady state (fokker_planck.steady.rounding_sensitivity):
         # δ = 16ε s∘(|A||y|) with random signs, ‖A⁻¹δ‖/‖y‖ (two draws)
-        apply, precondition, N, y, its = sysinfo
+        apply, precondition, N, y, its, rhs = sysinfo
         rng = np.random.default_rng(0)
         ay = apply(np.abs(y).astype(complex), absolute=True)
         rounding = 0.0
         for _ in range(2):
             delta = ROUNDING_FACTOR * EPS * rng.choice([-1.0, 1.0], size=N) * ay
-            z, _ = krylov(apply, precondition, N, delta.astype(complex))
+            z, _ = krylov(apply, precondition, N, delta.astype(complex), rtol=1e-2)  # a norm estimate: two digits suffice
             rounding = max(rounding, float(np.linalg.norm(z) / np.linalg.norm(y)))
+        # the solve's own error, ‖A⁻¹r‖/‖y‖ for its residual r: the rounding estimate scaled from ‖δ‖ to ‖r‖
+        rr = float(np.linalg.norm(apply(y) - rhs))
+        solve_error = rounding * rr / (ROUNDING_FACTOR * EPS * float(np.linalg.norm(ay)))
         a = [_unit_coefficients(op.lmax, u) for u in np.eye(3)]
         mk = np.array([[c * c * (a[j] @ P[k]) for j in range(3)] for k in range(K + 1)])  # (K+1, 3)
         tt = np.arange(points) / points * (2 * np.pi / w)
@@ -777,6 +780,8 @@ class MagnetProblem:
             problems.append(f"harmonic tail {tail:.2g} > {self.tol:g} at K = {K}")
         if not res <= self.tol:
             problems.append(f"residual {res:.2g} > {self.tol:g}")
+        if not solve_error <= self.tol:
+            problems.append(f"the iterative solve's error estimate {solve_error:.2g} > {self.tol:g}")
         if not rounding <= self.tol:
             problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} "
                             + ("(the slow inter-well mode is in the harmonic system: no rotation by pi maps the anisotropy and the static "
@@ -790,7 +795,7 @@ class MagnetProblem:
                                    field=_frozen(field), loss_per_cycle=loss, loss_power=loss * w / (2 * np.pi), harmonic_count=K,
                                    harmonic_tail=tail, rounding=rounding, residual=res, converged=ok, tolerance=self.tol, lmax=self.lmax,
                                    wall_time_s=time.perf_counter() - t0,
-                                   message=(how + f", tail {tail:.2g}, residual {res:.2g}, rounding sensitivity {rounding:.2g}, "
+                                   message=(how + f", tail {tail:.2g}, residual {res:.2g} (solve error {solve_error:.1g}), rounding sensitivity {rounding:.2g}, "
                                             f"spectral tail {stail:.2g}") if ok else "NOT CONVERGED: " + "; ".join(problems) + f" ({how})",
                                    sine_direction=None if e2 is None else _frozen(e2), symmetric=symmetric, unknowns=N)
 

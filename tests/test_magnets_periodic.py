@@ -32,10 +32,10 @@ def test_periodic_state_equals_brute_force_time_integration():
     this barrier (the low-barrier series), e^{-25} after 5 periods, so the last period is the periodic state to
     the integrator's accuracy (1e-9 allowed for its accumulated error)."""
     m = uniaxial(2.0, damping=0.3, xi=0.5, field_dir=(1.0, 0.0, 1.0))
-    P = mg.MagnetProblem(m, lmax="auto")
+    P = mg.MagnetProblem(m, lmax=16)  # the same truncated system for both (lmax auto is 26; 16 keeps Radau quick)
     w, B1, e = 0.5 / m.neel_time, KT / m.moment, np.array([0.0, 0.0, 1.0])
     r = P.periodic_state(amplitude=B1, frequency=w, direction=e, points=64)
-    assert r.converged and not r.symmetric, r.message
+    assert r.residual <= 1e-12 and r.harmonic_tail <= 1e-10 and r.rounding <= 1e-12 and not r.symmetric, r.message
     L0, L1 = P.problem.operator.matrix.tocsr(), P._field_drift(B1 * e).tocsr()
     om = w * P.mapping.time_unit
     period = 2 * np.pi / om

@@ -1,4 +1,5 @@
-"""Benchmark of the magnet layer (issue 11 targets): a magnetisation curve, τ_int and λ₁ at 40 kT, χ(ω).
+"""Benchmark of the magnet layer (issue 11 targets): a magnetisation curve, τ_int and λ₁ at 40 kT, χ(ω), periodic
+states under an AC field at 20 kT (ωτ_N = 0.1; along the axis and at 45°; checked against K + 6 harmonics and lmax + 8).
 
 The curve takes ⟨m⟩ from the Gibbs law (checked against the steady state at 3 fields inside the call, and at 10
 more here); χ(ω) comes from the reduced model (checked against direct solves at 2 frequencies inside the call,
@@ -84,9 +85,12 @@ def main() -> dict:
 
     # 3. χ(ω) at 200 frequencies
     w = np.logspace(-12, 3, 200)
-    for name, m, e in (("longitudinal 20 kT, zero field", uniaxial(20.0), (0, 0, 1)),
-                       ("oblique probe, 20 kT, field at 30 deg", uniaxial(20.0, damping=0.1, xi=2.0, direction=direction), (1.0, 0.0, 1.0))):
-        P = mg.MagnetProblem(m, lmax="auto")
+    oblique = uniaxial(20.0, damping=0.1, xi=2.0, direction=direction)
+    L_auto = mg.MagnetProblem(oblique, lmax="auto").lmax
+    for name, m, e, L in (("longitudinal 20 kT, zero field", uniaxial(20.0), (0, 0, 1), "auto"),
+                          ("oblique probe, 20 kT, field at 30 deg", oblique, (1.0, 0.0, 1.0), "auto"),
+                          ("oblique probe, 20 kT, field at 30 deg, lmax auto + 3", oblique, (1.0, 0.0, 1.0), L_auto + 3)):
+        P = mg.MagnetProblem(m, lmax=L)
         P.relaxation(k=0, direction=e)  # the steady state and the slow split, set up once
         t, chi = timed(lambda: P.susceptibility(w / m.neel_time, direction=e))
         t_setup, _ = timed(lambda: mg.MagnetProblem(m, lmax=P.lmax).susceptibility(w / m.neel_time, direction=e), repeats=1)
@@ -97,6 +101,24 @@ def main() -> dict:
                                          "frequencies": 200, "lmax": P.lmax, "block_unknowns": P._correlation(np.asarray(e, float) / np.linalg.norm(e)).n_block,
                                          "wall_s": t, "wall_s_with_setup": t_setup, "target_s": 2.0, "converged": chi.converged,
                                          "static_minus_chi_at_lowest": float(abs(chi.reduced[0] - chi.static) / chi.static)}
+    # 4. periodic states at 20 kT, B₀ = 0, ωτ_N = 0.1 (B₁ = ξ₁kT/μ), each checked against K + 6 harmonics and lmax + 8
+    m = uniaxial(20.0)
+    for xi1 in (1.0, 10.0):
+        for dname, d in (("axis", (0.0, 0.0, 1.0)), ("45 deg", (1.0, 0.0, 1.0))):
+            for tol in (1e-8, 1e-10):
+                kw = dict(amplitude=xi1 * KT / m.moment, frequency=0.1 / m.neel_time, direction=d, points=128)
+                t_all = time.perf_counter()
+                P = mg.MagnetProblem(m, lmax="auto", tol=tol)
+                r = P.periodic_state(**kw)
+                t_all = time.perf_counter() - t_all
+                rK = P.periodic_state(**kw, harmonics=r.harmonic_count + 6)
+                rL = mg.MagnetProblem(m, lmax=P.lmax + 8, tol=tol).periodic_state(**kw)
+                res[f"periodic_state 20 kT, xi1 {xi1:g} along {dname}, tol {tol:g}"] = {
+                    "omega_tau_N": 0.1, "xi1": xi1, "lmax": P.lmax, "harmonics": r.harmonic_count, "unknowns": r.unknowns, "symmetric_sector": r.symmetric,
+                    "wall_s": t_all, "target_s": 10.0, "converged": r.converged, "message": r.message, "rounding": r.rounding,
+                    "max_mean_change_with_K_plus_6": float(np.abs(rK.mean - r.mean).max()),
+                    "max_mean_change_with_lmax_plus_8": float(np.abs(rL.mean - r.mean).max()),
+                    "loss_per_cycle_J": r.loss_per_cycle, "m1_along_field": complex(np.asarray(d) @ r.harmonics[1] / np.linalg.norm(d))}
     OUT.parent.mkdir(parents=True, exist_ok=True)
     write_json(OUT, res)
     return res
@@ -117,4 +139,8 @@ if __name__ == "__main__":
         if k.startswith("susceptibility"):
             print(f"{k}: 200 frequencies {v['wall_s']:.2f} s ({v['wall_s_with_setup']:.2f} s with set-up; target 2 s), block {v['block_unknowns']} unknowns, "
                   f"converged {v['converged']}, reduced - direct at 10 frequencies {v['max_reduced_minus_direct_at_10_frequencies']:.2g} of var")
+    for k, v in r.items():
+        if k.startswith("periodic_state"):
+            print(f"{k}: lmax {v['lmax']}, K = {v['harmonics']} ({v['unknowns']} unknowns), {v['wall_s']:.2f} s (target 10 s), converged {v['converged']}, "
+                  f"change with K + 6 {v['max_mean_change_with_K_plus_6']:.1e}, with lmax + 8 {v['max_mean_change_with_lmax_plus_8']:.1e}")
     print(f"wrote {OUT}")
