@@ -257,6 +257,7 @@ def _parser() -> argparse.ArgumentParser:
     s.set_defaults(func="sweep")
     s = sub.add_parser("magnet", parents=[common], help="a magnet case in SI units: <m>, relaxation times, magnetisation curve, AC susceptibility",
                        epilog="examples:\n  fokker-planck magnet validation/cases/magnet-uniaxial.toml --curve field=0:0.05:50 --chi 1e3:1e10:200 --out runs/magnet"
+                       "\n  fokker-planck magnet validation/cases/magnet-uniaxial.toml --ac 0.02:1e8 --ac-direction 1,0,0 --rotating 0,1,0 --out runs/rotating"
                        "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
     s.add_argument("--out", required=True, help=_OUT_HELP)
@@ -264,6 +265,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--curve", metavar="field=B0:B1:N", help="magnetisation curve at N field magnitudes B0..B1 [T] along the case's field (else the axis)")
     s.add_argument("--chi", metavar="F0:F1:N", help="AC susceptibility at N log-spaced frequencies F0..F1 [Hz]")
     s.add_argument("--probe", metavar="X,Y,Z", help="direction of the probe field and of m.e (default: the field's, else the axis)")
+    s.add_argument("--ac", metavar="B1:F", help="periodic state under B0 + B1 e cos(2 pi F t): amplitude B1 [T], frequency F [Hz]")
+    s.add_argument("--ac-direction", metavar="X,Y,Z", help="e, the direction of the AC field (default: the field's, else the axis)")
+    s.add_argument("--rotating", metavar="X,Y,Z", help="e', adds B1 e' sin(2 pi F t) to --ac: a rotating field when e' is perpendicular to e")
     s.add_argument("--k", type=int, default=1, help="eigenvalues of the certified spectrum (default 1; 0 skips it)")
     s.add_argument("--no-plot", action="store_true", help="skip the figures")
     _add_overrides(s, ["lmax"])

@@ -1,13 +1,19 @@
 """The command line for magnets ([system] kind = "magnet"): SI quantities in every summary, and ``fokker-planck magnet``.
 
-    fokker-planck magnet CASE --out DIR [--curve field=0:0.1:50] [--chi 1e3:1e9:200] [--probe X,Y,Z] [--k K] [--lmax N]
+    fokker-planck magnet CASE --out DIR [--curve field=0:0.1:50] [--chi 1e3:1e9:200] [--probe X,Y,Z]
+                             [--ac B1:F [--ac-direction X,Y,Z] [--rotating X,Y,Z]] [--k K] [--lmax N]
 
 ``magnet`` writes summary.json (the magnet in SI units, its dimensionless model, ⟨m⟩, the relaxation times
 τ_N, τ_int, τ_ef, 1/|Re λ₁| in seconds), and with ``--curve`` curve.csv and magnetisation.png (⟨m⟩ along the
 curve's direction against |B|), with ``--chi`` chi.csv, chi-debye.png (χ′, χ″ against f) and chi-cole-cole.png
 (χ″ against χ′).  ``--curve field=B0:B1:N``: N field magnitudes B0…B1 [T] along the case's field (else the
 uniaxial axis, else e₃); ``--chi F0:F1:N``: N log-spaced frequencies F0…F1 [Hz] (ω = 2πf) of a probe field
-along ``--probe`` (default: the field's direction, else the axis).  The numerics are :mod:`fokker_planck.magnets`.
+along ``--probe`` (default: the field's direction, else the axis).  ``--ac B1:F``: the periodic state under
+B(t) = B₀ + B₁(e cos 2πFt + e′ sin 2πFt) (B₁ [T], F [Hz]; e = ``--ac-direction``, default as ``--probe``; e′ =
+``--rotating``, default none: a linear field; e′ ⟂ e: a rotating one), written to periodic.csv (t [s], B(t) [T],
+⟨m⟩(t) and the moment μ⟨m⟩ [A m²]) and hysteresis.png (μ⟨m⟩·e against B·e), with the loss per cycle [J] and
+the loss power [W] (-μ∮⟨m⟩·dB and its rate) and the harmonics of ⟨m⟩ in the summary.  Everything is in SI.
+The numerics are :mod:`fokker_planck.magnets`.
 
 The other commands (solve, spectrum, sample, validate) work on the magnet's model (c = σ = 1, θ = α, model
 time in τ_N); :func:`add_si` adds the SI quantities to their summaries.
@@ -28,7 +34,7 @@ from .errors import FokkerPlanckError, SolverError
 from .files import jsonable, write_json
 from .provenance import provenance
 
-__all__ = ["cmd_magnet", "add_si", "magnet_parameters", "parse_curve", "parse_chi"]
+__all__ = ["cmd_magnet", "add_si", "magnet_parameters", "parse_curve", "parse_chi", "parse_ac"]
 
 
 def _direction(magnet) -> np.ndarray:
@@ -68,16 +74,34 @@ def parse_chi(text: str) -> np.ndarray:
     return np.geomspace(a, b, n) if n > 1 else np.array([a])
 
 
-def _probe(text: str | None, magnet) -> np.ndarray:
+def parse_ac(text: str) -> tuple[float, float]:
+    """``B1:F`` -> (amplitude B₁ [T] > 0, frequency F [Hz] > 0)."""
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        b, f = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise UsageError(f"--ac {text}: expected AMPLITUDE_T:FREQUENCY_HZ (two numbers)") from None
+    if not (math.isfinite(b) and math.isfinite(f) and b > 0 and f > 0):
+        raise UsageError(f"--ac {text}: expected an amplitude [T] > 0 and a frequency [Hz] > 0")
+    return b, f
+
+
+def _vector(flag: str, text: str | None, magnet) -> np.ndarray | None:
     if text is None:
-        return _direction(magnet)
+        return None if flag == "--rotating" else _direction(magnet)
     try:
         v = np.array([float(t) for t in text.split(",")])
     except ValueError:
         v = np.zeros(0)
     if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.any(v != 0):
-        raise UsageError(f"--probe {text}: expected a non-zero direction X,Y,Z")
+        raise UsageError(f"{flag} {text}: expected a non-zero direction X,Y,Z")
     return v / np.linalg.norm(v)
+
+
+def _probe(text: str | None, magnet) -> np.ndarray:
+    return _vector("--probe", text, magnet)
 
 
 def si_description(case) -> dict:
@@ -135,10 +159,20 @@ def magnet_parameters(case, out: dict) -> None:
 
 
 # -- fokker-planck magnet ----------------------------------------------------------------------
-def _figures(d: Path, curve, chi, f_hz, name: str) -> list[Path]:
+def _figures(d: Path, curve, chi, f_hz, name: str, periodic=None, moment: float = 1.0) -> list[Path]:
     from .plotting import plt, save
 
     made = []
+    if periodic is not None:
+        e = periodic.direction
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        B, M = periodic.field @ e, moment * (periodic.mean @ e)
+        ax.plot(1e3 * np.append(B, B[:1]), np.append(M, M[:1]), "-")
+        ax.set_xlabel("B·e [mT]")
+        ax.set_ylabel("μ⟨m⟩·e [A m²]")
+        ax.set_title(f"{name}: dynamic loop, {periodic.loss_per_cycle:.3g} J per cycle")
+        ax.grid(alpha=0.3)
+        made.append(save(fig, d / "hysteresis.png"))
     if curve is not None:
         fig, ax = plt.subplots(figsize=(5.5, 4))
         Bn = np.linalg.norm(curve.fields, axis=1)
@@ -184,6 +218,11 @@ def cmd_magnet(args) -> dict:
     fields_T = parse_curve(args.curve) if args.curve else None
     f_hz = parse_chi(args.chi) if args.chi else None
     probe = _probe(args.probe, magnet)
+    ac = parse_ac(args.ac) if getattr(args, "ac", None) else None
+    if ac is None and (getattr(args, "ac_direction", None) or getattr(args, "rotating", None)):
+        raise UsageError("--ac-direction and --rotating need --ac B1:F")
+    ac_e = _vector("--ac-direction", getattr(args, "ac_direction", None), magnet)
+    ac_e2 = _vector("--rotating", getattr(args, "rotating", None), magnet)
     out = _output(args, [args.case])
     t0 = time.perf_counter()
     solver = case["solver"]
@@ -222,6 +261,22 @@ def cmd_magnet(args) -> dict:
                           "error": chi.error, "converged": chi.converged, "message": chi.message, "wall_time_s": chi.wall_time_s}
         if not chi.converged:
             problems.append(f"chi: {chi.message}")
+    periodic = None
+    if ac is not None:
+        B1, f_ac = ac
+        periodic = P.periodic_state(amplitude=B1, frequency=2 * np.pi * f_ac, direction=ac_e, sine_direction=ac_e2)
+        mu = magnet.moment
+        summary["periodic"] = {
+            "amplitude_T": B1, "frequency_Hz": f_ac, "omega_tau_N": 2 * np.pi * f_ac * magnet.neel_time, "direction": periodic.direction.tolist(),
+            "sine_direction": None if periodic.sine_direction is None else periodic.sine_direction.tolist(), "static_field_T": np.asarray(magnet.field).tolist(),
+            "loss_per_cycle_J": periodic.loss_per_cycle, "loss_power_W": periodic.loss_power,
+            "loss_power_per_volume_W_per_m3": periodic.loss_power / magnet.volume,
+            "mean_moment_A_m2": (mu * periodic.harmonics[0].real).tolist(),
+            "harmonics_moment_A_m2": [{"k": k, "re": (mu * h.real).tolist(), "im": (mu * h.imag).tolist()} for k, h in enumerate(periodic.harmonics)],
+            "harmonic_count": periodic.harmonic_count, "harmonic_tail": periodic.harmonic_tail, "rounding": periodic.rounding,
+            "converged": periodic.converged, "message": periodic.message, "wall_time_s": periodic.wall_time_s}
+        if not periodic.converged:
+            problems.append(f"periodic state: {periodic.message}")
     summary["converged"] = not problems
     summary["message"] = "all results converged" if not problems else "; ".join(problems)
     summary["wall_time_s"] = time.perf_counter() - t0
@@ -239,8 +294,14 @@ def cmd_magnet(args) -> dict:
                 w.writerow(["f_Hz", "omega_rad_per_s", "omega_tau_N", "chi_reduced_real", "chi_reduced_imag_double_prime", "chi_volume_real", "chi_volume_double_prime"])
                 for f, om, x, cr, cv in zip(f_hz, chi.frequencies, chi.reduced_frequencies, chi.reduced, chi.volume):
                     w.writerow([repr(float(v)) for v in (f, om, x, cr.real, -cr.imag, cv.real, -cv.imag)])
+        if periodic is not None:
+            with (d / "periodic.csv").open("w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["t_s", "B_x_T", "B_y_T", "B_z_T", "m_x", "m_y", "m_z", "moment_x_A_m2", "moment_y_A_m2", "moment_z_A_m2"])
+                for tv, Bv, mv in zip(periodic.times, periodic.field, periodic.mean):
+                    w.writerow([repr(float(v)) for v in (tv, *Bv, *mv, *(magnet.moment * mv))])
         if not args.no_plot:
-            summary["figures"] = [str(p.name) for p in _figures(d, curve, chi, f_hz, case.name)]
+            summary["figures"] = [str(p.name) for p in _figures(d, curve, chi, f_hz, case.name, periodic, magnet.moment)]
         write_json(d / "summary.json", jsonable(summary))
     lines = [f"{case.name}: magnet, lmax {P.lmax}; tau_N = {magnet.neel_time:.6g} s, barrier {magnet.anisotropy_kT:.4g} kT, xi = {magnet.zeeman_kT:.4g}",
              f"  <m> = ({mag.mean[0]:+.10f}, {mag.mean[1]:+.10f}, {mag.mean[2]:+.10f})  (steady state; Gibbs law within {mag.error:.2g})",
@@ -250,6 +311,9 @@ def cmd_magnet(args) -> dict:
         lines.append(f"  curve: {fields_T.size} fields {fields_T[0]:g}..{fields_T[-1]:g} T; {curve.message}; wrote curve.csv")
     if chi is not None:
         lines.append(f"  chi: {f_hz.size} frequencies {f_hz[0]:g}..{f_hz[-1]:g} Hz; {chi.message}; wrote chi.csv")
+    if periodic is not None:
+        lines.append(f"  periodic state: B1 = {ac[0]:g} T at {ac[1]:g} Hz{' (rotating)' if periodic.sine_direction is not None else ''}; "
+                     f"loss {periodic.loss_per_cycle:.6g} J per cycle, {periodic.loss_power:.6g} W; {periodic.message}; wrote periodic.csv")
     lines.append(("converged" if summary["converged"] else "NOT CONVERGED: " + summary["message"]) + f"; wrote {out.target}")
     summary["_text"] = "\n".join(lines)
     return summary
