@@ -605,15 +605,17 @@ class MagnetProblem:
         h is linear in B, so the generator is 𝓛₀ + cos(ωt)𝓛₁ + sin(ωt)𝓛₂ (𝓛₁, 𝓛₂ the drifts of B₁e, B₁e′).  The
         periodic density P(t) = Σ_{|k|≤K} P_k e^{ikωt} (P_{-k} = P̄_k) satisfies the harmonic balance
 
-            ikω P_k = 𝓛₀ P_k + C₋ P_{k-1} + C₊ P_{k+1},   C∓ = ½(𝓛₁ ∓ i𝓛₂),   P_{±(K+1)} = 0,          (*)
+            ikω P_k = 𝓛₀ P_k + C₋ P_{k-1} + C₊ P_{k+1},   C∓ = ½(𝓛₁ ∓ i𝓛₂),   P_{±(K+1)} = 0,     (15.15)
 
-        mass(P₀) = 1, mass(P_{k≠0}) = 0 (docs/maths.md §15.6).  When a rotation by π maps the anisotropy and B₀ to
-        themselves and the oscillating field to minus itself (B₀ = 0, uniaxial: any e; a rotating field about the
-        axis), (*) commutes with "rotate and shift by half a period", P_k ↦ (-1)^k S P_k: it is solved on the even
-        sector only (the components of the sparsity graph of (*) that hold the mass), where the slow inter-well
+        mass(P₀) = 1, mass(P_{k≠0}) = 0 (docs/maths.md §15.6).  When a rotation S by π maps the anisotropy and B₀ to
+        themselves and e, e′ to -e, -e′ (uniaxial, B₀ = 0: any e; a field rotating about the axis, or linear ⟂ it,
+        with B₀ along it), (15.15) commutes with "rotate and shift by half a period", P_k ↦ (-1)^k S P_k: it is solved on the even
+        sector only (the components of the sparsity graph of (15.15) that hold the mass), where the slow inter-well
         mode, odd under the rotation, does not appear: the solve is well conditioned at any barrier.  Without such
-        a symmetry (B₀ ≠ 0 at high barriers) the k = 0 equation carries that mode; its rounding sensitivity is
-        reported, and above tol the state is NOT CONVERGED.  One sparse LU of the sector.
+        a symmetry (e.g. B₀ ≠ 0 with the AC field along the axis, at a high barrier) the k = 0 equation carries that
+        mode; its rounding sensitivity is reported, and above tol the state is NOT CONVERGED.  The solve: GMRES on
+        (15.15) preconditioned by the per-harmonic blocks ikω - 𝓛₀ (K + 1 sparse LUs of the sector's size; a joint
+        LU fills in), to a residual of 1e-13, with its error estimate (residual × the rounding estimate's gain).
         ``harmonics="auto"``: K = 8, then the K the geometric decay of ‖P_k‖ predicts (+4), … (≤ 256), until
         ‖P_K‖/‖P₀‖ ≤ tol.  ``converged``: harmonic tail, residual, rounding sensitivity and the spectral tail of
         every P_k (relative to ‖P₀‖) ≤ tol."""
@@ -668,7 +670,7 @@ class MagnetProblem:
             return lu.solve(v) if k > 0 else np.conj(lu.solve(np.conj(v)))
 
         def system(K):
-            """The harmonic-balance operator (*) on the stacked sectors of k = -K … K (mass row of P₀ replaced),
+            """The harmonic-balance operator (15.15) on the stacked sectors of k = -K … K (mass row of P₀ replaced),
             |operator| (for the rounding estimate), the block-Jacobi preconditioner and the offsets."""
             ks = np.arange(-K, K + 1)
             sizes = [idx[k % 2].size for k in ks]
@@ -677,7 +679,7 @@ class MagnetProblem:
             r0 = int(offs[K])
 
             def apply(y, absolute=False):
-                """(*) applied to y (N,), or with ``absolute`` |(*)| applied to y (real entries ≥ 0)."""
+                """(15.15) applied to y (N,), or with ``absolute`` its |entries| to y (real entries ≥ 0)."""
                 d0, dm, dp = (abs0, absm, absp) if absolute else (sub0, subm, subp)
                 sign = 1.0 if absolute else -1.0
                 out = np.empty(N, complex)
