@@ -51,7 +51,10 @@ What magnet users compute (:class:`MagnetProblem`), with A = m·e for a probe di
   from a reduced-order model (extended Krylov space, :meth:`_Correlation.reduced_solves`, checked against direct
   solves), and
   equals the direct ⟨A, (iω - 𝓛)⁻¹ 𝓛₁P∞⟩ (``method="direct"``).  χ̃(0) = var(A); in SI the
-  particle's volume susceptibility is χ = μ₀ M_s² V / (kT) · χ̃ (dimensionless, M per H).
+  particle's volume susceptibility is χ = μ₀ M_s² V / (kT) · χ̃ (dimensionless, M per H);
+* the periodic state under B₀ + B₁(e cos ωt + e′ sin ωt), linear or rotating (:meth:`MagnetProblem.periodic_state`:
+  harmonic balance on the half-period-symmetric sector, docs/maths.md §15.6): ⟨m⟩(t), its harmonics, the loop and
+  the loss per cycle.
 
 Precision at high barriers.  The slow modes (λ ≈ e^{-barrier} of the fast rates) make 𝓛
 ill-conditioned: a direct solve is wrong along them by ε‖𝓛‖/|λ|.  When some eigenvalues
