@@ -618,7 +618,8 @@ class MagnetProblem:
         a symmetry (e.g. B₀ ≠ 0 with the AC field along the axis, at a high barrier) the k = 0 equation carries that
         mode; its rounding sensitivity is reported, and above tol the state is NOT CONVERGED.  The solve: GMRES on
         (15.15) preconditioned by the per-harmonic blocks ikω - 𝓛₀ (K + 1 sparse LUs of the sector's size; a joint
-        LU fills in), to a residual of 1e-13, with its error estimate (residual × the rounding estimate's gain).
+        LU fills in; symmetric block Gauss–Seidel in k), to a residual of 1e-13, with its error estimate (residual ×
+        the rounding estimate's gain).
         ``harmonics="auto"``: K = 8, then the K the geometric decay of ‖P_k‖ predicts (+4), … (≤ 256), until
         ‖P_K‖/‖P₀‖ ≤ tol.  ``converged``: harmonic tail, residual, rounding sensitivity and the spectral tail of
         every P_k (relative to ‖P₀‖) ≤ tol."""
@@ -699,10 +700,22 @@ class MagnetProblem:
                 return out.real if absolute else out
 
             def precondition(v):
-                out = np.empty(N, complex)
+                """Symmetric block Gauss–Seidel, M = (D - L)D⁻¹(D - U) with D the blocks ikω - 𝓛₀ and -L, -U the
+                couplings C₋, C₊ of (15.15): a forward and a backward sweep over k."""
+                w_ = np.empty(N, complex)
+                prev = None
                 for a, k in enumerate(ks):
-                    out[offs[a]:offs[a + 1]] = block_solve(int(k), v[offs[a]:offs[a + 1]].astype(complex))
-                return out
+                    p = k % 2
+                    rhs_a = v[offs[a]:offs[a + 1]].astype(complex)
+                    if prev is not None:
+                        rhs_a = rhs_a + subm[p, 1 - p] @ prev
+                    prev = block_solve(int(k), rhs_a)
+                    w_[offs[a]:offs[a + 1]] = prev
+                z = w_
+                for a in range(len(ks) - 2, -1, -1):
+                    p = ks[a] % 2
+                    z[offs[a]:offs[a + 1]] += block_solve(int(ks[a]), subp[p, 1 - p] @ z[offs[a + 1]:offs[a + 2]])
+                return z
 
             return apply, precondition, offs, N, r0
 
@@ -715,7 +728,9 @@ class MagnetProblem:
                 r = b - apply(y)
                 if not np.linalg.norm(r) > rtol * nb:
                     break
-                d, k = _gmres(apply, precondition, r, rtol=rtol * nb / float(np.linalg.norm(r)), maxiter=120)
+                # the Krylov basis is (m + 1) × N complex: at most 120 vectors and about 200 MB
+                m_ = int(min(120, max(20, 2e8 // (16 * N))))
+                d, k = _gmres(apply, precondition, r, rtol=rtol * nb / float(np.linalg.norm(r)), maxiter=m_)
                 y = y + d
                 its += k
             return y, its
