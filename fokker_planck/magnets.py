@@ -613,10 +613,11 @@ class MagnetProblem:
         mass(P₀) = 1, mass(P_{k≠0}) = 0 (docs/maths.md §15.6).  When a rotation S by π maps the anisotropy and B₀ to
         themselves and e, e′ to -e, -e′ (uniaxial, B₀ = 0: any e; a field rotating about the axis, or linear ⟂ it,
         with B₀ along it), (15.15) commutes with "rotate and shift by half a period", P_k ↦ (-1)^k S P_k: it is solved on the even
-        sector only (the components of the sparsity graph of (15.15) that hold the mass), where the slow inter-well
-        mode, odd under the rotation, does not appear: the solve is well conditioned at any barrier.  Without such
-        a symmetry (e.g. B₀ ≠ 0 with the AC field along the axis, at a high barrier) the k = 0 equation carries that
-        mode; its rounding sensitivity is reported, and above tol the state is NOT CONVERGED.  The solve: GMRES on
+        sector only (the components of the sparsity graph of (15.15) that hold the mass).  When S exchanges the two
+        wells of a uniaxial magnet (an axis ⟂ the easy one: B₀ = 0) the slow inter-well mode is odd and not in the
+        sector: the solve is well conditioned at any barrier.  Otherwise (B₀ ≠ 0, or a field rotating about the easy
+        axis, at a high barrier) the k = 0 equation carries that mode; the rounding sensitivity of the solve is
+        measured, and above tol the state is NOT CONVERGED.  The solve: GMRES on
         (15.15) preconditioned by the per-harmonic blocks ikω - 𝓛₀ (K + 1 sparse LUs of the sector's size; a joint
         LU fills in; symmetric block Gauss–Seidel in k), to a residual of 1e-13, with its error estimate (residual ×
         the rounding estimate's gain).
@@ -803,9 +804,10 @@ class MagnetProblem:
         if not solve_error <= self.tol:
             problems.append(f"the iterative solve's error estimate {solve_error:.2g} > {self.tol:g}")
         if not rounding <= self.tol:
-            problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} "
-                            + ("(the slow inter-well mode is in the harmonic system: no rotation by pi maps the anisotropy and the static "
-                               "field to themselves and the oscillating field to minus itself, e.g. B0 != 0 at a high barrier)" if not symmetric else ""))
+            problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} (the slow inter-well mode is in the "
+                            "harmonic system: no rotation by pi exchanges the wells while mapping the static field to itself and the "
+                            "oscillating one to minus itself, e.g. B0 != 0 or a field rotating about the easy axis, at a high barrier; "
+                            "the wells' populations are then fixed by rates that double precision resolves only to this)")
         if not stail <= self.tol:
             problems.append(f"the periodic densities are under-resolved at lmax {op.lmax}: spectral tail {stail:.2g} of |P_0| > {self.tol:g}")
         ok = not problems

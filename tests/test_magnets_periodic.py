@@ -109,12 +109,16 @@ def test_rotating_field_about_the_axis_is_stationary_in_the_rotating_frame():
     assert np.allclose(r.field[0], m.field + B1 * e1, rtol=0, atol=1e-15) and r.sine_direction is not None
 
 
-def test_static_field_at_a_high_barrier_is_reported_not_converged():
-    """20 kT with B₀ ≠ 0 along the axis: no symmetry removes the inter-well mode, the harmonic system's rounding
-    sensitivity (≈ ε‖𝓛‖/λ₁ ≫ tol) is measured and the state is NOT CONVERGED, saying why."""
-    m = uniaxial(20.0, damping=1.0, xi=2.0)
-    r = mg.MagnetProblem(m, lmax="auto").periodic_state(amplitude=KT / m.moment, frequency=0.1 / m.neel_time, direction=(0.0, 0.0, 1.0))
-    assert not r.converged and not r.symmetric and r.rounding > 1e-10
+@pytest.mark.parametrize("xi,sine", [(2.0, None), (0.0, (0.0, 1.0, 0.0))])
+def test_inter_well_mode_at_a_high_barrier_is_reported_not_converged(xi, sine):
+    """20 kT with B₀ ≠ 0 along the axis and an AC field along it (no symmetry), or a field rotating about the axis
+    (a symmetry that keeps the wells: the sense of rotation tells them apart): the inter-well mode is in the
+    harmonic system, its rounding sensitivity (≈ ε‖𝓛‖/λ₁ ≫ tol) is measured and the state is NOT CONVERGED,
+    saying why."""
+    m = uniaxial(20.0, damping=1.0, xi=xi)
+    r = mg.MagnetProblem(m, lmax="auto").periodic_state(amplitude=KT / m.moment, frequency=0.1 / m.neel_time,
+                                                        direction=(0.0, 0.0, 1.0) if sine is None else (1.0, 0.0, 0.0), sine_direction=sine)
+    assert not r.converged and r.symmetric == (sine is not None) and r.rounding > 1e-10
     assert "slow inter-well mode" in r.message
 
 
