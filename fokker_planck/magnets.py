@@ -676,7 +676,7 @@ class MagnetProblem:
 
         def system(K):
             """The harmonic-balance operator (15.15) on the stacked sectors of k = -K … K (mass row of P₀ replaced),
-            |operator| (for the rounding estimate), the block-Jacobi preconditioner and the offsets."""
+            |operator| (for the rounding estimate), the symmetric block Gauss–Seidel preconditioner and the offsets."""
             ks = np.arange(-K, K + 1)
             sizes = [idx[k % 2].size for k in ks]
             offs = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
@@ -779,7 +779,7 @@ class MagnetProblem:
             delta = ROUNDING_FACTOR * EPS * rng.choice([-1.0, 1.0], size=N) * ay
             z, _ = krylov(apply, precondition, N, delta.astype(complex), rtol=1e-2)  # a norm estimate: two digits suffice
             rounding = max(rounding, float(np.linalg.norm(z) / np.linalg.norm(y)))
-        # the solve's own error, ‖A⁻¹r‖/‖y‖ for its residual r: the rounding estimate scaled from ‖δ‖ to ‖r‖
+        # the solve's own error, ‖A⁻¹r‖/‖y‖ for its residual r, estimated as the rounding estimate scaled from ‖δ‖ to ‖r‖
         rr = float(np.linalg.norm(apply(y) - rhs))
         solve_error = rounding * rr / (ROUNDING_FACTOR * EPS * float(np.linalg.norm(ay)))
         a = [_unit_coefficients(op.lmax, u) for u in np.eye(3)]
