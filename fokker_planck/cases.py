@@ -11,14 +11,16 @@ Layout (all sections optional)::
 
     [system]       kind, inertia, moments, matrix, field, radius, radii, chi, mg, casimir;
                    magnet: anisotropy, k1, k2, axis, axes, tensor, volume, saturation_magnetisation,
-                   temperature, damping, field [T], gyromagnetic_ratio
+                   temperature, damping, field [T], gyromagnetic_ratio, ac_amplitude [T],
+                   ac_angular_frequency [rad/s], ac_direction
     [noise]        sigma | vectors, eta
     [dissipation]  theta, form
     [initial]      kind, mean, kappa
     [solver]       lmax, tol, method, dt
     [time]         t_end, steady, steady_tol, snapshots, outputs
     [monte-carlo]  particles, dt, seed, scheme, t_end, burn_in, block, workers
-    [validation]   kind, degree, bins, times, quick = {...}, full = {...}
+    [validation]   kind, degree, bins, times, record_every, quick = {...}, full = {...};
+                   magnet-ac / magnet-transient: probe, start, periods, records_per_period, harmonics
 """
 
 from __future__ import annotations
@@ -178,6 +180,15 @@ class Case:
         return _build_magnet(self.raw, self.sections, self.source, dict(self.options))
 
     @property
+    def ac_field(self) -> dict | None:
+        """A magnet's AC field: {"amplitude" B₁ [T], "angular_frequency" ω [rad/s], "direction" (3 numbers, or None for
+        the default)}, or None when the case has none (B(t) = [system] field + B₁ direction cos ωt)."""
+        s = self.sections["system"]
+        if s["kind"] != "magnet" or s["ac_amplitude"] is None:
+            return None
+        return {"amplitude": s["ac_amplitude"], "angular_frequency": s["ac_angular_frequency"], "direction": s["ac_direction"]}
+
+    @property
     def is_heavy_top(self) -> bool:
         return self.kind.name == "heavy-top"
 
@@ -251,10 +262,15 @@ APPLIES_TO = {
     ("noise", "eta"): ("heavy-top",),
     # a magnet: its noise and dissipation follow from the physics (fokker_planck.magnets), its own keys
     **{("system", k): ("magnet",) for k in ("anisotropy", "k1", "k2", "axis", "axes", "tensor", "volume", "saturation_magnetisation",
-                                              "temperature", "damping", "gyromagnetic_ratio")},
+                                              "temperature", "damping", "gyromagnetic_ratio", "ac_amplitude", "ac_angular_frequency", "ac_direction")},
     **{k: ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body") for k in (("noise", "sigma"), ("noise", "vectors"), ("dissipation", "theta"),
                                                                             ("dissipation", "form"))},
 }
+
+
+#: [validation] keys that apply only to some [validation] kinds
+_VALIDATION_KEYS = {"probe": ("magnet-ac", "magnet-transient"), "start": ("magnet-transient",), "periods": ("magnet-ac",),
+                    "records_per_period": ("magnet-ac",), "harmonics": ("magnet-ac",)}
 
 
 def _q(text: str) -> str:
@@ -268,6 +284,13 @@ def _check_applicable(raw: dict, sections: dict, source: str, options: dict) -> 
         if _given(raw, sec, key) and kind not in kinds:
             where = _where(source, options, sec, key)
             raise CaseError(f"{where}: applies only to [system] kind = {' or '.join(_q(k) for k in kinds)}, not to kind = {_q(kind)}; remove it")
+    vkind = sections["validation"]["kind"]
+    for key, kinds in _VALIDATION_KEYS.items():
+        if _given(raw, "validation", key) and vkind not in kinds:
+            raise CaseError(f"{_where(source, options, 'validation', key)}: applies only to [validation] kind = {' or '.join(_q(k) for k in kinds)}, "
+                            f"not to kind = {_q(vkind)}; remove it")
+    if vkind in ("magnet-ac", "magnet-transient") and kind != "magnet":
+        raise CaseError(f"{_where(source, options, 'validation', 'kind')}: [validation] kind = {_q(vkind)} needs [system] kind = \"magnet\", not {_q(kind)}")
     init = sections["initial"]
     if init["kind"] == "von-mises-fisher" and kind in ("heavy-top", "so4-rigid-body"):
         raise CaseError(f"{_where(source, options, 'initial', 'kind')}: a von-mises-fisher start does not apply to kind = {_q(kind)} "
@@ -301,6 +324,13 @@ def _build_magnet(raw: dict, sections: dict, source: str, options: dict):
     for k in refuses:
         if _given(raw, "system", k):
             raise CaseError(f"{_where(source, options, 'system', k)}: does not apply to anisotropy = {_q(kind)}; remove it")
+    ac_given = [k for k in ("ac_amplitude", "ac_angular_frequency", "ac_direction") if s[k] is not None]
+    if ac_given and not (s["ac_amplitude"] is not None and s["ac_angular_frequency"] is not None):
+        lacking = " and ".join(k for k in ("ac_amplitude", "ac_angular_frequency") if s[k] is None)
+        raise CaseError(f"{_where(source, options, 'system', ac_given[0])}: an AC field needs ac_amplitude [T] and ac_angular_frequency [rad/s]; "
+                        f"{lacking} missing")
+    if s["ac_direction"] is not None and not any(s["ac_direction"]):
+        _fail(_where(source, options, "system", "ac_direction"), s["ac_direction"], "a non-zero 3-vector (the AC field's direction)")
     field = [0.0, 0.0, 0.0] if s["field"] is None else s["field"]
     if len(field) != 3:
         _fail(_where(source, options, "system", "field"), field, "the applied field B [T] of a magnet: a list of 3 finite numbers")

@@ -42,7 +42,7 @@ SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body", "magne
 #: anisotropies of a magnet (:mod:`fokker_planck.magnets`)
 MAGNET_ANISOTROPIES = ("uniaxial", "cubic", "tensor")
 #: the keys of :data:`fokker_planck.validation.STRATEGIES`
-VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top", "exponent-sum")
+VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top", "exponent-sum", "magnet-ac", "magnet-transient")
 #: the file that marks a directory as an output of this tool (:class:`fokker_planck.files.OutputDirectory`)
 OUTPUT_MARKER = ".fokker-planck-output"
 #: observables recorded by an evolution (:func:`fokker_planck.evolution.observables`), in CSV order
@@ -93,6 +93,9 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "temperature": (POSITIVE, None, "magnet: T [K]"),
         "damping": (POSITIVE, None, "magnet: Gilbert damping α"),
         "gyromagnetic_ratio": (POSITIVE, None, "magnet: γ [rad/(s T)] (default the electron's, 1.76085963023e11)"),
+        "ac_amplitude": (POSITIVE, None, "magnet: amplitude B1 [T] of an AC field B(t) = field + B1 ac_direction cos(ωt) (with ac_angular_frequency)"),
+        "ac_angular_frequency": (POSITIVE, None, "magnet: angular frequency ω [rad/s] of the AC field (not Hz: ω = 2π f)"),
+        "ac_direction": (VECTOR3, None, "magnet: direction of the AC field (default: the static field's, else the uniaxial axis, else z)"),
     },
     "noise": {
         "sigma": (POSITIVE, None, "isotropic noise σ_i = σ e_i, i = 1..3 (1..6 for so4-rigid-body; default 0.5 when no vectors are given)"),
@@ -137,6 +140,11 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "bins": (POSITIVE_INT, 24, "number of equal-area bins"),
         "times": (TIMES, [0.25, 1.0, 4.0], "comparison times of a transient"),
         "record_every": (POSITIVE_INT, 10, "steps between time-average records"),
+        "probe": (VECTOR3, None, "magnet-ac, magnet-transient: the direction e of the observable m·e (default: the AC direction, else the field's, else the axis)"),
+        "start": (VECTOR3, None, "magnet-transient: every path starts at m = start (normalised)"),
+        "periods": (POSITIVE_INT, 4, "magnet-ac: periods recorded after the burn-in (rounded up to whole periods)"),
+        "records_per_period": (POSITIVE_INT, 32, "magnet-ac: records of m·e per period (dt is cut to divide them)"),
+        "harmonics": (POSITIVE_INT, 2, "magnet-ac: harmonics of <m·e> compared (with the mean)"),
         "quick": ("table", {}, "overrides of [monte-carlo]/[solver]/[time] for the quick mode"),
         "full": ("table", {}, "overrides for the full mode"),
     },

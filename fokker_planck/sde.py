@@ -23,7 +23,15 @@ Before anything runs, :func:`sample` checks the step against the rates of the dr
 Accumulators (:class:`TimeAverage`) take per-particle time averages of features along
 the run; since particles are independent, the spread of those averages across particles
 gives the Monte Carlo error of a time average with its autocorrelation included (the
-effective sample size is reported).
+effective sample size is reported).  :class:`HarmonicAverage` does the same for the
+Fourier coefficients of a periodic state.
+
+A time-dependent field (so(3) only): ``sample(..., drive=PeriodicDrive(...))`` adds to h the
+linear term (cos(ωt) b_c + sin(ωt) b_s)·Π (:class:`PeriodicDrive`; a magnet's
+B(t) = B₀ + B₁(e₁ cos ωt + e₂ sin ωt) by :meth:`PeriodicDrive.from_magnet`).  The driven
+kernels (:func:`~fokker_planck.sde_kernels.so3_strang_driven`, ``so3_lie_trotter_driven``)
+evaluate the field from the global step index; without a drive the static kernels run, bit
+for bit as before.
 """
 
 from __future__ import annotations
@@ -61,6 +69,9 @@ __all__ = [
     "drift_rates",
     "PRECESSION_STEP_MAX",
     "CHUNK_SECONDS",
+    "PeriodicDrive",
+    "HarmonicAverage",
+    "DRIVE_STEP_MAX",
 ]
 
 #: particles per random stream (fixed: changing it changes the numbers drawn)
@@ -83,6 +94,8 @@ NOMINAL_THROUGHPUT = 3e7
 MAX_RUN_SECONDS = 86400.0
 #: most observations per particle along a run (each is a Python call per stream)
 MAX_RECORDS = 10**7
+#: largest dt·ω of a periodic drive accepted: at least 16 steps per period
+DRIVE_STEP_MAX = math.pi / 8
 
 
 @dataclass(frozen=True)
@@ -256,14 +269,17 @@ def drift_rates(system, **scales) -> DriftRates:
     return system_kind(system).rates(system, **scales)
 
 
-def so3_drift_rates(system: Model) -> DriftRates:
-    """:class:`DriftRates` of a quadratic so(3) model."""
+def so3_drift_rates(system: Model, *, extra_field: float = 0.0) -> DriftRates:
+    """:class:`DriftRates` of a quadratic so(3) model; ``extra_field`` a bound on the norm of a
+    time-dependent linear term added to b (a :class:`PeriodicDrive`: |b(t) - b| ≤ (|b_c|² + |b_s|²)^½)."""
     qf = system.hamiltonian.quadratic_form()
     if qf is None:
         raise InvalidParameterError("the compiled sampler needs a quadratic Hamiltonian (QuadraticHamiltonian or rigid_body)")
     A, b = (np.asarray(q, dtype=float) for q in qf)
     a = _spectrum(A)
     c, bn, theta = system.radius, float(np.linalg.norm(b)), system.dissipation.theta
+    if extra_field:
+        bn += float(extra_field)
     if system.dissipation.form == "casimir":
         k, kname = theta, "θ"
     else:
@@ -377,6 +393,71 @@ class VonMisesFisherInitial:
         return von_mises_fisher_sample(rng, n, mean=self.mean, kappa=self.kappa, radius=self.radius)
 
 
+# -- a periodic drive -------------------------------------------------------------------
+@dataclass(frozen=True)
+class PeriodicDrive:
+    """A periodic linear term of h (so(3) models): h(Π, t) = h₀(Π) + (cos(ωt) b_c + sin(ωt) b_s)·Π.
+
+    ``cos`` b_c and ``sin`` b_s (3,) in the units of ∇h (model units), ``frequency`` ω > 0 in
+    1/(model time).  A field along one axis is b_s = 0; a rotating field has b_c ⟂ b_s of equal
+    norms.  Keyword-only; :meth:`from_magnet` builds it from a magnet's AC field in SI units.
+    """
+
+    cos: np.ndarray
+    sin: np.ndarray
+    frequency: float
+
+    def __init__(self, *, cos, sin=(0.0, 0.0, 0.0), frequency) -> None:
+        c = np.array(finite_array("drive cos vector b_c", cos, (3,)), dtype=float)
+        s = np.array(finite_array("drive sin vector b_s", sin, (3,)), dtype=float)
+        c.setflags(write=False)
+        s.setflags(write=False)
+        object.__setattr__(self, "cos", c)
+        object.__setattr__(self, "sin", s)
+        object.__setattr__(self, "frequency", real("drive frequency omega (model units)", frequency, minimum=0.0, strict=True))
+
+    @property
+    def period(self) -> float:
+        """2π/ω (model time)."""
+        return 2.0 * math.pi / self.frequency
+
+    @property
+    def field_bound(self) -> float:
+        """max_t |cos(ωt) b_c + sin(ωt) b_s| ≤ (|b_c|² + |b_s|²)^½ (Cauchy–Schwarz), the bound the step check uses."""
+        return float(math.hypot(float(np.linalg.norm(self.cos)), float(np.linalg.norm(self.sin))))
+
+    def field(self, t) -> np.ndarray:
+        """The added linear term b(t) - b₀, shape (..., 3) for times t (...)."""
+        t = np.asarray(t, dtype=float)[..., None]
+        return np.cos(self.frequency * t) * self.cos + np.sin(self.frequency * t) * self.sin
+
+    @classmethod
+    def from_magnet(cls, mapping, *, amplitude: float, frequency: float, direction, direction2=None) -> "PeriodicDrive":
+        """The drive of B₁(t) = B₁ (e₁ cos ωt + e₂ sin ωt) [T] on a magnet's model (``mapping`` a
+        :class:`~fokker_planck.magnets.MagnetModel`, its static field B₀ already in h).
+
+        h is linear in B: b = -κμB/c (κ = 1/energy_unit, μ the moment, c the model's radius), so
+        b_c = -κμB₁e₁/c, b_s = -κμB₁e₂/c (zero without ``direction2``: a linearly polarised field);
+        ω = ``frequency`` [rad/s] × time_unit.  e₁, e₂ are normalised; e₂ ⟂ e₁ gives a rotating field."""
+        B1 = real("AC amplitude B1 [T]", amplitude, minimum=0.0)
+        w = real("AC angular frequency omega [rad/s]", frequency, minimum=0.0, strict=True)
+        scale = -mapping.magnet.moment * B1 / (mapping.energy_unit * mapping.model.radius)
+
+        def unit(name, v):
+            u = finite_array(name, v, (3,))
+            n = float(np.linalg.norm(u))
+            if n == 0:
+                raise InvalidParameterError(f"{name} must be a non-zero 3-vector, got {u.tolist()}")
+            return u / n
+
+        e1 = unit("AC direction", direction)
+        e2 = np.zeros(3) if direction2 is None else unit("AC second direction", direction2)
+        return cls(cos=scale * e1, sin=scale * e2, frequency=w * mapping.time_unit)
+
+    def describe(self) -> dict:
+        return {"cos": self.cos.tolist(), "sin": self.sin.tolist(), "frequency": self.frequency, "period": self.period}
+
+
 # -- accumulators -------------------------------------------------------------------------
 class TimeAverage:
     """Per-particle time averages of features f(state) (n, F) over t ∈ [t_start, t_end].
@@ -407,7 +488,9 @@ class TimeAverage:
     def observe(self, states: np.ndarray, t: float) -> None:
         if t < self.t_start - 1e-12:
             return
-        f = np.asarray(self.features(states), dtype=float)
+        self._add(np.asarray(self.features(states), dtype=float))
+
+    def _add(self, f: np.ndarray) -> None:
         if f.ndim == 1:
             f = f[:, None]
         self._chunk_sum = f.copy() if self._chunk_sum is None else self._chunk_sum + f
@@ -454,6 +537,46 @@ class TimeAverage:
         inst_mean = self._inst_sum / self._n_obs
         inst_var = self._inst_sq / self._n_obs - inst_mean**2
         return inst_var / np.maximum(np.diag(self.cov), 1e-300)
+
+
+class HarmonicAverage(TimeAverage):
+    """Per-particle Fourier coefficients of features f(state) (n, F) over a window of whole periods.
+
+    Observed at t ∈ (t_start, t_end] (t_start excluded: with records at equal spacings that divide
+    the period, over whole periods, the discrete sums are exact Fourier sums up to aliasing from
+    harmonics beyond records/period - K).  The averaged features are, in this order (F(2K + 1),),
+    f, then for k = 1..K: 2 cos(kωt) f and 2 sin(kωt) f; so for ⟨f⟩(t) = Σ_k f_k e^{ikωt}
+    (f_{-k} = f̄_k) their means are f₀, 2 Re f_k, -2 Im f_k.  :meth:`harmonics` gives the complex
+    f_k (K + 1, F); ``mean`` and ``cov`` (the CLT covariance across particles) those real features.
+    """
+
+    def __init__(self, features: Callable[[np.ndarray], np.ndarray], *, frequency: float, harmonics: int = 1, t_start: float = 0.0,
+                 name: str = "harmonics") -> None:
+        super().__init__(features, t_start=t_start, name=name)
+        self.frequency = real("frequency", frequency, minimum=0.0, strict=True)
+        self.harmonic_count = integer("harmonics", harmonics, minimum=1)
+
+    def observe(self, states: np.ndarray, t: float) -> None:
+        if t <= self.t_start + 1e-12 * max(1.0, abs(self.t_start)):
+            return
+        f = np.asarray(self.features(states), dtype=float)
+        if f.ndim == 1:
+            f = f[:, None]
+        parts = [f]
+        for k in range(1, self.harmonic_count + 1):
+            parts += [2.0 * math.cos(k * self.frequency * t) * f, 2.0 * math.sin(k * self.frequency * t) * f]
+        self._add(np.concatenate(parts, axis=1))
+
+    def harmonics(self) -> np.ndarray:
+        """f_k = (C_k - i S_k)/2 (k ≥ 1) and f₀, complex (K + 1, F), from the means C_k, S_k of 2cos·f, 2sin·f."""
+        m = self.mean
+        F = m.size // (2 * self.harmonic_count + 1)
+        out = np.zeros((self.harmonic_count + 1, F), complex)
+        out[0] = m[:F]
+        for k in range(1, self.harmonic_count + 1):
+            C, S = m[(2 * k - 1) * F:2 * k * F], m[2 * k * F:(2 * k + 1) * F]
+            out[k] = 0.5 * (C - 1j * S)
+        return out
 
 
 # -- the driver ---------------------------------------------------------------------------
@@ -583,19 +706,23 @@ def _stop_pool(ex: ProcessPoolExecutor) -> None:
         proc.join(timeout=1.0)
 
 
-def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, monitor=None, tick=None):
+def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, monitor=None, tick=None, timed=False):
     """Run ``nsteps`` steps of ``kernel`` on X in calls of about :data:`CHUNK_SECONDS`.
 
     Consecutive calls draw from ``rng`` in the order one call would, so the result is the
     same to the bit.  Between calls Python handles signals (Ctrl-C) and checks that the
     states are finite (SolverError otherwise).  Returns the chunk length adapted to the
     measured speed, for the next call.  ``tick(n)`` is told the particle-steps of each call.
+    ``timed``: the kernel takes the global index of its first step after dt (a driven kernel).
     """
     done = 0
     while done < nsteps:
         k = min(chunk, nsteps - done)
         t = time.perf_counter()
-        kernel(X, k, dt, *args, rng)
+        if timed:
+            kernel(X, k, dt, step0 + done, *args, rng)
+        else:
+            kernel(X, k, dt, *args, rng)
         elapsed = time.perf_counter() - t
         done += k
         if not np.isfinite(X).all():
@@ -614,14 +741,29 @@ def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, mon
     return chunk
 
 
-def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories, hint, tick=None):
+#: the so(3) kernels with a periodic drive (:class:`PeriodicDrive`), by scheme
+DRIVEN_KERNELS = {"lie-trotter": "so3_lie_trotter_driven", "strang": "so3_strang_driven"}
+
+
+def _driven_kernel(scheme_name: str):
+    from . import sde_kernels
+
+    return getattr(sde_kernels, DRIVEN_KERNELS[scheme_name])
+
+
+def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, seg_times, initial, keep_final, snapshot_idx, acc_factories, hint, tick=None,
+                 drive=None):
     """Worker: run the given stream indices; returns (finals, snapshots, accumulators of each stream).
 
     Each stream has its own accumulators, merged by the caller stream by stream in stream order,
     so the sums are associated the same way however the streams were batched."""
     scheme = get_sde_scheme(scheme_name)
     d, args = _kernel_args(system)
-    kernel = scheme.kernel(system)
+    if drive is None:
+        kernel = scheme.kernel(system)
+    else:
+        kernel = _driven_kernel(scheme_name)
+        args = tuple(args) + (np.array(drive.cos, dtype=float), np.array(drive.sin, dtype=float), float(drive.frequency))  # writable copies: one compiled signature
     monitor = _GrowthMonitor(system, scheme_name, dt, dt * sum(seg_steps)) if system_kind(system).state_scaled_rates else None
     per_stream = []
     finals, snaps = {}, {i: {} for i in snapshot_idx}
@@ -637,7 +779,7 @@ def _run_streams(system, scheme_name, streams, *, n_total, seed, dt, seg_steps, 
             a.observe(X, 0.0)
         step = 0
         for k, (ns, t) in enumerate(zip(seg_steps, seg_times)):
-            chunk = _advance(kernel, X, ns, dt, args, rng, chunk, step0=step, where=lo, hint=hint, monitor=monitor, tick=tick)
+            chunk = _advance(kernel, X, ns, dt, args, rng, chunk, step0=step, where=lo, hint=hint, monitor=monitor, tick=tick, timed=drive is not None)
             step += ns
             for a in accs:
                 a.observe(X, t)
@@ -685,6 +827,7 @@ def sample(
     workers: int = 1,
     executor: Executor | None = None,
     progress: bool | Callable[[int, int], None] = False,
+    drive: PeriodicDrive | None = None,
 ) -> SampleResult:
     """Sample ``particles`` independent paths of the SDE of ``system`` up to ``t_end``.
 
@@ -700,6 +843,9 @@ def sample(
     Ctrl-C returns the streams that finished (``interrupted=True``).  ``progress``: True for a
     line on stderr, or ``f(done, total)`` called with particle-steps done and in all, about every
     0.1 s within a stream (in this process) and when a stream or batch of streams finishes.
+    ``drive``: a :class:`PeriodicDrive` of the linear term of h (so(3) models), with t = 0 at the
+    start of the run; the step is then also checked against its frequency (dt·ω ≤
+    :data:`DRIVE_STEP_MAX`) and the drift's rates against the largest field it reaches.
 
     Refused up front (InvalidParameterError): a dt beyond the drift's limits
     (:class:`DriftRates`, the message names a step that works), a step count beyond 2⁵³,
@@ -718,6 +864,14 @@ def sample(
     seed = integer("seed", seed, minimum=0)
     sch = get_sde_scheme(scheme)
     d, _ = _kernel_args(system)
+    if drive is not None:
+        if not isinstance(drive, PeriodicDrive):
+            raise InvalidTypeError(f"drive must be a fokker_planck.sde.PeriodicDrive or None, got {type(drive).__name__}")
+        if system_kind(system).name != "so3":
+            raise InvalidParameterError(f"a periodic drive applies to so(3) models (a linear term of h on S²_c), not to the {system_kind(system).name} system")
+        if dt * drive.frequency > DRIVE_STEP_MAX:
+            raise InvalidParameterError(f"dt = {dt:g} is too large for the drive's frequency omega = {drive.frequency:.4g}: dt·omega = {dt * drive.frequency:.3g} "
+                                        f"> {DRIVE_STEP_MAX:.3g} (at least 16 steps per period {drive.period:.4g}); expected dt <= {DRIVE_STEP_MAX / drive.frequency:.3g}")
 
     if isinstance(initial, str):
         if initial != "uniform":
@@ -731,6 +885,8 @@ def sample(
         # the heavy top's rates scale with |Π| and |Γ|: take them from the states (stream 0 for a function)
         X0 = init.states if isinstance(init, _ArrayInitial) else init(np.random.Generator(np.random.SFC64(np.random.SeedSequence(int(seed), spawn_key=(0,)))), 0, min(particles, STREAM_SIZE))
         rates = drift_rates(system, momentum=float(np.max(np.linalg.norm(X0[:, :3], axis=1))), gamma=float(np.max(np.linalg.norm(X0[:, 3:], axis=1))))
+    elif drive is not None:
+        rates = so3_drift_rates(system, extra_field=drive.field_bound)
     else:
         rates = drift_rates(system)
     rates.check(dt, sch, t_end)
@@ -764,7 +920,8 @@ def sample(
             f"{dt * rates.relaxation:.3g} (dissipation {rates.relaxation_formula})")
     n_streams = (particles + STREAM_SIZE - 1) // STREAM_SIZE
     run = partial(_run_streams, system, scheme, n_total=particles, seed=int(seed), dt=dt, seg_steps=seg_steps, seg_times=seg_times,
-                  initial=init, keep_final=keep_final, snapshot_idx=snapshot_idx, acc_factories=tuple(accumulators), hint=hint)
+                  initial=init, keep_final=keep_final, snapshot_idx=snapshot_idx, acc_factories=tuple(accumulators), hint=hint,
+                  drive=drive)
     final = np.empty((particles, d)) if keep_final else None
     snaps = {k: np.empty((particles, d)) for k in snapshot_idx}
     accs_total = [f() for f in accumulators]
@@ -841,7 +998,7 @@ def sample(
         print(file=sys.stderr)
     wall = time.perf_counter() - t0
     ps = n_done * nsteps / wall if wall > 0 else math.inf
-    msg = f"{n_done} particles x {nsteps} steps of {scheme} (dt = {dt:g})" + (" — interrupted, finished streams kept" if interrupted else "")
+    msg = f"{n_done} particles x {nsteps} steps of {scheme} (dt = {dt:g})" + ("" if drive is None else f", driven at omega = {drive.frequency:.4g}") + (" — interrupted, finished streams kept" if interrupted else "")
     return SampleResult(
         final=final[:n_done] if keep_final else None,
         snapshots={seg_times[k]: v[:n_done] for k, v in snaps.items()},

@@ -16,6 +16,15 @@ states (a structure of arrays) in loops without calls, which the compiler vector
 (``error_model="numpy"``: a division raises no Python exception, so it vectorises too).
 Neither the blocks nor the chunking of steps change a bit of the result.
 
+A periodic drive of the linear term of h (the so(3) kernels ``*_driven``),
+g(Π, t) = AΠ + b₀ + cos(ωt) b_c + sin(ωt) b_s, is evaluated in the kernel once per step (two
+cos/sin per half step and block, none per particle), from the global step index, so the
+chunking does not change a bit either.  Lie–Trotter freezes the field at the start of the
+step t_n (weak order 1).  Strang is Strang's splitting of the autonomous system extended by
+the clock (Π, t): half drift with the clock, noise (which does not depend on t), half drift;
+each half drift over [t₀, t₀ + dt/2] freezes the field at its midpoint time t₀ + dt/4 (an
+error O(dt³) per half step, as the Lie midpoint's own), so the scheme keeps weak order 2.
+
 Fast math is limited to contraction and reassociation (:data:`FASTMATH`): no assumption
 of finite values, so a state that overflows stays visible as inf/NaN to the driver.
 """
@@ -30,7 +39,7 @@ from numba import njit
 #: contraction to FMA and reassociation only; no assumption of finite math
 FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
 
-__all__ = ["so3_lie_trotter", "so3_strang", "heavy_top_lie_trotter", "heavy_top_strang"]
+__all__ = ["so3_lie_trotter", "so3_strang", "heavy_top_lie_trotter", "heavy_top_strang", "so3_lie_trotter_driven", "so3_strang_driven"]
 
 
 @njit(cache=True, inline="always")
@@ -491,3 +500,77 @@ def heavy_top_strang(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta, rng
     for i in range(n):
         for c in range(6):
             X[i, c] = S[c, i]
+
+
+# ---------------------------------------------------------------------------------
+# so(3) with a periodic drive of the linear term (module docstring)
+# ---------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _so3_driven_coefficients(A, b0, bc, bs, Km, t, omega):
+    """The (A, b, K) tuple of :func:`_so3_coefficients` with b = b₀ + cos(ωt) b_c + sin(ωt) b_s."""
+    c = math.cos(omega * t)
+    s = math.sin(omega * t)
+    return (
+        A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2],
+        b0[0] + c * bc[0] + s * bs[0], b0[1] + c * bc[1] + s * bs[1], b0[2] + c * bc[2] + s * bs[2],
+        Km[0, 0], Km[0, 1], Km[0, 2], Km[1, 0], Km[1, 1], Km[1, 2], Km[2, 0], Km[2, 1], Km[2, 2],
+    )
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def so3_lie_trotter_driven(P, nsteps, dt, step0, A, bvec, Km, sig, bc, bs, omega, rng):
+    """:func:`so3_lie_trotter` with the field b(t) = b + cos(ωt) b_c + sin(ωt) b_s frozen at the start
+    t_n = n dt of each step (n = step0, step0 + 1, ...: the global step index).  Weak order 1."""
+    sq = math.sqrt(dt)
+    k = sig.shape[0]
+    for n in range(nsteps):
+        C = _so3_driven_coefficients(A, bvec, bc, bs, Km, float(step0 + n) * dt, omega)
+        for i in range(P.shape[0]):
+            p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
+            o0, o1, o2 = _omega(p0, p1, p2, C)
+            p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
+            x0 = 0.0
+            x1 = 0.0
+            x2 = 0.0
+            for j in range(k):
+                z = rng.standard_normal() * sq
+                x0 += sig[j, 0] * z
+                x1 += sig[j, 1] * z
+                x2 += sig[j, 2] * z
+            p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
+            P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def so3_strang_driven(P, nsteps, dt, step0, A, bvec, Km, sig, bc, bs, omega, rng):
+    """:func:`so3_strang` with the field b(t) = b + cos(ωt) b_c + sin(ωt) b_s: the first half drift of
+    step n (from t_n = n dt, n the global step index from step0) at the field of t_n + dt/4, the second
+    at t_n + 3dt/4 (the midpoints of the half steps).  The same random numbers as :func:`so3_strang`.
+    Weak order 2."""
+    n = P.shape[0]
+    k = sig.shape[0]
+    if n == 0:
+        return
+    h = 0.5 * dt
+    U, r = _unit_axes(sig, 1.0)
+    S = np.empty((3, n))
+    for i in range(n):
+        S[0, i], S[1, i], S[2, i] = P[i, 0], P[i, 1], P[i, 2]
+    B, fw, Z, SX, nbig = _draw_buffers(n, k)
+    for step in range(nsteps):
+        t = float(step0 + step) * dt
+        Ca = _so3_driven_coefficients(A, bvec, bc, bs, Km, t + 0.25 * dt, omega)
+        Cb = _so3_driven_coefficients(A, bvec, bc, bs, Km, t + 0.75 * dt, omega)
+        for lo in range(0, n, B):
+            m = min(B, n - lo)
+            _draw_block(rng, m, k, -math.sqrt(dt), r, fw, Z, SX, nbig)
+            x0, x1, x2 = S[0, lo:lo + m], S[1, lo:lo + m], S[2, lo:lo + m]
+            _so3_drift_pass(x0, x1, x2, m, h, Ca)
+            for jj in range(k):
+                jb = k - 1 - jj
+                _so3_noise_pass(x0, x1, x2, m, fw, Z[jj], SX[:, jj], (U[jj, 0], U[jj, 1], U[jj, 2], r[jj]), (U[jb, 0], U[jb, 1], U[jb, 2], r[jb]), nbig[jj] > 0)
+            _so3_drift_pass(x0, x1, x2, m, h, Cb)
+    for i in range(n):
+        P[i, 0], P[i, 1], P[i, 2] = S[0, i], S[1, i], S[2, i]

@@ -30,7 +30,7 @@ __all__ = [
     "FAMILY_ALPHA", "SOLVER_TOL", "BURN_IN_RELAXATION_TIMES", "SADDLE_WINDOW",
     "compare_samples", "compare_time_averages", "stationarity_check",
     "solver_vs_exact_check", "steady_state_check", "burn_in_check", "evolution_check", "casimirs_check", "momentum_bound_check",
-    "gamma_marginal_claims", "claim_verdict",
+    "gamma_marginal_claims", "claim_verdict", "z_check", "magnet_harmonics_check", "magnet_transient_check",
 ]
 
 #: family-wise error rate of the statistical checks of one case
@@ -262,3 +262,39 @@ def orbit_check(system, X: np.ndarray, *, tol: float = 1e-10) -> Check:
 def product_moment_check(name: str, mean: np.ndarray, cov: np.ndarray, expected: np.ndarray, *, degree: int) -> Check:
     """Wald χ² of the sampled means of B_k(n₊)B_k'(n₋) (degree ≤ ``degree``) against their expectations."""
     return wald_chi2(name, mean - expected, cov, detail=f"products of real harmonics of degree <= {degree} on each sphere")
+
+
+# -- magnets: the sampler's ⟨m·e⟩ against the solver --------------------------------------
+def z_check(name: str, value: float, standard_error: float, expected: float, *, detail: str = "") -> Check:
+    """Two-sided z-test of a sampled mean ``value`` (CLT ``standard_error``) against ``expected``."""
+    from scipy import stats
+
+    z = (value - expected) / standard_error if standard_error > 0 else (0.0 if value == expected else math.inf)
+    return Check(name=name, kind="statistical", statistic=float(z), dof=None, p_value=float(2 * stats.norm.sf(abs(z))),
+                 detail=(detail + "; " if detail else "") + f"sampled {value:.6g} ± {standard_error:.2g} (s.e.), expected {expected:.6g}",
+                 extra={"sampled": float(value), "standard_error": float(standard_error), "expected": float(expected)})
+
+
+def magnet_harmonics_check(mean: np.ndarray, cov: np.ndarray, expected: np.ndarray, *, detail: str = "") -> Check:
+    """Wald χ² of the sampled Fourier features of ⟨m·e⟩(t) over whole periods — (f₀, 2 Re f₁, -2 Im f₁, …, -2 Im f_K),
+    :class:`~fokker_planck.sde.HarmonicAverage` with one feature — against the solver's harmonics ``expected`` (K + 1,)
+    complex (:class:`~fokker_planck.magnets.PeriodicStateResult`: e·m_k)."""
+    expected = np.asarray(expected, dtype=complex)
+    want = [expected[0].real] + [v for k in range(1, expected.size) for v in (2 * expected[k].real, -2 * expected[k].imag)]
+    K = expected.size - 1
+    return wald_chi2(f"sampler vs solver periodic state: <m·e> mean and harmonics 1..{K} (in-phase and out-of-phase), Wald χ²",
+                     np.asarray(mean) - np.array(want), cov, detail=detail)
+
+
+def magnet_transient_check(values: np.ndarray, expected: np.ndarray, *, times, detail: str = "") -> Check:
+    """Wald χ² of the sample means of m·e at several times (``values`` (n, T), the same n independent paths at every
+    time, so the covariance across times is that of the per-path values / n) against the solver's ⟨m·e⟩(t) (T,)."""
+    values = np.asarray(values, dtype=float)
+    n = values.shape[0]
+    cov = np.atleast_2d(np.cov(values, rowvar=False)) / n
+    d = values.mean(axis=0) - np.asarray(expected, dtype=float)
+    chk = wald_chi2(f"sampler vs solver transient: <m·e>(t) at t = {', '.join(f'{t:g}' for t in times)} (Wald χ²)", d, cov,
+                    detail=(detail + "; " if detail else "") + f"{n} independent paths; sampled " + ", ".join(f"{v:.5f}" for v in values.mean(axis=0))
+                    + "; solver " + ", ".join(f"{v:.5f}" for v in expected))
+    chk.extra["z_scores"] = (d / np.sqrt(np.diag(cov))).tolist()
+    return chk

@@ -6,6 +6,7 @@
 * :func:`exact_reference`: the exact invariant law of docs/maths.md §5 as a Reference;
 * :func:`rigid_body_uniform_energy_cdf`: the law of the rigid body's energy h under the
   uniform measure, by a 1-D integral (its density has a log singularity at the saddle energy);
+* :func:`backward_means`: ⟨A⟩(t) from a point start (all paths at one Π₀) by the backward equation;
 * :func:`heavy_top_gamma_laws`: two candidate Γ-marginals of the dissipative heavy top, the
   paper's §3 law and the marginal of the joint Gibbs law (the fibre integral of
   :func:`_log_fibre_gibbs`).
@@ -22,7 +23,7 @@ from ..measures import exact_invariant_density, sphere_quadrature
 from ..model import HeavyTop, Model
 from ..statistics import BinGrid, EnergyLaw, moment_reference
 
-__all__ = ["Reference", "exact_reference", "rigid_body_uniform_energy_cdf", "GammaLaws", "heavy_top_gamma_laws"]
+__all__ = ["Reference", "exact_reference", "rigid_body_uniform_energy_cdf", "GammaLaws", "heavy_top_gamma_laws", "backward_means"]
 
 
 # -- reference quantities of a density given by coefficients --------------------------
@@ -130,3 +131,31 @@ def _log_fibre_gibbs(G: np.ndarray, ht: HeavyTop, beta: float, *, casimir: float
     sol = np.linalg.solve(Q, g[..., None])[..., 0]
     quad = casimir**2 * np.einsum("na,ab,nb->n", G, A, G) - np.einsum("ni,ni->n", g, sol)
     return -0.5 * beta * quad - 0.5 * np.log(np.linalg.det(Q)) - beta * ht.mg * G @ ht.chi
+
+
+# -- a point start: the backward equation ------------------------------------------------------
+def backward_means(matrix, a: np.ndarray, start: np.ndarray, times, *, lmax: int) -> tuple[np.ndarray, np.ndarray]:
+    """⟨A⟩(t) = E[A(Π_t) | Π₀ = ``start``] at ``times`` (T,), and the spectral tails of the backward functions (T,).
+
+    With the real orthonormal harmonics Y_k on S²_c (∫ Y_j Y_k dA = c² δ_jk), a density x evolves as ẋ = Gx
+    (``matrix`` G, the generator on coefficients), the point mass at Π₀ has x₀ = Y(Π₀)/c² and A = Σ a_k Y_k
+    has ⟨A⟩ = c² a·x; so ⟨A⟩(t) = c² a·e^{tG}x₀ = (e^{tGᵀ}a)·Y(Π₀): the backward function w(t) = e^{tGᵀ}a
+    (exact, by expm_multiply) evaluated at Π₀.  No delta is ever resolved: w(t) is smooth, and its
+    truncation at lmax is judged by its spectral tail.  At t = 0 it is A(Π₀) itself.
+    """
+    import scipy.sparse.linalg as spla
+
+    from ..basis import real_harmonics
+    from ..resolution import spectral_tail
+
+    GT = matrix.T.tocsr()
+    Y = real_harmonics(lmax=lmax, points=np.asarray(start, dtype=float)[None, :])[0]
+    w, t0 = np.asarray(a, dtype=float), 0.0
+    values, tails = [], []
+    for t in times:
+        if t > t0:
+            w = spla.expm_multiply((t - t0) * GT, w)
+        t0 = t
+        values.append(float(w @ Y))
+        tails.append(spectral_tail(w, lmax))
+    return np.array(values), np.array(tails)

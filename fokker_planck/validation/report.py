@@ -36,6 +36,9 @@ COMPARED = {
     "energy-law": "steady state as 'invariant', and the sampler's law of h vs the exact uniform-measure law",
     "transient": "evolution from a von Mises–Fisher start: solver vs iid samples at each output time",
     "heavy-top": "sampler only: Casimirs, the Γ-marginal, the |Π| bound of §6.3 (paper's claims)",
+    "exponent-sum": "sum of the Lyapunov exponents: sampler tangent dynamics vs solver E∞h",
+    "magnet-ac": "magnet under an AC field: sampler Fourier coefficients of <m·e> over whole periods vs the harmonic-balance periodic state",
+    "magnet-transient": "magnet from a point start: sampler <m·e>(t) vs the backward equation",
 }
 
 

@@ -21,6 +21,12 @@ invariant      so4        steady state on S² × S²: solver vs exact (when know
 transient      so4        from the uniform law: at each time, iid samples' products of
                           harmonics vs the SDIRK3-evolved density
 exponent-sum   so3        Σλ of the tangent dynamics vs the exact sum from the solver's E∞h
+magnet-ac      so3        a magnet under B₀ + B₁e cos ωt ([system] ac_*): the sampler's
+               (magnet)   per-path Fourier coefficients of m·e over whole periods after the
+                          burn-in vs the harmonic-balance periodic state (mean, in-phase and
+                          out-of-phase parts; the loss per cycle); burn-in vs relaxation time
+magnet-        so3        a magnet from the point start m = [validation] start: ⟨m·e⟩ at
+transient      (magnet)   [validation] times, iid paths vs the backward equation
 =============  =========  =================================================================
 
 "systems" are names of :data:`fokker_planck.systems.SYSTEMS`.  :func:`strategy_for` picks a
@@ -34,6 +40,7 @@ A strategy's ``run(case, out, tag)`` returns an :class:`Outcome`; figures go to 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from functools import partial
@@ -51,12 +58,13 @@ from ..statistics import BinGrid, Check, ks_energy, moment_features
 from ..systems import SYSTEMS
 from ..observables import ProductHarmonicFeatures
 from .checks import (
+    magnet_harmonics_check, magnet_transient_check, z_check, BURN_IN_RELAXATION_TIMES,
     orbit_check, product_moment_check, so4_solver_vs_exact_check, so4_steady_state_check,
     _energy_law_checks, _uniform_limit_claim, burn_in_check, casimirs_check, compare_samples, compare_time_averages, evolution_check,
     gamma_marginal_claims, momentum_bound_check, solver_vs_exact_check, stationarity_check, steady_state_check,
 )
 from .figures import case_figures, momentum_figure, so4_figures
-from .references import Reference, exact_reference, heavy_top_gamma_laws
+from .references import Reference, backward_means, exact_reference, heavy_top_gamma_laws
 
 __all__ = ["Outcome", "Strategy", "STRATEGIES", "strategy_for"]
 
@@ -356,6 +364,179 @@ def _exponent_sum(case: Case, out: Path | None, tag: str) -> Outcome:
     return Outcome(checks=checks, info=info, figures={}, timings=timings)
 
 
+# -- magnets: the sampler under the same B(t) as the solver ----------------------------------------
+class _PointStart:
+    """All paths at Π₀ (picklable initial law of :func:`~fokker_planck.sde.sample`)."""
+
+    def __init__(self, point) -> None:
+        self.point = np.asarray(point, dtype=float)
+
+    def __call__(self, rng, n: int) -> np.ndarray:
+        return np.tile(self.point, (n, 1))
+
+
+class _Projection:
+    """States (n, 3) -> (Π·e)/c, the observable m·e (picklable)."""
+
+    def __init__(self, e, radius: float) -> None:
+        self.e, self.radius = np.asarray(e, dtype=float), float(radius)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return (X @ self.e) / self.radius
+
+
+def _magnet_of(case: Case):
+    magnet = case.magnet
+    if magnet is None:
+        raise InvalidParameterError(f"{case.source}: [validation] kind = {case['validation']['kind']!r} needs [system] kind = \"magnet\"")
+    return magnet
+
+
+def _probe(case: Case, mp, default=None) -> np.ndarray:
+    """e of the observable m·e: [validation] probe, else ``default``, else MagnetProblem's default direction."""
+    v = case["validation"]["probe"]
+    return mp._direction(v if v is not None else default)
+
+
+def _magnet_with_field(magnet, field):
+    from ..magnets import Magnet
+
+    return Magnet(anisotropy=magnet.anisotropy, volume=magnet.volume, saturation_magnetisation=magnet.saturation_magnetisation,
+                  temperature=magnet.temperature, damping=magnet.damping, field=field, gyromagnetic_ratio=magnet.gyromagnetic_ratio)
+
+
+def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
+    """The periodic state under B(t) = B₀ + B₁e cos ωt: the harmonic-balance solution against the sampler.
+
+    The sampler runs the same B(t) (:class:`~fokker_planck.sde.PeriodicDrive`) for a burn-in of whole periods
+    (≥ [monte-carlo] burn_in) and then [validation] periods more, recording m·e [validation] records_per_period
+    times per period; each path's Fourier coefficients over that window (:class:`~fokker_planck.sde.HarmonicAverage`)
+    are independent across paths, so their mean has the CLT covariance.  dt is the largest step ≤ [monte-carlo] dt
+    that divides the record spacing (whole steps per period)."""
+    from ..magnets import MagnetProblem
+    from ..sde import HarmonicAverage, PeriodicDrive
+
+    magnet = _magnet_of(case)
+    ac = case.ac_field
+    if ac is None:
+        raise InvalidParameterError(f"{case.source}: [validation] kind = \"magnet-ac\" needs [system] ac_amplitude and ac_angular_frequency (the AC field)")
+    v, mc, sol = case["validation"], case["monte-carlo"], case["solver"]
+    seed = mc["seed"]
+    timings: dict[str, float] = {}
+    mp = MagnetProblem(magnet, lmax=sol["lmax"], tol=sol["tol"])
+    e_ac = mp._direction(ac["direction"])
+    e = _probe(case, mp, default=e_ac)
+    K = v["harmonics"]
+    ts = time.perf_counter()
+    ps = mp.periodic_state(amplitude=ac["amplitude"], frequency=ac["angular_frequency"], direction=e_ac)
+    timings["solver_s"] = time.perf_counter() - ts
+    checks: list[Check] = [Check(name="solver periodic state converged (harmonic balance: tail, residual, rounding, resolution)", kind="deterministic",
+                                 statistic=max(ps.harmonic_tail, ps.residual, ps.rounding), dof=None, p_value=None, tolerance=ps.tolerance,
+                                 passed=bool(ps.converged), detail=ps.message)]
+    if ps.harmonic_count < K:
+        raise InvalidParameterError(f"{case.source}: [validation] harmonics = {K} is more than the {ps.harmonic_count} the periodic state carries")
+    expected = ps.harmonics[: K + 1] @ e  # e·m_k
+    # the burn-in against the slowest relaxation of the static problems at the extremes of the field and at B₀
+    taus = []
+    for sgn in (-1.0, 0.0, 1.0):
+        mk = _magnet_with_field(magnet, np.asarray(magnet.field) + sgn * ac["amplitude"] * e_ac)
+        spec = FokkerPlanckProblem(mk.model().model, lmax=mp.lmax).spectrum(k=1)
+        taus.append((spec.relaxation_time, spec.converged, sgn))
+    tau = max(t for t, _, _ in taus)
+    drive = PeriodicDrive.from_magnet(mp.mapping, amplitude=ac["amplitude"], frequency=ac["angular_frequency"], direction=e_ac)
+    P = drive.period
+    n_rec = v["records_per_period"]
+    every = max(1, math.ceil(P / n_rec / mc["dt"]))
+    dt = P / (n_rec * every)
+    burn_periods = max(1, math.ceil(case.burn_in / P - 1e-9))
+    burn = burn_periods * P
+    periods = v["periods"]
+    t_end = (burn_periods + periods) * P
+    checks.append(Check(name="burn-in covers >= 8 relaxation times (static fields B₀ and B₀ ± B₁e; initial bias <= e^-8)", kind="deterministic",
+                        statistic=burn / tau, dof=None, p_value=None, tolerance=BURN_IN_RELAXATION_TIMES,
+                        passed=bool(all(c for _, c, _ in taus) and burn >= BURN_IN_RELAXATION_TIMES * tau),
+                        detail=f"burn-in {burn_periods} period(s) = {burn:.4g} τ_N; relaxation times 1/|Re λ₁| " +
+                               ", ".join(f"{t:.4g}" + ("" if c else " (NOT converged)") for t, c, _ in taus) + " τ_N at B₀ - B₁e, B₀, B₀ + B₁e"))
+    acc = partial(HarmonicAverage, _Projection(e, case.system.radius), frequency=drive.frequency, harmonics=K, t_start=burn, name="harmonics")
+    ts = time.perf_counter()
+    r = sample(case.system, particles=mc["particles"], dt=dt, t_end=t_end, seed=seed, scheme=mc["scheme"], accumulators=[acc],
+               record_every=every, block=mc["block"], workers=mc["workers"], keep_final=False, drive=drive)
+    timings["sampler_s"] = time.perf_counter() - ts
+    h = r.accumulators[0]
+    sampled = h.harmonics()[:, 0]
+    se = np.sqrt(np.diag(h.cov))
+    detail = (f"{h.particles} paths, {periods} period(s) of {P:.4g} τ_N after a burn-in of {burn:.4g} τ_N, {n_rec} records per period, "
+              f"dt = {dt:.4g} τ_N ({r.scheme}); effective sample size >= {float(np.min(h.effective_sample_size)):.0f}; "
+              f"e·m₁ sampled {sampled[1].real:.5f}{sampled[1].imag:+.5f}i, solver {expected[1].real:.5f}{expected[1].imag:+.5f}i")
+    checks.append(magnet_harmonics_check(h.mean, h.cov, expected, detail=detail))
+    # the loop area: loss per cycle = -2πμB₁ Im(e·m₁) (the out-of-phase feature is -2 Im m₁)
+    mu, B1 = magnet.moment, ac["amplitude"]
+    scale = np.pi * mu * B1  # loss = πμB₁ × (-2 Im e·m₁)
+    checks.append(z_check("sampler vs solver: dynamic hysteresis loss per cycle -μ∮<m>·dB [J] (z-test)", float(scale * h.mean[2]),
+                          float(scale * se[2]), float(ps.loss_per_cycle) if e_ac @ e > 1 - 1e-12 else float(scale * -2 * expected[1].imag),
+                          detail=f"loss per cycle = πμB₁·(-2 Im e·m₁), μB₁/kT = {mu * B1 / magnet.thermal_energy:.4g}"))
+    info = {"particles": r.particles_done, "steps": r.steps, "dt": dt, "t_end": t_end, "burn_in": burn, "scheme": r.scheme, "seed": seed,
+            "records_per_period": n_rec, "periods": periods, "harmonics": K, "lmax": mp.lmax,
+            "effective_sample_size": float(np.min(h.effective_sample_size)), "drive": drive.describe(), "period_tau_N": P,
+            "period_s": P * mp.mapping.time_unit, "probe": e.tolist(), "ac_direction": e_ac.tolist(),
+            "sampled_harmonics": [[float(z.real), float(z.imag)] for z in sampled], "solver_harmonics": [[float(z.real), float(z.imag)] for z in expected],
+            "features_mean": h.mean.tolist(), "features_cov": h.cov.tolist(), "loss_per_cycle_J": {"solver": ps.loss_per_cycle, "sampled": float(scale * h.mean[2]),
+                                                                       "standard_error": float(scale * se[2])},
+            "relaxation_times_tau_N": [t for t, _, _ in taus], "solver_harmonic_count": ps.harmonic_count}
+    return Outcome(checks=checks, info=info, figures={}, timings=timings)
+
+
+def _magnet_transient(case: Case, out: Path | None, tag: str) -> Outcome:
+    """From the point start m = [validation] start (every path): ⟨m·e⟩ at [validation] times, the sampler's iid
+    paths (the same paths at every time: the covariance across times) against the backward equation
+    (:func:`~.references.backward_means`), at lmax and lmax + 8 (their agreement the solver's check)."""
+    from ..magnets import MagnetProblem, _unit_coefficients
+
+    magnet = _magnet_of(case)
+    v, mc, sol = case["validation"], case["monte-carlo"], case["solver"]
+    seed = mc["seed"]
+    if v["start"] is None:
+        raise InvalidParameterError(f"{case.source}: [validation] kind = \"magnet-transient\" needs [validation] start (the direction of m at t = 0)")
+    m0 = np.asarray(v["start"], dtype=float)
+    if not np.linalg.norm(m0) > 0:
+        raise InvalidParameterError(f"{case.source}: [validation] start = {v['start']}: expected a non-zero 3-vector")
+    m0 = m0 / np.linalg.norm(m0)
+    model = case.system
+    c = model.radius
+    mp = MagnetProblem(magnet, lmax=sol["lmax"], tol=sol["tol"])
+    e = _probe(case, mp)
+    times = list(v["times"])
+    timings: dict[str, float] = {}
+    ts = time.perf_counter()
+    vals, tails = {}, {}
+    for L in (mp.lmax, mp.lmax + 8):
+        op = mp.problem.operator if L == mp.lmax else FokkerPlanckProblem(model, lmax=L).operator
+        vals[L], tails[L] = backward_means(op.matrix, _unit_coefficients(L, e), c * m0, [0.0] + times, lmax=L)
+    timings["solver_s"] = time.perf_counter() - ts
+    ref, fine = vals[mp.lmax], vals[mp.lmax + 8]
+    diff = float(np.max(np.abs(ref - fine)))
+    start_err = abs(ref[0] - float(e @ m0))
+    tol = sol["tol"]
+    checks: list[Check] = [Check(name="solver: <m·e>(t) from the point start by the backward equation, converged in lmax (lmax vs lmax + 8) and exact at t = 0",
+                                 kind="deterministic", statistic=max(diff, start_err), dof=None, p_value=None, tolerance=math.sqrt(tol),
+                                 passed=bool(diff <= math.sqrt(tol) and start_err <= 1e-12),
+                                 detail=f"lmax {mp.lmax}: max difference to lmax {mp.lmax + 8} {diff:.2g}, largest spectral tail of the backward function "
+                                        f"{float(np.max(tails[mp.lmax])):.2g}; A(Π₀) reproduced to {start_err:.1g}")]
+    ts = time.perf_counter()
+    r = sample(model, particles=mc["particles"], dt=mc["dt"], t_end=times[-1], seed=seed, scheme=mc["scheme"], snapshot_times=times,
+               initial=_PointStart(c * m0), block=mc["block"], workers=mc["workers"], keep_final=False)
+    timings["sampler_s"] = time.perf_counter() - ts
+    keys = [min(r.snapshots, key=lambda s_: abs(s_ - t)) for t in times]
+    values = np.stack([(r.snapshots[k] @ e) / c for k in keys], axis=1)
+    checks.append(magnet_transient_check(values, ref[1:], times=times, detail=f"start m = {np.round(m0, 6).tolist()}, e = {np.round(e, 6).tolist()}, "
+                                                                                 f"dt = {r.dt:g} τ_N ({r.scheme})"))
+    info = {"particles": r.particles_done, "dt": r.dt, "scheme": r.scheme, "seed": seed, "times": times, "lmax": mp.lmax, "start": m0.tolist(),
+            "probe": e.tolist(), "solver_means": ref[1:].tolist(), "sampled_means": values.mean(axis=0).tolist(),
+            "standard_errors": (values.std(axis=0, ddof=1) / math.sqrt(values.shape[0])).tolist(),
+            "covariance": (np.atleast_2d(np.cov(values, rowvar=False)) / values.shape[0]).tolist()}
+    return Outcome(checks=checks, info=info, figures={}, timings=timings)
+
+
 # -- the registry ------------------------------------------------------------------------------
 STRATEGIES: dict[str, Strategy] = {
     s.name: s
@@ -365,6 +546,8 @@ STRATEGIES: dict[str, Strategy] = {
         Strategy(name="energy-law", runs={"so3": _energy_law}),
         Strategy(name="heavy-top", runs={"heavy-top": _heavy_top}),
         Strategy(name="exponent-sum", runs={"so3": _exponent_sum}),
+        Strategy(name="magnet-ac", runs={"so3": _magnet_ac}),
+        Strategy(name="magnet-transient", runs={"so3": _magnet_transient}),
     )
 }
 

@@ -1,0 +1,113 @@
+"""The weak order of the driven sampler, measured against the solver's periodic state (issue 11).
+
+A magnet at a low barrier under B(t) = B₁e cos ωt: the first harmonic m₁ of ⟨m·e⟩(t) from the sampler
+(:class:`~fokker_planck.sde.HarmonicAverage` over whole periods after a burn-in; CLT standard errors
+across paths) against the harmonic-balance periodic state (:meth:`MagnetProblem.periodic_state`, to 1e-10).
+The bias |m₁(dt) - m₁| is fitted as C dt^p by weighted least squares in log-log over the steps where it
+stands above 3 standard errors; p is the measured weak order (declared: Strang 2, Lie–Trotter 1), with
+the standard error of the fitted slope.  Also the speed of the driven Strang kernel against the static one.
+
+Run:  python validation/bench_magnet_sampler.py [--particles N]   (about 2 min on one core)
+Writes validation/results/magnet_sampler.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fokker_planck.magnets import Magnet, MagnetProblem, UniaxialAnisotropy
+from fokker_planck.sde import HarmonicAverage, PeriodicDrive, sample
+from fokker_planck.provenance import provenance
+
+OUT = Path(__file__).resolve().parent / "results" / "magnet_sampler.json"
+
+
+class _Mz:
+    def __call__(self, X):
+        return X[:, 2]
+
+
+def magnet(alpha: float) -> Magnet:
+    # barrier K1 V/kT = 3 at 300 K with V = 1.2e-24 m^3
+    kT = 1.380649e-23 * 300.0
+    return Magnet(anisotropy=UniaxialAnisotropy(k1=3.0 * kT / 1.2e-24), volume=1.2e-24, saturation_magnetisation=4.8e5, temperature=300.0, damping=alpha)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--particles", type=int, default=2**19)
+    ap.add_argument("--alpha", type=float, default=1.0)
+    ap.add_argument("--xi", type=float, default=2.0, help="mu B1 / kT")
+    ap.add_argument("--omega-tau", type=float, default=1.0, help="omega tau_N")
+    ap.add_argument("--periods", type=int, default=8)
+    ap.add_argument("--burn-periods", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--dts", default="strang:0.25,0.125,0.0625;lie-trotter:0.1,0.05,0.025")
+    args = ap.parse_args()
+    m = magnet(args.alpha)
+    B1 = args.xi * m.thermal_energy / m.moment
+    w = args.omega_tau / m.neel_time
+    mp = MagnetProblem(m, lmax="auto", tol=1e-10)
+    t0 = time.perf_counter()
+    ps = mp.periodic_state(amplitude=B1, frequency=w, direction=[0, 0, 1.0])
+    solver_s = time.perf_counter() - t0
+    ref = complex(ps.harmonics[1, 2])
+    drive = PeriodicDrive.from_magnet(mp.mapping, amplitude=B1, frequency=w, direction=[0, 0, 1.0])
+    P = drive.period
+    rel = mp.relaxation(k=1)
+    rows = []
+    for part in args.dts.split(";"):
+        scheme, dts = part.split(":")
+        for dt0 in map(float, dts.split(",")):
+            n_rec = max(1, round(P / dt0 / 16))  # record every n_rec steps, 16 records... per period when dt divides P/16
+            steps_per_period = 16 * n_rec
+            dt = P / steps_per_period
+            acc = lambda: HarmonicAverage(_Mz(), frequency=drive.frequency, harmonics=1, t_start=args.burn_periods * P)  # noqa: E731
+            t1 = time.perf_counter()
+            r = sample(mp.mapping.model, particles=args.particles, dt=dt, t_end=(args.burn_periods + args.periods) * P, seed=args.seed, scheme=scheme,
+                       accumulators=[acc], record_every=n_rec, keep_final=False, drive=drive)
+            wall = time.perf_counter() - t1
+            h = r.accumulators[0]
+            m1 = complex(h.harmonics()[1, 0])
+            se = 0.5 * math.sqrt(h.cov[1, 1] + h.cov[2, 2])  # of |m₁ - ref| roughly: the s.e. of each part / 2, combined
+            bias = abs(m1 - ref)
+            rows.append({"scheme": scheme, "dt": dt, "dt_omega": dt * drive.frequency, "m1": [m1.real, m1.imag], "bias": bias, "standard_error": se,
+                         "wall_s": wall, "particle_steps_per_s": r.particle_steps_per_s})
+            print(f"{scheme:12s} dt = {dt:.4f}  m1 = {m1.real:+.5f}{m1.imag:+.5f}i  |m1 - solver| = {bias:.2e} ± {se:.1e}  ({wall:.1f} s)", flush=True)
+    fits = {}
+    for scheme in {r["scheme"] for r in rows}:
+        pts = [(r["dt"], r["bias"], r["standard_error"]) for r in rows if r["scheme"] == scheme and r["bias"] > 3 * r["standard_error"]]
+        if len(pts) >= 2:
+            x = np.log([p[0] for p in pts])
+            y = np.log([p[1] for p in pts])
+            sw = np.array([p[1] / p[2] for p in pts]) ** 2  # weights 1/var(log bias) ≈ (bias/se)²
+            X = np.stack([np.ones_like(x), x], axis=1)
+            cov = np.linalg.inv(X.T @ (sw[:, None] * X))
+            coef = cov @ (X.T @ (sw * y))
+            fits[scheme] = {"order": float(coef[1]), "order_se": float(math.sqrt(cov[1, 1])), "points": len(pts)}
+        else:
+            fits[scheme] = {"order": None, "points": len(pts), "note": "bias not above 3 s.e. at two steps"}
+        print(scheme, fits[scheme])
+    # speed: the driven Strang kernel against the static one at the same step
+    speed = {}
+    for name, d in (("static", None), ("driven", drive)):
+        t1 = time.perf_counter()
+        r = sample(mp.mapping.model, particles=2**17, dt=0.05, t_end=20.0, seed=1, scheme="strang", keep_final=False, drive=d)
+        speed[name] = r.particle_steps_per_s
+    print("particle-steps/s", speed)
+    OUT.parent.mkdir(exist_ok=True)
+    OUT.write_text(json.dumps({"magnet": m.describe(), "xi1": args.xi, "omega_tau_N": args.omega_tau, "period_tau_N": P,
+                               "relaxation_time_tau_N": rel.relaxation_time / m.neel_time, "solver_m1": [ref.real, ref.imag],
+                               "solver_converged": ps.converged, "solver_s": solver_s, "particles": args.particles, "seed": args.seed,
+                               "burn_in_periods": args.burn_periods, "periods": args.periods, "rows": rows, "fits": fits,
+                               "particle_steps_per_s": speed, "provenance": provenance()}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
