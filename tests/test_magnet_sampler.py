@@ -196,3 +196,26 @@ def test_magnet_transient_agrees_and_a_wrong_curve_is_rejected():
     final = sol[-1]
     for wrong in (final + 1.2 * (sol - final), final + 0.8 * (sol - final)):
         assert wald_chi2("wrong", mean - wrong, cov).p_value < 1e-8
+
+
+def test_magnet_equilibrium_law_agrees_and_a_wrong_field_is_rejected():
+    """magnet-uniaxial.toml's law (the [validation] kind "invariant" case): time-averaged moments and bins of the
+    sampler against the exact Gibbs law exp(-E/kT) — and against the law of the same magnet in a field 20 % larger."""
+    from functools import partial
+
+    from fokker_planck.statistics import BinGrid
+    from fokker_planck.validation.checks import compare_time_averages
+    from fokker_planck.validation.references import exact_reference
+    from fokker_planck.validation.strategies import _Moments
+
+    case = load_case(CASES / "magnet-uniaxial.toml")
+    model, bins = case.system, BinGrid(24)
+    accs = [partial(sde.TimeAverage, _Moments(3), t_start=30.0, name="moments"), partial(sde.TimeAverage, bins.one_hot, t_start=30.0, name="bins")]
+    r = sde.sample(model, particles=8192, dt=0.02, t_end=50.0, seed=mc_seed(5), scheme="strang", accumulators=accs, record_every=10, keep_final=False)
+    mom, occ = r.accumulators
+    right = compare_time_averages(mom, occ, exact_reference(model, degree=3, bins=bins), degree=3, label="sampler")
+    assert all(c.p_value > 1e-3 for c in right), [(c.name, c.p_value) for c in right]
+    m = case.magnet
+    stronger = parse_case({"system": BASE | {"field": (1.2 * np.asarray(m.field)).tolist()}}).system
+    wrong = compare_time_averages(mom, occ, exact_reference(stronger, degree=3, bins=bins), degree=3, label="sampler")
+    assert wrong[0].p_value < 1e-8, wrong[0]

@@ -3,11 +3,14 @@
 A magnet at a low barrier under B(t) = B₁e cos ωt: the first harmonic m₁ of ⟨m·e⟩(t) from the sampler
 (:class:`~fokker_planck.sde.HarmonicAverage` over whole periods after a burn-in; CLT standard errors
 across paths) against the harmonic-balance periodic state (:meth:`MagnetProblem.periodic_state`, to 1e-10).
-The bias |m₁(dt) - m₁| is fitted as C dt^p by weighted least squares in log-log over the steps where it
-stands above 3 standard errors; p is the measured weak order (declared: Strang 2, Lie–Trotter 1), with
-the standard error of the fitted slope.  Also the speed of the driven Strang kernel against the static one.
+The bias b(dt) = m₁(dt) - m₁ (complex) is projected on the direction of the bias at the largest step
+(signed, so noise does not inflate it as it does a modulus) and fitted as C dt^p by weighted least
+squares in log-log over the steps where it stands above 3 standard errors; p is the measured weak
+order (declared: Strang 2, Lie–Trotter 1), with the standard error of the fitted slope; the local
+slopes between successive steps are reported too.  The burn-in (8 periods ≈ 12 relaxation times)
+leaves an initial bias ≈ e^-12, far below the standard errors.  Also the speed of the driven Strang kernel against the static one.
 
-Run:  python validation/bench_magnet_sampler.py [--particles N]   (about 2 min on one core)
+Run:  python validation/bench_magnet_sampler.py [--particles N]   (about 2 min on one free core)
 Writes validation/results/magnet_sampler.json.
 """
 
@@ -41,14 +44,14 @@ def magnet(alpha: float) -> Magnet:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--particles", type=int, default=2**19)
+    ap.add_argument("--particles", type=int, default=2**18)
     ap.add_argument("--alpha", type=float, default=1.0)
     ap.add_argument("--xi", type=float, default=2.0, help="mu B1 / kT")
     ap.add_argument("--omega-tau", type=float, default=1.0, help="omega tau_N")
     ap.add_argument("--periods", type=int, default=8)
-    ap.add_argument("--burn-periods", type=int, default=4)
+    ap.add_argument("--burn-periods", type=int, default=8)
     ap.add_argument("--seed", type=int, default=2026)
-    ap.add_argument("--dts", default="strang:0.25,0.125,0.0625;lie-trotter:0.1,0.05,0.025")
+    ap.add_argument("--dts", default="strang:0.25,0.125,0.0625;lie-trotter:0.0375,0.019")
     args = ap.parse_args()
     m = magnet(args.alpha)
     B1 = args.xi * m.thermal_energy / m.moment
@@ -65,7 +68,7 @@ def main() -> None:
     for part in args.dts.split(";"):
         scheme, dts = part.split(":")
         for dt0 in map(float, dts.split(",")):
-            n_rec = max(1, round(P / dt0 / 16))  # record every n_rec steps, 16 records... per period when dt divides P/16
+            n_rec = max(1, math.ceil(P / dt0 / 16))  # record every n_rec steps: 16 records per period, dt <= dt0
             steps_per_period = 16 * n_rec
             dt = P / steps_per_period
             acc = lambda: HarmonicAverage(_Mz(), frequency=drive.frequency, harmonics=1, t_start=args.burn_periods * P)  # noqa: E731
@@ -75,14 +78,21 @@ def main() -> None:
             wall = time.perf_counter() - t1
             h = r.accumulators[0]
             m1 = complex(h.harmonics()[1, 0])
-            se = 0.5 * math.sqrt(h.cov[1, 1] + h.cov[2, 2])  # of |m₁ - ref| roughly: the s.e. of each part / 2, combined
-            bias = abs(m1 - ref)
-            rows.append({"scheme": scheme, "dt": dt, "dt_omega": dt * drive.frequency, "m1": [m1.real, m1.imag], "bias": bias, "standard_error": se,
-                         "wall_s": wall, "particle_steps_per_s": r.particle_steps_per_s})
-            print(f"{scheme:12s} dt = {dt:.4f}  m1 = {m1.real:+.5f}{m1.imag:+.5f}i  |m1 - solver| = {bias:.2e} ± {se:.1e}  ({wall:.1f} s)", flush=True)
+            b = m1 - ref
+            first = [q for q in rows if q["scheme"] == scheme]
+            u = b / abs(b) if not first else complex(*first[0]["direction"])
+            # projection Re(b ū) = u_r Re b + u_i Im b, Re m₁ = C/2, Im m₁ = -S/2 (features 1, 2 of the accumulator)
+            g = np.array([0.5 * u.real, -0.5 * u.imag])
+            se = float(math.sqrt(g @ h.cov[1:3, 1:3] @ g))
+            bias = float((b * u.conjugate()).real)
+            rows.append({"scheme": scheme, "dt": dt, "dt_omega": dt * drive.frequency, "m1": [m1.real, m1.imag], "direction": [u.real, u.imag],
+                         "bias": bias, "standard_error": se, "wall_s": wall, "particle_steps_per_s": r.particle_steps_per_s})
+            print(f"{scheme:12s} dt = {dt:.4f}  m1 = {m1.real:+.5f}{m1.imag:+.5f}i  projected bias = {bias:.3e} ± {se:.1e}  ({wall:.1f} s)", flush=True)
     fits = {}
     for scheme in {r["scheme"] for r in rows}:
-        pts = [(r["dt"], r["bias"], r["standard_error"]) for r in rows if r["scheme"] == scheme and r["bias"] > 3 * r["standard_error"]]
+        mine = [r for r in rows if r["scheme"] == scheme]
+        local = [math.log(a["bias"] / b["bias"]) / math.log(a["dt"] / b["dt"]) if a["bias"] > 0 and b["bias"] > 0 else None for a, b in zip(mine, mine[1:])]
+        pts = [(r["dt"], r["bias"], r["standard_error"]) for r in mine if r["bias"] > 3 * r["standard_error"]]
         if len(pts) >= 2:
             x = np.log([p[0] for p in pts])
             y = np.log([p[1] for p in pts])
@@ -90,9 +100,9 @@ def main() -> None:
             X = np.stack([np.ones_like(x), x], axis=1)
             cov = np.linalg.inv(X.T @ (sw[:, None] * X))
             coef = cov @ (X.T @ (sw * y))
-            fits[scheme] = {"order": float(coef[1]), "order_se": float(math.sqrt(cov[1, 1])), "points": len(pts)}
+            fits[scheme] = {"order": float(coef[1]), "order_se": float(math.sqrt(cov[1, 1])), "points": len(pts), "local_slopes": local}
         else:
-            fits[scheme] = {"order": None, "points": len(pts), "note": "bias not above 3 s.e. at two steps"}
+            fits[scheme] = {"order": None, "points": len(pts), "note": "bias not above 3 s.e. at two steps", "local_slopes": local}
         print(scheme, fits[scheme])
     # speed: the driven Strang kernel against the static one at the same step
     speed = {}

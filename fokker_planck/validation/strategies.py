@@ -412,7 +412,9 @@ def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
     (≥ [monte-carlo] burn_in) and then [validation] periods more, recording m·e [validation] records_per_period
     times per period; each path's Fourier coefficients over that window (:class:`~fokker_planck.sde.HarmonicAverage`)
     are independent across paths, so their mean has the CLT covariance.  dt is the largest step ≤ [monte-carlo] dt
-    that divides the record spacing (whole steps per period)."""
+    that divides the record spacing (whole steps per period).  The scheme's dt bias is not in the error bar: the
+    case's dt must make it small against it (Strang, weak order 2: at magnet-ac.toml's particle Im e·m₁ is off by
+    about 1e-3 at dt = 0.038 τ_N and by 1e-4 at 0.01; validation/bench_magnet_sampler.py measures the order)."""
     from ..magnets import MagnetProblem
     from ..sde import HarmonicAverage, PeriodicDrive
 
