@@ -142,7 +142,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "record_every": (POSITIVE_INT, 10, "steps between time-average records"),
         "probe": (VECTOR3, None, "magnet-ac, magnet-transient: the direction e of the observable m·e (default: the AC direction, else the field's, else the axis)"),
         "start": (VECTOR3, None, "magnet-transient: every path starts at m = start (normalised)"),
-        "periods": (POSITIVE_INT, 4, "magnet-ac: periods recorded after the burn-in (rounded up to whole periods)"),
+        "periods": (POSITIVE_INT, 4, "magnet-ac: periods recorded after the burn-in ([monte-carlo] burn_in, rounded up to whole periods)"),
         "records_per_period": (POSITIVE_INT, 32, "magnet-ac: records of m·e per period (dt is cut to divide them)"),
         "harmonics": (POSITIVE_INT, 2, "magnet-ac: harmonics of <m·e> compared (with the mean)"),
         "quick": ("table", {}, "overrides of [monte-carlo]/[solver]/[time] for the quick mode"),
