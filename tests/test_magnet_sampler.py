@@ -219,3 +219,32 @@ def test_magnet_equilibrium_law_agrees_and_a_wrong_field_is_rejected():
     stronger = parse_case({"system": BASE | {"field": (1.2 * np.asarray(m.field)).tolist()}}).system
     wrong = compare_time_averages(mom, occ, exact_reference(stronger, degree=3, bins=bins), degree=3, label="sampler")
     assert wrong[0].p_value < 1e-8, wrong[0]
+
+
+def test_rotating_field_turns_the_periodic_state_rigidly():
+    """Easy axis and static field along z, B₁(x cos ωt + y sin ωt): the problem is symmetric under rotations about z
+    combined with time shifts, so the periodic state is a rigid rotation: m_y,1 = -i m_x,1 and m_z,1 = 0 (Wald χ² of the
+    four real conditions).  The opposite sense of rotation (m_y,1 = +i m_x,1: a sign error of the sin term) is rejected."""
+    from fokker_planck.statistics import wald_chi2
+
+    case = parse_case({"system": BASE | {"field": [0.0, 0.0, 0.005]}})
+    mapping = case.magnet.model()
+    drive = sde.PeriodicDrive.from_magnet(mapping, amplitude=0.01, frequency=2e8, direction=[1.0, 0, 0], direction2=[0, 1.0, 0])
+    P = drive.period
+    every = math.ceil(P / 32 / 0.04)
+    dt = P / (32 * every)
+    acc = lambda: sde.HarmonicAverage(lambda X: X, frequency=drive.frequency, harmonics=1, t_start=2 * P)  # noqa: E731
+    r = sde.sample(case.system, particles=8192, dt=dt, t_end=4 * P, seed=mc_seed(21), scheme="strang", accumulators=[acc], record_every=every,
+                   keep_final=False, drive=drive)
+    h = r.accumulators[0]
+    # features: f = (m_x, m_y, m_z) at 0..2, C = 2cos·f at 3..5, S = 2sin·f at 6..8; m₁ = (C - iS)/2
+    L = np.zeros((4, 9))
+    L[0, 4], L[0, 6] = 1, 1    # C_y + S_x = 2 Re(m_y,1 + i m_x,1)
+    L[1, 3], L[1, 7] = 1, -1   # C_x - S_y = 2 Im(m_y,1 + i m_x,1)
+    L[2, 5] = L[3, 8] = 1      # m_z,1 = 0
+    ok = wald_chi2("rigid rotation", L @ h.mean, L @ h.cov @ L.T)
+    assert ok.p_value > 1e-3, (ok, h.harmonics())
+    m1 = h.harmonics()[1]
+    assert abs(m1[0]) > 0.05  # a response to test against
+    L[0, 6], L[1, 7] = -1, 1   # m_y,1 - i m_x,1 = 0: the other sense
+    assert wald_chi2("reversed", L @ h.mean, L @ h.cov @ L.T).p_value < 1e-8
