@@ -248,3 +248,12 @@ def test_rotating_field_turns_the_periodic_state_rigidly():
     assert abs(m1[0]) > 0.05  # a response to test against
     L[0, 6], L[1, 7] = -1, 1   # m_y,1 - i m_x,1 = 0: the other sense
     assert wald_chi2("reversed", L @ h.mean, L @ h.cov @ L.T).p_value < 1e-8
+
+
+def test_driven_run_is_the_same_in_worker_processes():
+    """The drive travels to worker processes (pickled) and the streams give the same bits as in one process."""
+    model = _model()
+    drive = sde.PeriodicDrive(cos=BC, sin=BS, frequency=OMEGA)
+    one = sde.sample(model, particles=2 * sde.STREAM_SIZE, dt=0.05, t_end=0.5, seed=8, drive=drive, scheme="strang")
+    two = sde.sample(model, particles=2 * sde.STREAM_SIZE, dt=0.05, t_end=0.5, seed=8, drive=drive, scheme="strang", workers=2, block=1)
+    assert np.array_equal(one.final, two.final)

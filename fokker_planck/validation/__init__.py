@@ -12,7 +12,8 @@ The package, by what each module owns:
   :mod:`.references`  exact and solver references (densities, laws of h, Γ-marginals);
   :mod:`.checks`      samples, time averages and solver results turned into checks; the claims;
   :mod:`.strategies`  one strategy per [validation] kind (invariant, transient, energy-law,
-                      heavy-top): what to run and which checks to apply;
+                      heavy-top, exponent-sum, magnet-ac, magnet-transient): what to run and
+                      which checks to apply;
   :mod:`.figures`     the PNG figures of one case;
   :mod:`.report`      the report-wide Holm family, report.json and report.html, figure tags.
 """
