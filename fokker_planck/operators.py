@@ -39,7 +39,8 @@ from .resources import available_memory_bytes, require_memory
 
 SQRT2 = math.sqrt(2.0)
 
-__all__ = ["rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator", "operator_memory_bytes", "max_lmax_for_memory"]
+__all__ = ["rotation_generators", "coordinate_multipliers", "FokkerPlanckOperator", "operator_memory_bytes", "max_lmax_for_memory",
+           "parity_labels", "parity_symmetries"]
 
 
 def _full_index(l: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -175,10 +176,22 @@ def _band_tables(K: int) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.n
     return nu, table((l - m) * (l + m + 1), 1.0), table((l + m) * (l - m + 1), 1.0), mm, one
 
 
-def _band_view(table: np.ndarray, L: int, dl: int = 0, dm: int = 0) -> np.ndarray:
-    """table[l + dl, m + dm] over the sources 0 ≤ l ≤ L, -3 ≤ m ≤ K (a view; the bands' common grid)."""
+def _source_orders(K: int, step: int = 1) -> np.ndarray:
+    """The orders m of the bands' common grid of sources: -3 … K (``step`` 1), or the even ones
+    -2, 0, … ≤ K (``step`` 2: an operator that commutes with the π-rotation about e₃ couples
+    only orders of equal parity, and the block of B₀ has even orders)."""
+    return np.arange(-_PAD, K + 1) if step == 1 else np.arange(-2, K + 1, 2)
+
+
+def _band_view(table: np.ndarray, L: int, dl: int = 0, dm: int = 0, step: int = 1) -> np.ndarray:
+    """table[l + dl, m + dm] over the sources 0 ≤ l ≤ L and the orders m of :func:`_source_orders`
+    (a view; the bands' common grid)."""
     P = _PAD
-    return table[P + dl : P + dl + L + 1, P + dm : P + dm + table.shape[1] - 2 * P]
+    if step == 1:
+        return table[P + dl : P + dl + L + 1, P + dm : P + dm + table.shape[1] - 2 * P]
+    K = table.shape[1] - 3 * P - 1
+    start = 2 * P - 2 + dm  # the column of m = -2 (table index m + 2P)
+    return table[P + dl : P + dl + L + 1, start : start + 2 * ((K + 2) // 2) + 1 : 2]
 
 
 def _accumulate(bands: dict, key: tuple[int, int], term: np.ndarray) -> None:
@@ -188,12 +201,12 @@ def _accumulate(bands: dict, key: tuple[int, int], term: np.ndarray) -> None:
         bands[key] = term
 
 
-def _compose(outer: dict, inner: dict, L: int, coef: complex = 1.0, into: dict | None = None) -> dict:
+def _compose(outer: dict, inner: dict, L: int, coef: complex = 1.0, into: dict | None = None, step: int = 1) -> dict:
     """coef · (outer ∘ inner) as bands over the sources of degree ≤ L (outer: tables, inner: bands)."""
     out = {} if into is None else into
     for (dli, dmi), ci in inner.items():
         for (dlo, dmo), co in outer.items():
-            _accumulate(out, (dli + dlo, dmi + dmo), (coef * ci) * _band_view(co, L, dli, dmi))
+            _accumulate(out, (dli + dlo, dmi + dmo), (coef * ci) * _band_view(co, L, dli, dmi, step))
     return out
 
 
@@ -211,40 +224,43 @@ def _real_index_tables(lmax: int) -> tuple[np.ndarray, np.ndarray]:
     return C, S
 
 
-def _bands_to_real(bands: dict, K: int, lmax: int) -> sp.csr_matrix:
-    """The real-basis matrix (degree ≤ lmax) of a real operator given by its complex bands on degree ≤ K.
+def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The real-basis entries (rows, cols, vals) (degree ≤ lmax; duplicates not summed) of a real
+    operator given by its complex bands on degree ≤ K over the sources of :func:`_source_orders`.
 
     With z_lm = (x_C - i x_S)/√2, z_{l,-m} = (-1)^m conj z_lm (m > 0) and z_l0 = x_C, a complex
     element v = a + ib from (l, m) to (l', m' ≥ 0) gives, with s = 1 (m ≥ 0) or (-1)^m,
     t = -1 (m > 0) or (-1)^m, g = 1 (m = 0) or 1/√2, f = 1 (m' = 0) or √2:
     (C', C) += f s g a,  (C', S) += -f t g b,  (S', C) += -√2 s g b,  (S', S) += -√2 t g a
-    (the sine entries only where m ≠ 0, m' > 0); duplicates are summed.  Only the rows m' ≥ 0
-    are read (those of a real operator with m' < 0 are their conjugates).
+    (the sine entries only where m ≠ 0, m' > 0).  Only the rows m' ≥ 0 are read (those of a
+    real operator with m' < 0 are their conjugates).  With ``step`` 2 (even orders only) the
+    entries are those of the columns of even order, all that an operator commuting with the
+    π-rotation about e₃ needs for them.
     """
     L = int(lmax)
     keys = list(bands)
     dl = np.array([k[0] for k in keys], dtype=np.int64)
     dm = np.array([k[1] for k in keys], dtype=np.int64)
-    w = _PAD  # the bands' grid starts at m = -w (m' = m + δm ≥ 0 needs no lower m)
-    V = np.empty((len(keys), L + 1, K + 1 + w), dtype=complex)
+    mo = _source_orders(K, step)  # the order of each column of the grid
+    V = np.empty((len(keys), L + 1, mo.size), dtype=complex)
     for q, key in enumerate(keys):  # with the targets out of range (l' > lmax, m' < 0) zeroed
         V[q] = bands[key]
         if key[0] > 0:
             V[q, L + 1 - key[0] :] = 0.0
-        if key[1] < w:
-            V[q, :, : w - key[1]] = 0.0
+        low = int(np.searchsorted(mo, -key[1]))  # the columns with m + δm < 0
+        if low:
+            V[q, :, :low] = 0.0
     k = np.flatnonzero(V != 0)
     v = V.ravel()[k]
     q, k = np.divmod(k, V.shape[1] * V.shape[2])
     l_src, j = np.divmod(k, V.shape[2])
-    m_src = j - w
+    m_src = mo[j]
     l_dst, m_dst = l_src + dl[q], m_src + dm[q]
-    # the factors by order: index m + w over -w … K (source)
-    mo = np.arange(-w, K + 1)
+    # the factors by order (source)
     par = np.where(mo % 2 == 0, 1.0, -1.0)
     g = np.where(mo == 0, 1.0, 1.0 / SQRT2)
-    sg = np.where(mo >= 0, 1.0, par)[j] * g[j]
-    tg = np.where(mo > 0, -1.0, par)[j] * g[j]
+    sg = (np.where(mo >= 0, 1.0, par) * g)[j]
+    tg = (np.where(mo > 0, -1.0, par) * g)[j]
     f = np.where(m_dst == 0, 1.0, SQRT2)
     IC, IS = _real_index_tables(L)
     dst, src = l_dst * (L + 1) + m_dst, l_src * (L + 1) + np.abs(m_src)
@@ -256,11 +272,22 @@ def _bands_to_real(bands: dict, K: int, lmax: int) -> sp.csr_matrix:
     rows = np.concatenate([rc[cc_], rc[cs], IS[dst[sc]], IS[dst[ss]]])
     cols = np.concatenate([cc[cc_], IS[src[cs]], cc[sc], IS[src[ss]]])
     vals = np.concatenate([(f * sg * a)[cc_], (-f * tg * b)[cs], (-SQRT2 * sg * b)[sc], (-SQRT2 * tg * a)[ss]])
-    n = (L + 1) ** 2
-    out = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
-    out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
-    out.eliminate_zeros()
-    return out
+    return rows, cols, vals
+
+
+def _prune(M: sp.spmatrix) -> sp.spmatrix:
+    """Drop the stored entries below 1e-15 of the largest (round-off of cancellations), in place."""
+    M.data[np.abs(M.data) < 1e-15 * max(1.0, np.abs(M.data).max(initial=0.0))] = 0.0
+    M.eliminate_zeros()
+    return M
+
+
+def _bands_to_real(bands: dict, K: int, lmax: int) -> sp.csr_matrix:
+    """The real-basis matrix (degree ≤ lmax) of a real operator given by its complex bands on degree
+    ≤ K (:func:`_bands_to_entries`); duplicates summed, round-off of cancellations dropped."""
+    rows, cols, vals = _bands_to_entries(bands, K, lmax)
+    n = (int(lmax) + 1) ** 2
+    return _prune(sp.csr_matrix((vals, (rows, cols)), shape=(n, n)))
 
 
 #: n_a = Σ_p T_ap ν_p with ν = (ν₊, ν₋, ν₃):  n₁ = (ν₊ + ν₋)/2,  n₂ = (ν₊ - ν₋)/(2i)
@@ -269,15 +296,16 @@ _NU_OF_N = np.array([[0.5, 0.5, 0.0], [-0.5j, 0.5j, 0.0], [0.0, 0.0, 1.0]])
 _GENERATORS_OF_LADDER = np.array([[0.5j, 0.5j, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0j]])
 
 
-def _quadratic_drift_matrix(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray) -> sp.csr_matrix:
-    """-Σ_j L_j P M_{ω_j} P for ω_j = w0_j + c W1_ja n_a + c² W2_jab n_a n_b (P: degree ≤ lmax), exact.
+def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray, step: int = 1) -> dict:
+    """The complex bands of -Σ_j L_j P M_{ω_j} P for ω_j = w0_j + c W1_ja n_a + c² W2_jab n_a n_b
+    (P: degree ≤ lmax), exact, over the sources of :func:`_source_orders` (tables of degree lmax + 1).
 
     In the complex basis every factor is a band operator with closed-form elements
     (:func:`_band_tables`): with n = Tν (:data:`_NU_OF_N`) and L = VG
     (:data:`_GENERATORS_OF_LADDER`), -Σ_j L_j ω_j = Σ_k G_k Ω_k, Ω_k = -Σ_j V_jk ω_j a
     polynomial of degree 2 in ν.  The products ν_p ν_q are composed on the degrees ≤ lmax + 1,
     so the truncated product P ν_p ν_q P is exact (ν_q raises the degree by at most one) and
-    ν_p ν_q = ν_q ν_p; then one conversion to the real basis (:func:`_bands_to_real`).
+    ν_p ν_q = ν_q ν_p.
     """
     L = int(lmax)
     K = L + 1
@@ -292,27 +320,33 @@ def _quadratic_drift_matrix(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray,
     for p in range(3):
         for q in range(p, 3):
             if np.any(b2[:, p, q] != 0):
-                products[p, q] = _compose(nu[p], {key: _band_view(tab, L) for key, tab in nu[q].items()}, L)
+                products[p, q] = _compose(nu[p], {key: _band_view(tab, L, step=step) for key, tab in nu[q].items()}, L, step=step)
     drift: dict = {}
     for k, ladder in enumerate((jp, jm, mm)):
         omega: dict = {}
         if b0[k] != 0:
-            omega[0, 0] = b0[k] * _band_view(one, L)
+            omega[0, 0] = b0[k] * _band_view(one, L, step=step)
         for p in range(3):
             if b1[k, p] != 0:
                 for key, tab in nu[p].items():
-                    _accumulate(omega, key, b1[k, p] * _band_view(tab, L))
+                    _accumulate(omega, key, b1[k, p] * _band_view(tab, L, step=step))
         for (p, q), bands in products.items():
             if b2[k, p, q] != 0:
                 for key, band in bands.items():
                     _accumulate(omega, key, b2[k, p, q] * band)
-        _compose({(0, (1, -1, 0)[k]): ladder}, omega, L, into=drift)
-    return _bands_to_real(drift, K, L)
+        _compose({(0, (1, -1, 0)[k]): ladder}, omega, L, into=drift, step=step)
+    return drift
 
 
-def _diffusion_bands_matrix(lmax: int, S: np.ndarray) -> sp.csr_matrix:
-    """½ Σ_jk S_jk L_j L_k in the real basis of degree ≤ lmax, from the bands of G_p G_q (L = VG,
-    :data:`_GENERATORS_OF_LADDER`): ½ Σ_pq (VᵀSV)_pq G_p G_q, then :func:`_bands_to_real`."""
+def _quadratic_drift_matrix(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray) -> sp.csr_matrix:
+    """-Σ_j L_j P M_{ω_j} P (:func:`_quadratic_drift_bands`), exact, in the real basis of degree ≤ lmax:
+    one conversion (:func:`_bands_to_real`)."""
+    return _bands_to_real(_quadratic_drift_bands(lmax, c, w0, W1, W2), int(lmax) + 1, lmax)
+
+
+def _diffusion_bands(lmax: int, S: np.ndarray, step: int = 1) -> dict:
+    """The complex bands of ½ Σ_jk S_jk L_j L_k (degree ≤ lmax), from those of G_p G_q (L = VG,
+    :data:`_GENERATORS_OF_LADDER`): ½ Σ_pq (VᵀSV)_pq G_p G_q (tables of degree lmax + 1)."""
     L = int(lmax)
     K = L + 1  # (the tables of the drift; G_p keeps the degree)
     nu, jp, jm, mm, one = _band_tables(K)
@@ -321,11 +355,59 @@ def _diffusion_bands_matrix(lmax: int, S: np.ndarray) -> sp.csr_matrix:
     G = [{(0, 1): jp}, {(0, -1): jm}, {(0, 0): mm}]
     bands: dict = {}
     for q in range(3):
-        inner = {key: _band_view(tab, L) for key, tab in G[q].items()}
+        inner = {key: _band_view(tab, L, step=step) for key, tab in G[q].items()}
         for p in range(3):
             if C[p, q] != 0:
-                _compose(G[p], inner, L, C[p, q], into=bands)
-    return _bands_to_real(bands, K, L)
+                _compose(G[p], inner, L, C[p, q], into=bands, step=step)
+    return bands
+
+
+def _diffusion_bands_matrix(lmax: int, S: np.ndarray) -> sp.csr_matrix:
+    """½ Σ_jk S_jk L_j L_k in the real basis of degree ≤ lmax (:func:`_diffusion_bands`, :func:`_bands_to_real`)."""
+    return _bands_to_real(_diffusion_bands(lmax, S), int(lmax) + 1, lmax)
+
+
+#: the π-rotations about e₁, e₂, e₃ as diagonal matrices R = diag(s), rows s
+_AXIS_SIGNS = np.array([[1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
+
+
+def parity_labels(l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The signs (0: +1, 1: -1) of the real basis functions (l, m, part) under the π-rotations about
+    e₁, e₂, e₃: (l + m + part) mod 2, (l + part) mod 2, m mod 2.
+
+    (About e₃, φ → φ + π multiplies cos mφ and sin mφ by (-1)^m; about e₁, ϑ → π - ϑ and φ → -φ
+    multiply P_l^m(cos ϑ) by (-1)^(l+m) and sin mφ by -1; about e₂, their product.)
+    """
+    return (l + m + part) % 2, (l + part) % 2, m % 2
+
+
+def parity_symmetries(model: Model) -> tuple[bool, bool, bool]:
+    """Whether 𝓛 commutes with the π-rotation R_a about e_a, a = 1, 2, 3, read off the model exactly.
+
+    Proof.  For a rotation R, (R f)(Π) = f(RᵀΠ) and the generators transform as vectors,
+    R L_j R⁻¹ = Σ_k R_kj L_k, while R M_w R⁻¹ = M_{w∘Rᵀ} for a multiplier.  Hence
+
+        R 𝓛 R⁻¹ P = -Σ_k L_k((R ω(RᵀΠ))_k P) + ½ Σ_kl (R S Rᵀ)_kl L_k L_l P,
+
+    so 𝓛 commutes with R when ω is equivariant, R ω(RᵀΠ) = ω(Π), and R S Rᵀ = S.  For
+    R = diag(s) and the polynomial ω_j = w0_j + W1_ja Π_a + W2_jab Π_a Π_b of a quadratic h
+    (:meth:`Model.omega_polynomial`) these are: every coefficient w0_j, W1_ja, W2_jab, S_jk whose
+    sign product s_j, s_j s_a, s_j s_a s_b, s_j s_k is -1 vanishes — tested exactly (== 0), so a
+    symmetry is never claimed on round-off.  The truncation to degree ≤ lmax commutes with
+    rotations, so the Galerkin matrix commutes with R too: it couples no two basis functions of
+    different sign under R (:func:`parity_labels`).  A non-quadratic h: no symmetry is claimed.
+    """
+    poly = model.omega_polynomial()
+    if poly is None:
+        return (False, False, False)
+    w0, W1, W2 = poly
+    S = model.noise.covariance
+    out = []
+    for s in _AXIS_SIGNS:
+        s2 = np.multiply.outer(s, s)
+        out.append(bool(np.all(w0[s < 0] == 0) and np.all(W1[s2 < 0] == 0) and np.all(W2[np.multiply.outer(s2, s) < 0] == 0)
+                        and np.all(S[s2 < 0] == 0)))
+    return tuple(out)  # type: ignore[return-value]
 
 
 #: spectral content of ω above its declared degree (relative) that counts as aliasing
@@ -416,6 +498,55 @@ class FokkerPlanckOperator:
         if extra not in cache:
             cache[extra] = FokkerPlanckOperator(self.model, lmax=self.lmax + extra)
         return cache[extra]
+
+    @cached_property
+    def parity_block(self) -> np.ndarray | None:
+        """Indices (increasing) of the basis functions with the signs of B₀ (all +1) under each
+        π-rotation about a coordinate axis that commutes with 𝓛 (:func:`parity_symmetries`), or None
+        when none does.  The Galerkin matrix maps this span into itself and its complement into the
+        complement (read-only)."""
+        respected = parity_symmetries(self.model)
+        if not any(respected):
+            return None
+        keep = np.ones(self.size, dtype=bool)
+        for ok, label in zip(respected, parity_labels(self.basis.l, self.basis.m, self.basis.part)):
+            if ok:
+                keep &= label == 0
+        block = np.flatnonzero(keep)
+        block.flags.writeable = False
+        return block
+
+    def block_entries(self, order: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The entries of :attr:`matrix` between the basis functions ``order`` (distinct indices),
+        as (rows, cols, vals) at their positions in ``order``, duplicates not summed, without
+        assembling the rest.
+
+        For a quadratic h the bands are converted for the columns of ``order`` only, over the even
+        orders alone when every m in ``order`` is even (:func:`_bands_to_entries`); the values are
+        those of :attr:`matrix` to round-off (sums in another order, no pruning).
+        """
+        order = np.asarray(order, dtype=np.int64)
+        position = np.full(self.size, -1, dtype=np.int64)
+        position[order] = np.arange(order.size)
+        poly = self.model.omega_polynomial()
+        if poly is None:  # a general h: read the assembled matrix
+            G = self.matrix
+            parts = [(np.repeat(np.arange(self.size), np.diff(G.indptr)), G.indices, G.data)]
+        else:
+            step = 2 if not np.any(self.basis.m[order] % 2) else 1
+            L = self.lmax
+            parts = [_bands_to_entries(_quadratic_drift_bands(L, self.model.radius, *poly, step=step), L + 1, L, step)]
+            sigma = self.model.noise.isotropic_sigma
+            if sigma is None:
+                parts.append(_bands_to_entries(_diffusion_bands(L, self.model.noise.covariance, step=step), L + 1, L, step))
+            else:
+                l = self.basis.l[order].astype(float)
+                k = np.flatnonzero(l)
+                parts.append((order[k], order[k], -0.5 * sigma**2 * l[k] * (l[k] + 1)))
+        rows, cols, vals = (np.concatenate(a) for a in zip(*parts))
+        r, c = position[rows], position[cols]
+        ok = (r >= 0) & (c >= 0)
+        return r[ok], c[ok], vals[ok]
 
     @cached_property
     def _gens(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:

@@ -33,7 +33,7 @@ import scipy.sparse.linalg as spla
 from .arguments import real
 from .basis import SpectralLayout
 from .errors import SolverError
-from .operators import FokkerPlanckOperator
+from .operators import FokkerPlanckOperator, _prune
 from .resolution import Resolution, check_resolution
 
 __all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity", "symmetry_block", "truncation_error"]
@@ -205,24 +205,35 @@ def _submatrix(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, position: n
     return sp.csc_matrix((v, (r, c)), shape=(n, n))
 
 
-def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
-    """Solve 𝓛P = 0 with ∫P dA = 1 by one sparse LU of the bordered generator (module docstring).
+@dataclass(frozen=True)
+class _System:
+    """The bordered generator and its couplings, on the working coordinates ``index`` (indices into
+    the layout of degree L, increasing; B₀ first) of the steady state.
 
-    ``exact``: a callable density of points (…, 3) to compare with (optional).
-    ``rtol``: the tolerance of ``converged`` (residual and resolution, see
-    :class:`SteadyStateResult`).  Raises :class:`~fokker_planck.errors.SolverError` when the
-    zero eigenvalue is degenerate (no unique invariant law, e.g. a single noise vector
-    without mixing drift) or the solve gives non-finite numbers.
-    """
-    rtol = real("rtol", rtol, minimum=0.0, strict=True)
-    t0 = time.perf_counter()
-    basis = operator.basis
-    # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
-    # couples to the degrees that the truncation drops (the estimate of the truncation error below).
-    # The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
-    # order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.
-    L, K = operator.lmax, operator.lmax + TRUNCATION_PROBE_DEGREES
-    GK = operator.extended(TRUNCATION_PROBE_DEGREES).matrix
+    ``sub``: the positions (in the working coordinates) of the unknowns factored, B₀ first;
+    ``A``: 𝓛 + e₀e₀ᵀ on them (csc); ``residual(x)``: ‖𝓛x‖ over the working coordinates (x on
+    them); ``Ghh``, ``Ghl``, ``Glh``: the blocks of the generator at degree L + 2 between the
+    degrees above L and the working coordinates (:func:`truncation_error`); ``nnz``: the stored
+    entries of 𝓛 among the working coordinates."""
+
+    index: np.ndarray
+    sub: np.ndarray
+    A: sp.csc_matrix
+    residual: object
+    Ghh: sp.spmatrix
+    Ghl: object
+    Glh: object
+    nnz: int
+
+
+def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _System:
+    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree L + 2.
+
+    The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
+    order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.  The
+    symmetry block of B₀ (:func:`symmetry_block`, from the stored entries) is factored when the
+    noise has rank ≥ 2."""
+    L = operator.lmax
     n, nK = operator.size, GK.shape[0]
     layout_K = SpectralLayout(K)
     lo = layout_K.restriction(L)
@@ -240,36 +251,108 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     kept = np.arange(n) if block is None else block
     position = np.full(nK, -1)
     position[lo[kept]] = np.arange(kept.size)
-    Ab = _submatrix(rows, cols, vals, position, kept.size, extra=(0, 0, 1.0))
-    rhs = np.zeros(kept.size)
-    rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))  # B₀ is the first of the block
-    lu = factor_deflated(operator, Ab)
-    x = np.zeros(n)
-    x[kept] = lu.solve(rhs)
-    if not np.all(np.isfinite(x)):
-        raise SolverError(_singular_message(operator))
-    if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, Ab):
-        raise SolverError(_singular_message(operator))
-    xK = np.zeros(nK)
-    xK[lo] = x
-    res = float(np.linalg.norm((GK @ xK)[lo]) / np.linalg.norm(x))  # ‖𝓛P‖/‖P‖ in L²(dA)
 
-    def solve(v: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(v)
-        out[kept] = lu.solve(v[kept])
-        return out
+    def residual(x: np.ndarray) -> float:
+        xK = np.zeros(nK)
+        xK[lo] = x
+        return float(np.linalg.norm((GK @ xK)[lo]))
 
     to_high = np.full(nK, -1)
     to_high[hi] = np.arange(hi.size)
-    Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
-    truncation = truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve)
+    return _System(index=np.arange(n), sub=kept, A=_submatrix(rows, cols, vals, position, kept.size, extra=(0, 0, 1.0)),
+                   residual=residual, Ghh=_submatrix(rows, cols, vals, to_high, hi.size),
+                   Ghl=_Coupling(GK, hi, lo), Glh=_Coupling(GK, lo, hi), nnz=int(np.count_nonzero(in_low)))
+
+
+def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, block_K: np.ndarray) -> _System:
+    """The system on the parity block of B₀ (:attr:`FokkerPlanckOperator.parity_block` of the
+    generator at degree L + 2, ``ext``), assembled for that block alone (module docstring).
+
+    The block's basis functions are numbered degrees ≤ L first (both in increasing layout order),
+    so its generator G_b (csc, duplicates summed, round-off of cancellations dropped) has the
+    blocks [[G_ll, G_lh], [G_hl, G_hh]]; e₀e₀ᵀ is added to it (row 0 of 𝓛 is zero), which only
+    A = G_ll + e₀e₀ᵀ sees: the residual subtracts it again.  Within the block, the stored entries
+    may respect the order m too (a model symmetric about e₃): then only the block of B₀'s m is
+    factored (:func:`_block_of`)."""
+    L = operator.lmax
+    lK = ext.basis.l[block_K]
+    low = lK <= L
+    order = np.concatenate([block_K[low], block_K[~low]])
+    nl, nb = int(np.count_nonzero(low)), order.size
+    l, m, part = (a[order[:nl]] for a in (ext.basis.l, ext.basis.m, ext.basis.part))
+    index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
+    r, c, v = ext.block_entries(order)
+    G = sp.csc_matrix((np.concatenate([v, [1.0]]), (np.concatenate([r, [0]]), np.concatenate([c, [0]]))), shape=(nb, nb))
+    _prune(G)
+    rows, cols = G.indices, np.repeat(np.arange(nb), np.diff(G.indptr))
+    in_low = (rows < nl) & (cols < nl)
+    sub = _block_of(_symmetry_labels(l, m, part), rows[in_low], cols[in_low])
+    if sub is None:
+        sub = np.arange(nl)
+        A = G[:nl, :nl]
+    else:
+        position = np.full(nb, -1)
+        position[sub] = np.arange(sub.size)
+        A = _submatrix(rows, cols, G.data, position, sub.size)
+
+    def residual(x: np.ndarray) -> float:
+        z = np.zeros(nb)
+        z[:nl] = x
+        y = (G @ z)[:nl]
+        y[0] -= x[0]  # the e₀e₀ᵀ added above
+        return float(np.linalg.norm(y))
+
+    hi, lo = np.arange(nl, nb), np.arange(nl)
+    nnz = int(np.count_nonzero(in_low)) - 1  # (the e₀e₀ᵀ entry is not the generator's: row 0 of 𝓛 stores nothing)
+    return _System(index=index, sub=sub, A=A, residual=residual, Ghh=G[nl:, nl:], Ghl=_Coupling(G, hi, lo), Glh=_Coupling(G, lo, hi), nnz=nnz)
+
+
+def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
+    """Solve 𝓛P = 0 with ∫P dA = 1 by one sparse LU of the bordered generator (module docstring).
+
+    ``exact``: a callable density of points (…, 3) to compare with (optional).
+    ``rtol``: the tolerance of ``converged`` (residual and resolution, see
+    :class:`SteadyStateResult`).  Raises :class:`~fokker_planck.errors.SolverError` when the
+    zero eigenvalue is degenerate (no unique invariant law, e.g. a single noise vector
+    without mixing drift) or the solve gives non-finite numbers.
+    """
+    rtol = real("rtol", rtol, minimum=0.0, strict=True)
+    t0 = time.perf_counter()
+    basis = operator.basis
+    # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
+    # couples to the degrees that the truncation drops (the estimate of the truncation error below)
+    L = operator.lmax
+    ext = operator.extended(TRUNCATION_PROBE_DEGREES)
+    n = operator.size
+    parity = ext.parity_block if operator.model.noise.rank >= 2 else None
+    system = _full_system(operator, ext.matrix, ext.lmax) if parity is None else _parity_system(operator, ext, parity)
+    sub, Ab = system.sub, system.A
+    rhs = np.zeros(sub.size)
+    rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))  # B₀ is the first of the block
+    lu = factor_deflated(operator, Ab)
+    xw = np.zeros(system.index.size)  # x on the working coordinates
+    xw[sub] = lu.solve(rhs)
+    if not np.all(np.isfinite(xw)):
+        raise SolverError(_singular_message(operator))
+    if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, Ab):
+        raise SolverError(_singular_message(operator))
+    x = np.zeros(n)
+    x[system.index] = xw
+    res = system.residual(xw) / float(np.linalg.norm(xw))  # ‖𝓛P‖/‖P‖ in L²(dA)
+
+    def solve(v: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(v)
+        out[sub] = lu.solve(v[sub])
+        return out
+
+    truncation = truncation_error(system.Ghh, system.Ghl, system.Glh, xw, solve)
     P = basis.grid_values(x)  # the grid of the basis, without planning SHTns
     err = None
     if exact is not None:
         Pe = exact(basis.points)
         err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
-    sensitivity = rounding_sensitivity(lu, Ab, x[kept])
+    sensitivity = rounding_sensitivity(lu, Ab, xw[sub])
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
@@ -295,7 +378,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         lmax=operator.lmax,
         tolerance=rtol,
         wall_time_s=wall,
-        counters={"unknowns": operator.size, "factored_unknowns": operator.size if block is None else int(block.size), "matrix_nnz": int(np.count_nonzero(in_low)),
+        counters={"unknowns": operator.size, "factored_unknowns": int(sub.size), "matrix_nnz": system.nnz,
                   "lu_nnz": int(lu.L.nnz + lu.U.nnz), "rounding_sensitivity": sensitivity, "truncation_error": truncation},
         message="sparse LU of the generator with the mass constraint; "
         + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, truncation error {truncation:.2g} and rounding sensitivity {sensitivity:.2g} within {rtol:g}"
