@@ -177,13 +177,81 @@ def _least_energy(hamiltonian: Hamiltonian, starts: np.ndarray, radius: float, *
     return best
 
 
+#: the relative error bound below which the polynomial rule gives the Gibbs normaliser (far below round-off)
+_POLY_Z_BOUND = 1e-18
+#: the largest n tried for it (a rule exact to degree 2n - 1, 4n² nodes); beyond, the adaptive cubature is cheaper
+_POLY_Z_MAX_ORDER = 64
+
+
+def _polynomial_rule(degree: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M, 3) and positive area weights (M,) on S²_c exact for spherical polynomials of degree ≤ ``degree`` = D.
+
+    Clenshaw–Curtis in z = cos ϑ (N = D + 1 nodes cos(kπ/D), weights in closed form, to
+    round-off) times the trapezoid rule in φ (D + 1 nodes).  The trapezoid integrates e^{imφ}
+    exactly for |m| ≤ D (to 0 for m ≠ 0); what is left of a harmonic of even order m ≤ D is
+    (1 - z²)^{m/2} times a polynomial, of degree ≤ D in z, which Clenshaw–Curtis integrates exactly.
+    """
+    D = max(int(degree), 1)
+    k = np.arange(D + 1)
+    theta = k * (math.pi / D)
+    j = np.arange(1, D // 2 + 1)
+    b = np.where(2 * j == D, 1.0, 2.0) / (4.0 * j * j - 1.0)
+    wz = (1.0 - b @ np.cos(2.0 * np.outer(j, theta))) * np.where((k == 0) | (k == D), 1.0, 2.0) / D
+    z, st = np.cos(theta), np.sin(theta)
+    phi = (2.0 * math.pi / (D + 1)) * np.arange(D + 1)
+    pts = np.empty((D + 1, D + 1, 3))
+    pts[..., 0] = np.outer(st, np.cos(phi))
+    pts[..., 1] = np.outer(st, np.sin(phi))
+    pts[..., 2] = z[:, None]
+    wts = np.repeat(wz * (2.0 * math.pi / (D + 1)) * radius**2, D + 1)
+    return radius * pts.reshape(-1, 3), wts
+
+
+def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float) -> tuple[float, float, int] | None:
+    """(h_lo, log ∫ exp(-β(h - h_lo)) dA, nodes) by one rule of :func:`_polynomial_rule`, when a quadratic
+    h is smooth enough against 1/β for it to be exact to round-off; else None.
+
+    With h = ½Π·AΠ + b·Π on S²_c, h ∈ [h_lo, h_hi] = [½c²λ_min - c|b|, ½c²λ_max + c|b|].  Put
+    h_c = (h_lo + h_hi)/2, t = β(h_hi - h_lo)/2 and g = -β(h - h_c), |g| ≤ t.  A rule exact to
+    degree 2n - 1 with positive weights of sum 4πc² integrates the terms g^k/k!, k < n, of e^g
+    exactly (g^k has degree ≤ 2k); the rest, of sup ≤ Σ_{k≥n} t^k/k! ≤ e^t tⁿ/n!, errs by at
+    most twice 4πc² times that, against ∫e^g dA ≥ 4πc² e^{-t}: relative error ≤ 2 e^{2t} tⁿ/n!.
+    The least n with a bound ≤ 1e-18 is used (none above n = 64).
+    """
+    qf = hamiltonian.quadratic_form()
+    if qf is None:
+        return None
+    A, b = (np.asarray(q, dtype=float) for q in qf)
+    lam = np.linalg.eigvalsh(A)
+    c = float(radius)
+    reach = c * math.sqrt(float(b @ b))
+    h_lo, h_hi = 0.5 * c * c * float(lam[0]) - reach, 0.5 * c * c * float(lam[-1]) + reach
+    t = 0.5 * beta * (h_hi - h_lo)
+    if not math.isfinite(t):
+        return None
+    log_term = math.log(2.0) + 2.0 * t  # log of 2 e^{2t} tⁿ/n!, from n = 0
+    for n in range(1, _POLY_Z_MAX_ORDER + 1):
+        log_term += math.log(t / n) if t > 0 else -math.inf
+        if log_term <= math.log(_POLY_Z_BOUND):
+            break
+    else:
+        return None
+    pts, wts = _polynomial_rule(2 * n - 1, c)
+    z = float(np.sum(wts * np.exp(-beta * (hamiltonian.value(pts) - h_lo))))
+    if not (math.isfinite(z) and z > 0):
+        return None
+    return h_lo, math.log(z), int(wts.size)
+
+
 @dataclass(frozen=True)
 class GibbsDensity:
     """P(Π) = exp(-β h(Π))/Z on S²_c,  Z = ∫ exp(-βh) dA, normalised against the area element.
 
-    Z is computed when first needed (:attr:`log_z`), by :func:`adaptive_sphere_cubature` of
-    exp(-β(h - h₀)) (h₀ the least h seen on a first grid, so nothing overflows): exact to
-    round-off for peaked laws too (β up to 1000 and beyond), in milliseconds.
+    Z is computed when first needed (:attr:`log_z`): for a quadratic h of moderate β·(range of h),
+    by one polynomial rule with an error bound below round-off (:func:`_polynomial_normaliser`, a fraction
+    of a millisecond); otherwise by :func:`adaptive_sphere_cubature` of exp(-β(h - h₀)) (h₀ the
+    least h seen on a first grid, so nothing overflows): exact to round-off for peaked laws too
+    (β up to 1000 and beyond), in milliseconds.
     """
 
     hamiltonian: Hamiltonian
@@ -224,19 +292,31 @@ class GibbsDensity:
             )
         return h0, math.log(z), p, w, levels
 
+    @cached_property
+    def _normaliser(self) -> tuple[float, float, int, str]:
+        """(h_shift, log Z, nodes, how): one polynomial rule where it is exact to round-off
+        (:func:`_polynomial_normaliser`: a quadratic h with β·(range of h) moderate), else the
+        adaptive cubature."""
+        fast = _polynomial_normaliser(self.hamiltonian, self.beta, self.radius)
+        if fast is not None:
+            return fast + (f"polynomial rule, {fast[2]} nodes, round-off",)
+        h0, log_z, _, w, _ = self._cubature
+        return h0, log_z, int(w.size), f"adaptive cubature, {w.size} nodes, round-off"
+
     @property
     def h_shift(self) -> float:
-        return self._cubature[0]
+        """The shift of h in the normaliser (at or below the least h, so nothing overflows)."""
+        return self._normaliser[0]
 
     @property
     def log_z(self) -> float:
         """log ∫ exp(-β(h - h_shift)) dA."""
-        return self._cubature[1]
+        return self._normaliser[1]
 
     @property
     def quadrature_nodes(self) -> int:
-        """Number of cubature nodes the normaliser used."""
-        return int(self._cubature[3].size)
+        """Number of nodes the normaliser used."""
+        return self._normaliser[2]
 
     def __call__(self, Pi: np.ndarray) -> np.ndarray:
         """Density values at points Π (..., 3) on the orbit."""
@@ -247,13 +327,13 @@ class GibbsDensity:
         return self.beta == 0.0
 
     def expectation(self, f: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
-        """∫ f P dA on the cubature nodes of the normaliser (f smooth, maps (M, 3) → (M, ...))."""
+        """∫ f P dA on the nodes of the adaptive cubature of exp(-βh) (f smooth, maps (M, 3) → (M, ...))."""
         _, _, pts, w, _ = self._cubature
         vals = np.asarray(f(pts))
         return np.tensordot(w * self(pts), vals, axes=(0, 0))
 
     def describe(self) -> dict:
-        return {"law": "uniform" if self.is_uniform else "gibbs", "beta": self.beta, "log_Z": self.log_z - self.beta * self.h_shift, "normaliser": f"adaptive cubature, {self.quadrature_nodes} nodes, round-off"}
+        return {"law": "uniform" if self.is_uniform else "gibbs", "beta": self.beta, "log_Z": self.log_z - self.beta * self.h_shift, "normaliser": self._normaliser[3]}
 
 
 def exact_invariant_density(model: Model) -> GibbsDensity | None:
