@@ -226,10 +226,13 @@ class SphereBasis:
     @cached_property
     def unit_points(self) -> np.ndarray:
         """Unit vectors n of the grid nodes, shape (nlat, nphi, 3)."""
-        ct = self.cos_theta[:, None]
+        ct = self.cos_theta
         st = np.sqrt(1.0 - ct**2)
-        ph = self.phi[None, :]
-        return np.stack(np.broadcast_arrays(st * np.cos(ph), st * np.sin(ph), ct), axis=-1)
+        out = np.empty((self.nlat, self.nphi, 3))
+        np.multiply.outer(st, np.cos(self.phi), out=out[..., 0])
+        np.multiply.outer(st, np.sin(self.phi), out=out[..., 1])
+        out[..., 2] = ct[:, None]
+        return out
 
     @cached_property
     def points(self) -> np.ndarray:

@@ -401,13 +401,12 @@ def parity_symmetries(model: Model) -> tuple[bool, bool, bool]:
     if poly is None:
         return (False, False, False)
     w0, W1, W2 = poly
-    S = model.noise.covariance
-    out = []
-    for s in _AXIS_SIGNS:
-        s2 = np.multiply.outer(s, s)
-        out.append(bool(np.all(w0[s < 0] == 0) and np.all(W1[s2 < 0] == 0) and np.all(W2[np.multiply.outer(s2, s) < 0] == 0)
-                        and np.all(S[s2 < 0] == 0)))
-    return tuple(out)  # type: ignore[return-value]
+    s = _AXIS_SIGNS  # (axis, j)
+    s2 = s[:, :, None] * s[:, None, :]
+    odd = ((s < 0) & (w0 != 0)).any(axis=1)  # a coefficient of sign product -1 that does not vanish
+    odd |= ((s2 < 0) & ((W1 != 0) | (model.noise.covariance != 0))).any(axis=(1, 2))
+    odd |= ((s2[:, :, :, None] * s[:, None, None, :] < 0) & (W2 != 0)).any(axis=(1, 2, 3))
+    return tuple(bool(not o) for o in odd)  # type: ignore[return-value]
 
 
 #: spectral content of ω above its declared degree (relative) that counts as aliasing

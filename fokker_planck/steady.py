@@ -29,11 +29,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
 
 from .arguments import real
 from .basis import SpectralLayout
 from .errors import SolverError
-from .operators import FokkerPlanckOperator, _prune
+from .operators import FokkerPlanckOperator
 from .resolution import Resolution, check_resolution
 
 __all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity", "symmetry_block", "truncation_error"]
@@ -95,12 +96,16 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
     pattern of |A||x|, a slow mode that symmetry decouples from the solution (the odd mode
     between two symmetric wells) is not excited, as it is not by the LU's own rounding.
     """
+    return _sensitivity(lu.solve, abs(A) @ np.abs(x), x, draws=draws)
+
+
+def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
+    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹) and ax = |A||x|."""
     rng = np.random.default_rng(0)
-    ax = abs(A) @ np.abs(x)
     worst = 0.0
     for _ in range(draws):
         delta = ROUNDING_FACTOR * np.finfo(float).eps * rng.choice([-1.0, 1.0], size=x.size) * ax
-        worst = max(worst, float(np.linalg.norm(lu.solve(delta)) / np.linalg.norm(x)))
+        worst = max(worst, float(np.linalg.norm(solve(delta)) / np.linalg.norm(x)))
     return worst
 
 
@@ -120,9 +125,15 @@ def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
     if Ghh.shape[0] == 0:
         return 0.0
     try:
-        y = -spla.splu(sp.csc_matrix(Ghh), permc_spec="COLAMD").solve(Ghl @ x)
+        solve_hh = spla.splu(sp.csc_matrix(Ghh), permc_spec="COLAMD").solve
     except RuntimeError:
         return math.inf
+    return _truncation(solve_hh, Ghl, Glh, x, solve)
+
+
+def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve) -> float:
+    """:func:`truncation_error` from ``solve_hh`` (applies G_hh⁻¹)."""
+    y = -solve_hh(Ghl @ x)
     delta = solve(-(Glh @ y))
     est = math.sqrt(float(np.sum(delta**2) + np.sum(y**2))) / float(np.linalg.norm(x))
     return est if math.isfinite(est) else math.inf
@@ -207,27 +218,28 @@ def _submatrix(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, position: n
 
 @dataclass(frozen=True)
 class _System:
-    """The bordered generator and its couplings, on the working coordinates ``index`` (indices into
-    the layout of degree L, increasing; B₀ first) of the steady state.
+    """The factored bordered generator and its checks, on the working coordinates ``index``
+    (indices into the layout of degree L, increasing, B₀ first) of the steady state.
 
     ``sub``: the positions (in the working coordinates) of the unknowns factored, B₀ first;
-    ``A``: 𝓛 + e₀e₀ᵀ on them (csc); ``residual(x)``: ‖𝓛x‖ over the working coordinates (x on
-    them); ``Ghh``, ``Ghl``, ``Glh``: the blocks of the generator at degree L + 2 between the
-    degrees above L and the working coordinates (:func:`truncation_error`); ``nnz``: the stored
-    entries of 𝓛 among the working coordinates."""
+    ``lu``: the factor of A = 𝓛 + e₀e₀ᵀ on them (``solve``); ``A``: A as a sparse matrix where it
+    exists (the full system); ``abs_times(v)``: |A| v; ``residual(x)``: ‖𝓛x‖ over the working
+    coordinates (x on them); ``truncation(x, solve)``: :func:`truncation_error`; ``nnz`` and
+    ``lu_nnz``: the stored entries of 𝓛 among the working coordinates and of the factors."""
 
     index: np.ndarray
     sub: np.ndarray
-    A: sp.csc_matrix
+    lu: object
+    A: sp.spmatrix | None
+    abs_times: object
     residual: object
-    Ghh: sp.spmatrix
-    Ghl: object
-    Glh: object
+    truncation: object
     nnz: int
+    lu_nnz: int
 
 
 def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _System:
-    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree L + 2.
+    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree K = L + 2.
 
     The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
     order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.  The
@@ -251,6 +263,8 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     kept = np.arange(n) if block is None else block
     position = np.full(nK, -1)
     position[lo[kept]] = np.arange(kept.size)
+    A = _submatrix(rows, cols, vals, position, kept.size, extra=(0, 0, 1.0))
+    lu = factor_deflated(operator, A)
 
     def residual(x: np.ndarray) -> float:
         xK = np.zeros(nK)
@@ -259,9 +273,96 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
 
     to_high = np.full(nK, -1)
     to_high[hi] = np.arange(hi.size)
-    return _System(index=np.arange(n), sub=kept, A=_submatrix(rows, cols, vals, position, kept.size, extra=(0, 0, 1.0)),
-                   residual=residual, Ghh=_submatrix(rows, cols, vals, to_high, hi.size),
-                   Ghl=_Coupling(GK, hi, lo), Glh=_Coupling(GK, lo, hi), nnz=int(np.count_nonzero(in_low)))
+    Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
+    return _System(index=np.arange(n), sub=kept, lu=lu, A=A, abs_times=lambda v: abs(A) @ v, residual=residual,
+                   truncation=lambda x, solve: truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve),
+                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz))
+
+
+class _Entries:
+    """A sparse (n_rows, n_cols) matrix as its entries (rows, cols, vals), no two at one place:
+    ``@`` and |·| ``@`` by bincount (no sparse-matrix object)."""
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, shape: tuple[int, int]) -> None:
+        self.rows, self.cols, self.vals, self.shape = rows, cols, vals, shape
+
+    def __matmul__(self, v: np.ndarray) -> np.ndarray:
+        return np.bincount(self.rows, weights=self.vals * v[self.cols], minlength=self.shape[0])
+
+    def abs_times(self, v: np.ndarray) -> np.ndarray:
+        return np.bincount(self.rows, weights=np.abs(self.vals) * v[self.cols], minlength=self.shape[0])
+
+    def part(self, rows: slice, cols: slice) -> "_Entries":
+        """The entries in the index ranges ``rows`` × ``cols`` (slices with start and stop), shifted to them."""
+        ok = (self.rows >= rows.start) & (self.rows < rows.stop) & (self.cols >= cols.start) & (self.cols < cols.stop)
+        return _Entries(self.rows[ok] - rows.start, self.cols[ok] - cols.start, self.vals[ok], (rows.stop - rows.start, cols.stop - cols.start))
+
+
+def _summed(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int) -> _Entries:
+    """Entries of an n × n matrix with duplicates summed and the round-off of cancellations
+    (below 1e-15 of the largest, as :func:`fokker_planck.operators._prune`) dropped."""
+    key = rows * n + cols
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    v = np.add.reduceat(vals[order], first) if first.size else vals[:0]
+    k = key[first]
+    keep = np.abs(v) >= 1e-15 * max(1.0, float(np.abs(v).max(initial=0.0)))
+    k, v = k[keep], v[keep]
+    return _Entries(k // n, k % n, v, (n, n))
+
+
+#: the band LU (LAPACK gbtrf) is used while its work n·kl·(kl + ku) stays below this; else SuperLU
+BAND_WORK_LIMIT = 2.5e7
+
+
+class _BandLU:
+    """LU with partial pivoting (LAPACK gbtrf) of a sparse matrix, in an ordering ``perm`` of its
+    unknowns (perm[i]: the unknown in place i) that makes it banded; ``solve`` as SuperLU's."""
+
+    def __init__(self, E: _Entries, perm: np.ndarray, kl: int, ku: int) -> None:
+        n = E.shape[0]
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        r, c = inv[E.rows], inv[E.cols]
+        ab = np.zeros((2 * kl + ku + 1, n), order="F")
+        ab[kl + ku + r - c, c] = E.vals
+        self.lub, self.piv, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
+        if info < 0:
+            raise AssertionError(f"LAPACK dgbtrf: argument {-info} is invalid")
+        self.singular = info > 0  # U has an exact zero on its diagonal
+        self.perm, self.kl, self.ku, self.shape = perm, kl, ku, (n, n)
+        self.nnz = int(np.count_nonzero(self.lub))
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        xb, info = lapack.dgbtrs(self.lub, self.kl, self.ku, b[self.perm], self.piv)
+        x = np.empty_like(xb)
+        x[self.perm] = xb
+        return x
+
+
+def _factor(E: _Entries, l: np.ndarray, m: np.ndarray, part: np.ndarray):
+    """A factor of the square matrix E (unknowns labelled (l, m, part)) with ``solve``, or None when
+    it is exactly singular: the band LU in the order (m, l, part) — the generator couples only
+    nearby orders, so the bandwidth is about one order's worth of unknowns — when that is cheap
+    (:data:`BAND_WORK_LIMIT`), else SuperLU (COLAMD)."""
+    n = E.shape[0]
+    perm = np.lexsort((part, l, m))
+    inv = np.empty(n, dtype=np.int64)
+    inv[perm] = np.arange(n)
+    d = inv[E.rows] - inv[E.cols]
+    kl, ku = int(max(d.max(initial=0), 0)), int(max(-d.min(initial=0), 0))
+    if n * kl * (kl + ku) <= BAND_WORK_LIMIT:
+        lu = _BandLU(E, perm, kl, ku)
+        return None if lu.singular else lu
+    try:
+        lu = spla.splu(sp.csc_matrix((E.vals, (E.rows, E.cols)), shape=E.shape), permc_spec="COLAMD")
+    except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+        if "singular" in str(exc).lower():
+            return None
+        raise
+    lu.nnz_factors = int(lu.L.nnz + lu.U.nnz)
+    return lu
 
 
 def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, block_K: np.ndarray) -> _System:
@@ -269,42 +370,46 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     generator at degree L + 2, ``ext``), assembled for that block alone (module docstring).
 
     The block's basis functions are numbered degrees ≤ L first (both in increasing layout order),
-    so its generator G_b (csc, duplicates summed, round-off of cancellations dropped) has the
-    blocks [[G_ll, G_lh], [G_hl, G_hh]]; e₀e₀ᵀ is added to it (row 0 of 𝓛 is zero), which only
-    A = G_ll + e₀e₀ᵀ sees: the residual subtracts it again.  Within the block, the stored entries
-    may respect the order m too (a model symmetric about e₃): then only the block of B₀'s m is
-    factored (:func:`_block_of`)."""
+    so its generator G_b (duplicates summed, round-off of cancellations dropped) has the blocks
+    [[G_ll, G_lh], [G_hl, G_hh]] and A = G_ll + e₀e₀ᵀ.  Within the block, the stored entries may
+    respect the order m too (a model symmetric about e₃): then only the block of B₀'s m is
+    factored (:func:`_block_of`).  The factors: :func:`_factor`."""
     L = operator.lmax
     lK = ext.basis.l[block_K]
     low = lK <= L
     order = np.concatenate([block_K[low], block_K[~low]])
     nl, nb = int(np.count_nonzero(low)), order.size
-    l, m, part = (a[order[:nl]] for a in (ext.basis.l, ext.basis.m, ext.basis.part))
+    lab = [a[order] for a in (ext.basis.l, ext.basis.m, ext.basis.part)]
+    l, m, part = (a[:nl] for a in lab)
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
-    r, c, v = ext.block_entries(order)
-    G = sp.csc_matrix((np.concatenate([v, [1.0]]), (np.concatenate([r, [0]]), np.concatenate([c, [0]]))), shape=(nb, nb))
-    _prune(G)
-    rows, cols = G.indices, np.repeat(np.arange(nb), np.diff(G.indptr))
-    in_low = (rows < nl) & (cols < nl)
-    sub = _block_of(_symmetry_labels(l, m, part), rows[in_low], cols[in_low])
+    G = _summed(*ext.block_entries(order), nb)
+    low_rows, low_cols = slice(0, nl), slice(nl, nb)
+    Gll, Ghh = G.part(low_rows, low_rows), G.part(low_cols, low_cols)
+    Ghl, Glh = G.part(low_cols, low_rows), G.part(low_rows, low_cols)
+    sub = _block_of(_symmetry_labels(l, m, part), Gll.rows, Gll.cols)
     if sub is None:
         sub = np.arange(nl)
-        A = G[:nl, :nl]
+        r, c, v = Gll.rows, Gll.cols, Gll.vals
     else:
-        position = np.full(nb, -1)
+        position = np.full(nl, -1)
         position[sub] = np.arange(sub.size)
-        A = _submatrix(rows, cols, G.data, position, sub.size)
+        r, c = position[Gll.rows], position[Gll.cols]
+        ok = (r >= 0) & (c >= 0)
+        r, c, v = r[ok], c[ok], Gll.vals[ok]
+    # A = 𝓛 + e₀e₀ᵀ: row 0 of the generator stores nothing (every term is a rotation generator applied to something)
+    A = _Entries(np.concatenate([r, [0]]), np.concatenate([c, [0]]), np.concatenate([v, [1.0]]), (sub.size, sub.size))
+    lu = _factor(A, l[sub], m[sub], part[sub])
+    if lu is None:
+        raise SolverError(_singular_message(operator))
 
-    def residual(x: np.ndarray) -> float:
-        z = np.zeros(nb)
-        z[:nl] = x
-        y = (G @ z)[:nl]
-        y[0] -= x[0]  # the e₀e₀ᵀ added above
-        return float(np.linalg.norm(y))
+    def truncation(x: np.ndarray, solve) -> float:
+        if nb == nl:
+            return 0.0
+        lu_hh = _factor(Ghh, *(a[nl:] for a in lab))
+        return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve)
 
-    hi, lo = np.arange(nl, nb), np.arange(nl)
-    nnz = int(np.count_nonzero(in_low)) - 1  # (the e₀e₀ᵀ entry is not the generator's: row 0 of 𝓛 stores nothing)
-    return _System(index=index, sub=sub, A=A, residual=residual, Ghh=G[nl:, nl:], Ghl=_Coupling(G, hi, lo), Glh=_Coupling(G, lo, hi), nnz=nnz)
+    return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: float(np.linalg.norm(Gll @ x)),
+                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz if isinstance(lu, _BandLU) else lu.nnz_factors)
 
 
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
@@ -326,15 +431,14 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     n = operator.size
     parity = ext.parity_block if operator.model.noise.rank >= 2 else None
     system = _full_system(operator, ext.matrix, ext.lmax) if parity is None else _parity_system(operator, ext, parity)
-    sub, Ab = system.sub, system.A
+    sub, lu = system.sub, system.lu
     rhs = np.zeros(sub.size)
     rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))  # B₀ is the first of the block
-    lu = factor_deflated(operator, Ab)
     xw = np.zeros(system.index.size)  # x on the working coordinates
     xw[sub] = lu.solve(rhs)
     if not np.all(np.isfinite(xw)):
         raise SolverError(_singular_message(operator))
-    if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, Ab):
+    if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, system.A):
         raise SolverError(_singular_message(operator))
     x = np.zeros(n)
     x[system.index] = xw
@@ -345,14 +449,14 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         out[sub] = lu.solve(v[sub])
         return out
 
-    truncation = truncation_error(system.Ghh, system.Ghl, system.Glh, xw, solve)
+    truncation = system.truncation(xw, solve)
     P = basis.grid_values(x)  # the grid of the basis, without planning SHTns
     err = None
     if exact is not None:
         Pe = exact(basis.points)
         err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
-    sensitivity = rounding_sensitivity(lu, Ab, xw[sub])
+    sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
@@ -379,7 +483,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         tolerance=rtol,
         wall_time_s=wall,
         counters={"unknowns": operator.size, "factored_unknowns": int(sub.size), "matrix_nnz": system.nnz,
-                  "lu_nnz": int(lu.L.nnz + lu.U.nnz), "rounding_sensitivity": sensitivity, "truncation_error": truncation},
+                  "lu_nnz": system.lu_nnz, "rounding_sensitivity": sensitivity, "truncation_error": truncation},
         message="sparse LU of the generator with the mass constraint; "
         + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, truncation error {truncation:.2g} and rounding sensitivity {sensitivity:.2g} within {rtol:g}"
            if converged else "; ".join(problems)),
