@@ -70,23 +70,21 @@ def gauss_legendre_nodes(n: int) -> np.ndarray:
     """The n Gauss–Legendre nodes cos ϑ_j, descending (SHTns' order), n even; read-only.
 
     Newton's iteration on P_n(cos ϑ) in the angle ϑ, from Tricomi's asymptotic guess, on the
-    northern half (the rule is symmetric); P_n by Reinsch's form of the recurrence in
-    u = 1 - cos ϑ, accurate near the poles.  They agree with SHTns' nodes to an ulp, and
-    cost no SHTns planning.
+    northern half (the rule is symmetric); P_n and P_{n-1} by :func:`scipy.special.eval_legendre`
+    (the three-term recurrence, compiled).  They agree with SHTns' nodes to an ulp, and cost no
+    SHTns planning.
     """
+    from scipy.special import eval_legendre  # (loaded with the solvers; not at import)
+
     n = int(n)
     k = np.arange(1, n // 2 + 1)
     th = math.pi * (4 * k - 1) / (4 * n + 2)
     th = th + (n - 1) / (8.0 * n**3) / np.tan(th)  # cos θ₀ (1 - (n-1)/(8n³)) to first order in θ
     for _ in range(20):
-        u = 2.0 * np.sin(0.5 * th) ** 2
-        p, d = 1.0 - u, -u  # P_1 and D_1 = P_1 - P_0
-        for j in range(2, n + 1):
-            d = ((j - 1) * d - (2 * j - 1) * u * p) / j  # D_j = P_j - P_{j-1}
-            p = p + d
-        x = 1.0 - u
+        x = np.cos(th)
+        p, q = eval_legendre(n, x), eval_legendre(n - 1, x)
         # dP_n/dθ = -sin θ P_n'(x) = -n (P_{n-1} - x P_n) / sin θ
-        step = p * np.sin(th) / (n * ((p - d) - x * p))
+        step = p * np.sin(th) / (n * (q - x * p))
         th = th + step
         if np.max(np.abs(step)) < 1e-10:  # quadratic convergence: the next step is below round-off
             break
@@ -207,9 +205,9 @@ class SphereBasis:
     def grid_values(self, x: np.ndarray) -> np.ndarray:
         """The values :meth:`synthesis` gives (to round-off), computed without SHTns.
 
-        For one or a few fields this is cheaper than planning the transform: the normalised
-        associated Legendre functions by their recurrence in l (all orders at once) on the
-        Gauss latitudes, then a real FFT in φ (see :func:`_grid_synthesis`).
+        For one or a few fields this is cheaper than planning the transform: Clenshaw's
+        recurrence in l for all orders at once on the Gauss latitudes, then one matrix product
+        with the cosines and sines in φ (see :func:`_grid_synthesis`).
         """
         return _grid_synthesis(self.check_coefficients(x), self.lmax, self.cos_theta, self.nphi)
 
@@ -295,40 +293,67 @@ def _legendre_recurrence(lmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return a, b, diag
 
 
+@lru_cache(maxsize=16)
+def _clenshaw_tables(lmax: int) -> tuple[np.ndarray, np.ndarray]:
+    """The recurrence P̄_l^m = α_l P̄_{l-1}^m + β_l P̄_{l-2}^m as α_l = A[l, m] cos ϑ and β_l = B[l, m],
+    shape (L+2, L+1) and (L+3, L+1) (zero rows beyond L): from :func:`_legendre_recurrence` for
+    l ≥ m + 2, and P̄_{m+1}^m = √(2m+3) cos ϑ P̄_m^m (A[m+1, m] = √(2m+3), B[m+1, m] = 0); read-only."""
+    L = int(lmax)
+    a, b, _ = _legendre_recurrence(L)
+    A = np.zeros((L + 2, L + 1))
+    B = np.zeros((L + 3, L + 1))
+    A[: L + 1] = a
+    B[: L + 1] = -a * b
+    m = np.arange(L + 1)
+    A[m + 1, m] = np.sqrt(2.0 * m + 3.0)
+    for arr in (A, B):
+        arr.flags.writeable = False
+    return A, B
+
+
 def _grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) -> np.ndarray:
     """Σ_k x_k B_k on the grid cos_theta × (2πj/nphi), shape (nlat, nphi), by numpy alone.
 
-    The recurrence of :func:`_legendre_recurrence` runs over l with all orders m ≤ l at
-    once, accumulating F_m^C(ϑ) = Σ_l √2 x^C_lm P̄_l^m and F_m^S likewise (√2 → 1 for m = 0);
-    then f = Σ_m F_m^C cos mφ + F_m^S sin mφ is one real inverse FFT (nphi > 2 lmax).
-    Work O(lmax² nlat), memory O(lmax nlat).
+    F_m^C(ϑ) = Σ_l √2 x^C_lm P̄_l^m (√2 → 1 for m = 0) and F_m^S likewise, by Clenshaw's
+    recurrence over l for all (part, m) with a nonzero coefficient at once
+    (:func:`_clenshaw_tables`: y_k = c_k + α_{k+1} y_{k+1} + β_{k+2} y_{k+2} from k = L down,
+    F_m = y_m P̄_m^m, the sectoral P̄_m^m by their product formula); then
+    f = Σ_m F_m^C cos mφ + F_m^S sin mφ as one matrix product with the exact cos and sin of
+    2π((m j) mod nphi)/nphi.  Work O(lmax² (nlat + nphi)).
     """
     L = int(lmax)
     l, m, part = _layout_arrays(L)
-    CS = np.zeros((2, L + 1, L + 1))  # [cosine/sine, l, m]
-    CS[part, l, m] = x * np.where(m > 0, SQRT2, 1.0)
-    a, b, diag = _legendre_recurrence(L)
-    ct = np.asarray(cos_theta, dtype=float)[None, :]
+    nz = x != 0
+    active = np.zeros((L + 1, 2), dtype=bool)  # [m, part]
+    active[m[nz], part[nz]] = True
+    mr, pr = np.nonzero(active)  # the rows (m, part), by m
+    ct = np.asarray(cos_theta, dtype=float)
+    if mr.size == 0:
+        return np.zeros((ct.size, nphi))
+    row_of = np.full((L + 1, 2), -1)
+    row_of[mr, pr] = np.arange(mr.size)
+    C = np.zeros((L + 1, mr.size))  # c_l per row
+    C[l[nz], row_of[m[nz], part[nz]]] = x[nz] * np.where(m[nz] > 0, SQRT2, 1.0)
+    A, B = _clenshaw_tables(L)
+    Act = A[:, mr, None] * ct  # α_l = A cos ϑ, (L+2, rows, nlat)
+    Br = B[:, mr, None]
+    ends = np.searchsorted(mr, np.arange(L + 2))  # the rows of order k: ends[k] … ends[k+1]
+    F = np.empty((mr.size, ct.size))
+    y1 = np.zeros((mr.size, ct.size))  # y_{k+1}, y_{k+2}
+    y2 = np.zeros_like(y1)
+    for k in range(L, -1, -1):
+        y = Act[k + 1] * y1
+        y += Br[k + 2] * y2
+        y += C[k][:, None]
+        F[ends[k] : ends[k + 1]] = y[ends[k] : ends[k + 1]]  # y_m of order m = k is final
+        y1, y2 = y, y1
+    _, _, diag = _legendre_recurrence(L)
     st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
     pmm = np.cumprod(diag[:, None] * np.where(np.arange(L + 1)[:, None] > 0, st, 1.0), axis=0) / math.sqrt(4.0 * math.pi)
-    pm1 = np.sqrt(2.0 * np.arange(1, L + 1) + 1.0)[:, None] * ct * pmm[:-1]  # P̄_{m+1}^m, rows m
-    F = np.zeros((2, L + 1, ct.size))  # F_m^C, F_m^S
-    p1 = p2 = None  # P̄_{l-1}^m and P̄_{l-2}^m for m ≤ l - 1 and m ≤ l - 2 (rows m)
-    for deg in range(L + 1):
-        p = np.empty((deg + 1, ct.size))
-        if deg >= 2:
-            p[: deg - 1] = a[deg, : deg - 1, None] * (ct * p1[: deg - 1] - b[deg, : deg - 1, None] * p2)
-        if deg >= 1:
-            p[deg - 1] = pm1[deg - 1]
-        p[deg] = pmm[deg]
-        F[:, : deg + 1] += CS[:, deg, : deg + 1, None] * p
-        p1, p2 = p, p1
-    FC, FS = F
-    # f_j = Re Σ_m c_m e^{imφ_j} / nphi-normalised: irfft(c)_j = (c_0 + 2 Re Σ_{m≥1} c_m e^{imφ_j}) / nphi
-    spec = np.zeros((nphi // 2 + 1, ct.size), dtype=complex)
-    spec[0] = nphi * FC[0]
-    spec[1 : L + 1] = 0.5 * nphi * (FC[1:] - 1j * FS[1:])
-    return np.ascontiguousarray(np.fft.irfft(spec, n=nphi, axis=0).T)
+    F *= pmm[mr]
+    angle = (2.0 * math.pi / nphi) * ((mr[:, None] * np.arange(nphi)) % nphi)
+    trig = np.where(pr[:, None] == 0, np.cos(angle), np.sin(angle))  # (rows, nphi)
+    return F.T @ trig
 
 
 def real_harmonics(*, lmax: int, points: np.ndarray) -> np.ndarray:
