@@ -211,7 +211,8 @@ def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float)
     """(h_lo, log ∫ exp(-β(h - h_lo)) dA, nodes) by one rule of :func:`_polynomial_rule`, when a quadratic
     h is smooth enough against 1/β for it to be exact to round-off; else None.
 
-    With h = ½Π·AΠ + b·Π on S²_c, h ∈ [h_lo, h_hi] = [½c²λ_min - c|b|, ½c²λ_max + c|b|].  Put
+    With h = ½Π·AΠ + b·Π on S²_c, h ∈ [h_lo, h_hi] = [½c²λ_lo - c|b|, ½c²λ_hi + c|b|], where
+    [λ_lo, λ_hi] holds the eigenvalues of A (Gershgorin's discs: exact for a diagonal A).  Put
     h_c = (h_lo + h_hi)/2, t = β(h_hi - h_lo)/2 and g = -β(h - h_c), |g| ≤ t.  A rule exact to
     degree 2n - 1 with positive weights of sum 4πc² integrates the terms g^k/k!, k < n, of e^g
     exactly (g^k has degree ≤ 2k); the rest, of sup ≤ Σ_{k≥n} t^k/k! ≤ e^t tⁿ/n!, errs by at
@@ -222,10 +223,11 @@ def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float)
     if qf is None:
         return None
     A, b = (np.asarray(q, dtype=float) for q in qf)
-    lam = np.linalg.eigvalsh(A)
+    off = np.sum(np.abs(A), axis=1) - np.abs(np.diag(A))  # Gershgorin: the eigenvalues of A lie in ∪ [A_ii ∓ off_i]
+    lam_lo, lam_hi = float(np.min(np.diag(A) - off)), float(np.max(np.diag(A) + off))
     c = float(radius)
     reach = c * math.sqrt(float(b @ b))
-    h_lo, h_hi = 0.5 * c * c * float(lam[0]) - reach, 0.5 * c * c * float(lam[-1]) + reach
+    h_lo, h_hi = 0.5 * c * c * lam_lo - reach, 0.5 * c * c * lam_hi + reach
     t = 0.5 * beta * (h_hi - h_lo)
     if not math.isfinite(t):
         return None

@@ -381,7 +381,7 @@ def parity_labels(l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np.nd
     return (l + m + part) % 2, (l + part) % 2, m % 2
 
 
-def parity_symmetries(model: Model) -> tuple[bool, bool, bool]:
+def parity_symmetries(model: Model, poly=None) -> tuple[bool, bool, bool]:
     """Whether 𝓛 commutes with the π-rotation R_a about e_a, a = 1, 2, 3, read off the model exactly.
 
     Proof.  For a rotation R, (R f)(Π) = f(RᵀΠ) and the generators transform as vectors,
@@ -396,8 +396,9 @@ def parity_symmetries(model: Model) -> tuple[bool, bool, bool]:
     symmetry is never claimed on round-off.  The truncation to degree ≤ lmax commutes with
     rotations, so the Galerkin matrix commutes with R too: it couples no two basis functions of
     different sign under R (:func:`parity_labels`).  A non-quadratic h: no symmetry is claimed.
+    ``poly``: :meth:`Model.omega_polynomial` when known (else it is computed).
     """
-    poly = model.omega_polynomial()
+    poly = model.omega_polynomial() if poly is None else poly
     if poly is None:
         return (False, False, False)
     w0, W1, W2 = poly
@@ -450,6 +451,11 @@ def operator_memory_bytes(lmax: int) -> float:
     return 16.0 * (6 * 15 * n + lu_nnz) + grid
 
 
+#: an operator estimated below this many bytes is built without asking the system for its free memory
+#: (what any machine that runs the interpreter has; reading it costs more than assembling such an operator)
+MEMORY_CHECK_FLOOR = 64 * 2**20
+
+
 def max_lmax_for_memory() -> int:
     """The largest lmax whose :func:`operator_memory_bytes` fits in the available memory."""
     have = available_memory_bytes()
@@ -479,14 +485,16 @@ class FokkerPlanckOperator:
             raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
         lmax = integer("lmax", lmax, minimum=2)
         need = operator_memory_bytes(lmax)
-        if need > available_memory_bytes():  # (the hint searches the largest lmax that fits: only on refusal)
+        if need > MEMORY_CHECK_FLOOR and need > available_memory_bytes():  # (the hint searches the largest lmax that fits: only on refusal)
             require_memory(f"lmax = {lmax} ({(lmax + 1) ** 2} unknowns)", need,
                            hint=f"expected an lmax whose operator fits, e.g. lmax <= {max_lmax_for_memory()}")
         self.model = model
         self.basis = SphereBasis(lmax=lmax, radius=model.radius, extra_degree=max(model.omega_degree, 1))
         self.lmax = self.basis.lmax
         self.size = self.basis.size
-        if model.omega_polynomial() is None:
+        #: ω's polynomial coefficients (:meth:`Model.omega_polynomial`), None for a non-quadratic h
+        self.omega_poly = model.omega_polynomial()
+        if self.omega_poly is None:
             check_omega_degree(model)
 
     def extended(self, extra: int) -> "FokkerPlanckOperator":
@@ -504,7 +512,7 @@ class FokkerPlanckOperator:
         π-rotation about a coordinate axis that commutes with 𝓛 (:func:`parity_symmetries`), or None
         when none does.  The Galerkin matrix maps this span into itself and its complement into the
         complement (read-only)."""
-        respected = parity_symmetries(self.model)
+        respected = parity_symmetries(self.model, self.omega_poly)
         if not any(respected):
             return None
         keep = np.ones(self.size, dtype=bool)
@@ -527,7 +535,7 @@ class FokkerPlanckOperator:
         order = np.asarray(order, dtype=np.int64)
         position = np.full(self.size, -1, dtype=np.int64)
         position[order] = np.arange(order.size)
-        poly = self.model.omega_polynomial()
+        poly = self.omega_poly
         if poly is None:  # a general h: read the assembled matrix
             G = self.matrix
             parts = [(np.repeat(np.arange(self.size), np.diff(G.indptr)), G.indices, G.data)]
@@ -577,7 +585,7 @@ class FokkerPlanckOperator:
     @cached_property
     def drift_matrix(self) -> sp.csr_matrix:
         """-Σ_j L_j M_{ω_j}, the transport and dissipative drift."""
-        poly = self.model.omega_polynomial()
+        poly = self.omega_poly
         if poly is None:
             return self._general_drift_matrix()
         return _quadratic_drift_matrix(self.lmax, self.model.radius, *poly)
