@@ -157,23 +157,21 @@ def _band_tables(K: int) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.n
     l = np.arange(-P, K + 1 + P, dtype=float)[:, None]
     m = np.arange(-2 * P, K + 1 + P, dtype=float)[None, :]
     one = ((np.abs(m) <= l) & (l <= K)).astype(float)
-
-    def table(num, den, sign=1.0):  # den > 0; outside the valid (l, m) masked by 0
-        v = (sign * one) * np.sqrt(np.maximum(num, 0.0) / den)
-        v.flags.writeable = False
-        return v
-
     up = np.abs((2 * l + 1) * (2 * l + 3))  # (nonzero for integer l)
     dn = np.abs((2 * l - 1) * (2 * l + 1))
-    nu = {
-        0: {(1, 1): table((l + m + 1) * (l + m + 2), up, -1.0), (-1, 1): table((l - m) * (l - m - 1), dn)},
-        1: {(1, -1): table((l - m + 1) * (l - m + 2), up), (-1, -1): table((l + m) * (l + m - 1), dn, -1.0)},
-        2: {(1, 0): table((l + 1) ** 2 - m * m, up), (-1, 0): table(l * l - m * m, dn)},
-    }
+    lpm, lmm = l + m, l - m
+    # all eight tables at once: sign · one · √(max(num, 0)/den), den > 0 (outside the valid (l, m) masked by 0)
+    num = np.stack(np.broadcast_arrays((lpm + 1) * (lpm + 2), lmm * (lmm - 1), (lmm + 1) * (lmm + 2), lpm * (lpm - 1),
+                                       (l + 1) ** 2 - m * m, l * l - m * m, lmm * (lpm + 1), lpm * (lmm + 1)))
+    den = np.stack(np.broadcast_arrays(up, dn, up, dn, up, dn, np.ones_like(up), np.ones_like(up)))
+    sign = np.array([-1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0])[:, None, None]
+    t = (sign * one) * np.sqrt(np.maximum(num, 0.0) / den)
+    t.flags.writeable = False
+    nu = {0: {(1, 1): t[0], (-1, 1): t[1]}, 1: {(1, -1): t[2], (-1, -1): t[3]}, 2: {(1, 0): t[4], (-1, 0): t[5]}}
     mm = one * m
     for a in (mm, one):
         a.flags.writeable = False
-    return nu, table((l - m) * (l + m + 1), 1.0), table((l + m) * (l - m + 1), 1.0), mm, one
+    return nu, t[6], t[7], mm, one
 
 
 def _source_orders(K: int, step: int = 1) -> np.ndarray:
@@ -205,8 +203,9 @@ def _compose(outer: dict, inner: dict, L: int, coef: complex = 1.0, into: dict |
     """coef · (outer ∘ inner) as bands over the sources of degree ≤ L (outer: tables, inner: bands)."""
     out = {} if into is None else into
     for (dli, dmi), ci in inner.items():
+        c = ci if coef == 1.0 else coef * ci
         for (dlo, dmo), co in outer.items():
-            _accumulate(out, (dli + dlo, dmi + dmo), (coef * ci) * _band_view(co, L, dli, dmi, step))
+            _accumulate(out, (dli + dlo, dmi + dmo), c * _band_view(co, L, dli, dmi, step))
     return out
 
 
