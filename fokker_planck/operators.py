@@ -245,11 +245,12 @@ def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1, parts: str 
     dm = np.array([k[1] for k in keys], dtype=np.int64)
     mo = _source_orders(K, step)  # the order of each column of the grid
     V = np.empty((len(keys), L + 1, mo.size), dtype=complex)
+    m0 = int(mo[0])
     for q, key in enumerate(keys):  # with the targets out of range (l' > lmax, m' < 0) zeroed
         V[q] = bands[key]
         if key[0] > 0:
             V[q, L + 1 - key[0] :] = 0.0
-        low = int(np.searchsorted(mo, -key[1]))  # the columns with m + δm < 0
+        low = max(0, -((key[1] + m0) // step))  # the columns with m + δm < 0: m0 + step·i < -δm
         if low:
             V[q, :, :low] = 0.0
     k = np.flatnonzero(V != 0)
@@ -327,22 +328,23 @@ def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, 
     b1 = c * (U @ np.asarray(W1, dtype=complex) @ T)
     b2 = c * c * np.einsum("kj,jab,ap,bq->kpq", U, np.asarray(W2, dtype=complex), T, T)
     b2 = b2 + np.swapaxes(b2, 1, 2) - np.einsum("kpp,pq->kpq", b2, np.eye(3))  # p ≤ q: ν_p ν_q = ν_q ν_p
+    nz0, nz1, nz2 = (b0 != 0).tolist(), (b1 != 0).tolist(), (b2 != 0).tolist()
     products = {}  # the model-independent ν_p ν_q, p ≤ q (real bands)
     for p in range(3):
         for q in range(p, 3):
-            if np.any(b2[:, p, q] != 0):
+            if nz2[0][p][q] or nz2[1][p][q] or nz2[2][p][q]:
                 products[p, q] = _compose(nu[p], {key: _band_view(tab, L, step=step) for key, tab in nu[q].items()}, L, step=step)
     drift: dict = {}
     for k, ladder in enumerate((jp, jm, mm)):
         omega: dict = {}
-        if b0[k] != 0:
+        if nz0[k]:
             omega[0, 0] = b0[k] * _band_view(one, L, step=step)
         for p in range(3):
-            if b1[k, p] != 0:
+            if nz1[k][p]:
                 for key, tab in nu[p].items():
                     _accumulate(omega, key, b1[k, p] * _band_view(tab, L, step=step))
         for (p, q), bands in products.items():
-            if b2[k, p, q] != 0:
+            if nz2[k][p][q]:
                 for key, band in bands.items():
                     _accumulate(omega, key, b2[k, p, q] * band)
         _compose({(0, (1, -1, 0)[k]): ladder}, omega, L, into=drift, step=step)
