@@ -497,6 +497,13 @@ class FokkerPlanckOperator:
         if not isinstance(model, Model):
             raise InvalidTypeError(f"model must be a fokker_planck.Model, got {model!r}")
         lmax = integer("lmax", lmax, minimum=2)
+        poly = model.omega_polynomial()
+        self._setup(model, lmax, poly)
+        if poly is None:
+            check_omega_degree(model)
+
+    def _setup(self, model: Model, lmax: int, poly) -> None:
+        """The memory check and the attributes, for a model and degree already validated."""
         need = operator_memory_bytes(lmax)
         if need > MEMORY_CHECK_FLOOR and need > available_memory_bytes():  # (the hint searches the largest lmax that fits: only on refusal)
             require_memory(f"lmax = {lmax} ({(lmax + 1) ** 2} unknowns)", need,
@@ -506,17 +513,18 @@ class FokkerPlanckOperator:
         self.lmax = self.basis.lmax
         self.size = self.basis.size
         #: ω's polynomial coefficients (:meth:`Model.omega_polynomial`), None for a non-quadratic h
-        self.omega_poly = model.omega_polynomial()
-        if self.omega_poly is None:
-            check_omega_degree(model)
+        self.omega_poly = poly
 
     def extended(self, extra: int) -> "FokkerPlanckOperator":
         """The same generator at degree lmax + ``extra`` (cached).  Galerkin matrices are nested:
         its matrix restricted to the degrees ≤ lmax is this operator's :attr:`matrix`, so it serves
-        both the solve and the estimate of the truncation error (:mod:`fokker_planck.steady`)."""
+        both the solve and the estimate of the truncation error (:mod:`fokker_planck.steady`).
+        The model's checks are this operator's (not repeated)."""
         cache = self.__dict__.setdefault("_extended", {})
         if extra not in cache:
-            cache[extra] = FokkerPlanckOperator(self.model, lmax=self.lmax + extra)
+            op = FokkerPlanckOperator.__new__(FokkerPlanckOperator)
+            op._setup(self.model, self.lmax + int(extra), self.omega_poly)
+            cache[extra] = op
         return cache[extra]
 
     @cached_property

@@ -100,13 +100,12 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
 
 
 def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
-    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹) and ax = |A||x|."""
+    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|."""
     rng = np.random.default_rng(0)
-    worst = 0.0
-    for _ in range(draws):
-        delta = ROUNDING_FACTOR * np.finfo(float).eps * rng.choice([-1.0, 1.0], size=x.size) * ax
-        worst = max(worst, float(np.linalg.norm(solve(delta)) / np.linalg.norm(x)))
-    return worst
+    scale = ROUNDING_FACTOR * np.finfo(float).eps
+    delta = np.stack([scale * rng.choice([-1.0, 1.0], size=x.size) * ax for _ in range(draws)], axis=1)
+    moved = np.linalg.norm(solve(delta), axis=0)
+    return float(np.max(moved) / np.linalg.norm(x)) if draws else 0.0
 
 
 #: degrees above lmax that the truncation-error estimate brings in
