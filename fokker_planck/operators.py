@@ -223,7 +223,7 @@ def _real_index_tables(lmax: int) -> tuple[np.ndarray, np.ndarray]:
     return C, S
 
 
-def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1, parts: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The real-basis entries (rows, cols, vals) (degree ≤ lmax; duplicates not summed) of a real
     operator given by its complex bands on degree ≤ K over the sources of :func:`_source_orders`.
 
@@ -234,10 +234,7 @@ def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1, parts: str 
     (the sine entries only where m ≠ 0, m' > 0).  Only the rows m' ≥ 0 are read (those of a
     real operator with m' < 0 are their conjugates).  With ``step`` 2 (even orders only) the
     entries are those of the columns of even order, all that an operator commuting with the
-    π-rotation about e₃ needs for them.  With ``parts`` "l" (or "l+m") only the entries between
-    basis functions of part l mod 2 (or (l + m) mod 2) are made — of the four a complex element
-    could give, the one whose row and column both have their part (the labels of
-    :func:`parity_labels` about e₂, or e₁, equal to 0).
+    π-rotation about e₃ needs for them.
     """
     L = int(lmax)
     keys = list(bands)
@@ -271,15 +268,6 @@ def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1, parts: str 
     a, b = v.real, v.imag
     ra, rb = a != 0, b != 0  # the parts that are exactly zero (by symmetry) give no entries
     src_s, dst_s = m_src != 0, m_dst > 0
-    if parts is not None:  # one real entry per complex one: the parts the caller keeps
-        ps, pd = (l_src + (np.abs(m_src) if parts == "l+m" else 0)) % 2, (l_dst + (m_dst if parts == "l+m" else 0)) % 2
-        same = ps == pd
-        x = np.where(same, a, b)
-        ok = (x != 0) & (src_s | (ps == 0)) & (dst_s | (pd == 0))
-        ps, pd, same, x = ps[ok], pd[ok], same[ok], x[ok]
-        sign_f = np.where(same & (ps == 0), f[ok], -f[ok])
-        vals = sign_f * np.where(ps == 0, sg[ok], tg[ok]) * x
-        return np.where(pd == 0, rc[ok], IS[dst[ok]]), np.where(ps == 0, cc[ok], IS[src[ok]]), vals
     cs, sc, ss, cc_ = src_s & rb, dst_s & rb, src_s & dst_s & ra, ra
     rows = np.concatenate([rc[cc_], rc[cs], IS[dst[sc]], IS[dst[ss]]])
     cols = np.concatenate([cc[cc_], IS[src[cs]], cc[sc], IS[src[ss]]])
@@ -549,10 +537,9 @@ class FokkerPlanckOperator:
         as (rows, cols, vals) at their positions in ``order``, duplicates not summed, without
         assembling the rest.
 
-        For a quadratic h the bands are converted over the even orders alone when every m in
-        ``order`` is even, and only for the parts that ``order`` has when its part is l mod 2 or
-        (l + m) mod 2 throughout (:func:`_bands_to_entries`); the values are those of
-        :attr:`matrix` to round-off (sums in another order, no pruning).
+        For a quadratic h the bands are converted for the columns of ``order`` only, over the even
+        orders alone when every m in ``order`` is even (:func:`_bands_to_entries`); the values are
+        those of :attr:`matrix` to round-off (sums in another order, no pruning).
         """
         order = np.asarray(order, dtype=np.int64)
         position = np.full(self.size, -1, dtype=np.int64)
@@ -562,14 +549,12 @@ class FokkerPlanckOperator:
             G = self.matrix
             parts = [(np.repeat(np.arange(self.size), np.diff(G.indptr)), G.indices, G.data)]
         else:
-            lo, mo, po = self.basis.l[order], self.basis.m[order], self.basis.part[order]
-            step = 2 if not np.any(mo % 2) else 1
-            rule = "l" if np.array_equal(po, lo % 2) else ("l+m" if np.array_equal(po, (lo + mo) % 2) else None)
+            step = 2 if not np.any(self.basis.m[order] % 2) else 1
             L = self.lmax
-            parts = [_bands_to_entries(_quadratic_drift_bands(L, self.model.radius, *poly, step=step), L + 1, L, step, rule)]
+            parts = [_bands_to_entries(_quadratic_drift_bands(L, self.model.radius, *poly, step=step), L + 1, L, step)]
             sigma = self.model.noise.isotropic_sigma
             if sigma is None:
-                parts.append(_bands_to_entries(_diffusion_bands(L, self.model.noise.covariance, step=step), L + 1, L, step, rule))
+                parts.append(_bands_to_entries(_diffusion_bands(L, self.model.noise.covariance, step=step), L + 1, L, step))
             else:
                 l = self.basis.l[order].astype(float)
                 k = np.flatnonzero(l)
