@@ -2,7 +2,9 @@
 
 All densities are with respect to the area element dA of S²_c and satisfy ∫ P dA = 1.
 
-* Gibbs:  P∞(Π) = exp(-β h(Π)) / Z,  Z = ∫ exp(-β h) dA  (β = 0: uniform, 1/(4πc²)).
+* Gibbs:  P∞(Π) = exp(-β h(Π)) / Z,  Z = ∫ exp(-β h) dA  (β = 0: uniform, 1/(4πc²)); Z to
+  round-off by one polynomial rule with an a-priori error bound where that is cheap (a quadratic
+  h of moderate β·range(h), :func:`_polynomial_normaliser`), else by an adaptive cubature.
 * von Mises–Fisher bump with mean direction μ and concentration κ ≥ 0:
   P(Π) = κ exp(κ μ·n) / (4π c² sinh κ),  n = Π/c.
 """

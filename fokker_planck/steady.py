@@ -16,6 +16,21 @@ has the block form
   done only when the noise has rank ≥ 2 — the diffusion is then hypoelliptic and the
   invariant law unique, so no other block can hide a second zero eigenvalue; with rank
   < 2 the whole matrix is factored and its degeneracy reported.
+* The parity path: when the π-rotations that commute with 𝓛 can be read off the model
+  (:func:`fokker_planck.operators.parity_symmetries`, a proof from the operator, exact tests on
+  ω's coefficients and S), the generator at degree L + 2 is assembled for the parity block of
+  B₀ alone (:meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
+  the full path's quantity, because the block's span V and its complement are both invariant
+  (𝓛 commutes with the rotations, and so does the truncation to any degree):
+  the solution lies in V (the right-hand side does, A maps V to V and the complement to
+  itself, A is non-singular); the residual ‖𝓛x‖ has no component off V; in the truncation
+  estimate G_hl x, y = -G_hh⁻¹ G_hl x and G_lh y lie in the block at degree L + 2 (G_hh maps
+  the block to itself; a singular G_hh on the complement alone does not enter y); the rounding
+  perturbations δ are built on the pattern of |A||x| anyway, which lies in V.  The factor is
+  LAPACK's band LU with partial pivoting when the block, ordered by (m, l, part), is narrow
+  enough for it to be cheap (the generator couples only orders m ± 3), else SuperLU; a model
+  without such a symmetry (an oblique field, a general inertia tensor, anisotropic noise with
+  cross terms, a non-quadratic h) takes the full path above.
 
 The relaxation spectrum, which uses the same block form, is in :mod:`fokker_planck.spectrum`.
 """
@@ -56,7 +71,9 @@ class SteadyStateResult:
     below it, the result is resolved (tail ≤ tolerance, no negative density beyond it, and
     the estimated truncation error :func:`truncation_error` ≤ tolerance) and well
     conditioned (:func:`rounding_sensitivity` ≤ tolerance; high barriers between wells are
-    where it is not).  ``counters`` holds both estimates.
+    where it is not).  ``counters`` holds both estimates, the unknowns and those factored, the
+    stored entries of the generator among the unknowns it was assembled for (degree ≤ lmax;
+    the parity block alone on the parity path) and of the factors.
     """
 
     coefficients: np.ndarray = field(repr=False)

@@ -7,6 +7,7 @@ validation/results/benchmarks-solver.json.  Run:  .venv/bin/python validation/be
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -30,22 +31,34 @@ COLD = """
 import time, json
 import fokker_planck as fp
 fp.Model, fp.rigid_body, fp.Noise, fp.Dissipation, fp.FokkerPlanckProblem, fp.FokkerPlanckOperator, fp.relaxation_spectrum  # loaded before the clock
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5))
 {body}
-print(json.dumps(time.perf_counter() - t))
+print(json.dumps([time.perf_counter() - t, time.process_time() - c]))
 """
+#: the machine's speed, measured in the same run: a fresh interpreter's ``import numpy; numpy.zeros(1)``
+NUMPY_REFERENCE = "import time; t = time.perf_counter(); import numpy; numpy.zeros(1); print(time.perf_counter() - t)"
 #: the README's call, in a fresh interpreter after the imports: operator, solve, checks, exact-law comparison
 COLD_STEADY = "r = fp.FokkerPlanckProblem(m, lmax=32).steady_state(); assert r.converged and r.error_vs_exact < 1e-13"
 
 
-def cold(body: str, repeats: int = 5) -> float:
-    """Median wall time of ``body`` in fresh interpreters (after the imports)."""
+def cold(body: str, repeats: int = 5, *, cpu: bool = False):
+    """Median wall time of ``body`` in fresh interpreters (after the imports); with ``cpu``, also
+    the median CPU time of the process (less sensitive to a shared machine) and the least wall time."""
     times = []
     for _ in range(repeats):
         out = subprocess.run([sys.executable, "-c", COLD.format(body=body)], capture_output=True, text=True, check=True).stdout
         times.append(json.loads(out.strip().splitlines()[-1]))
-    return statistics.median(times)
+    wall = statistics.median(t[0] for t in times)
+    if not cpu:
+        return wall
+    return wall, statistics.median(t[1] for t in times), min(t[0] for t in times)
+
+
+def numpy_reference(repeats: int = 9) -> float:
+    """Median wall time of ``import numpy; numpy.zeros(1)`` in a fresh interpreter (the machine's speed now)."""
+    return statistics.median(float(subprocess.run([sys.executable, "-c", NUMPY_REFERENCE], capture_output=True, text=True, check=True).stdout)
+                             for _ in range(repeats))
 
 
 def warm(fn, repeats: int = 20) -> float:
@@ -69,11 +82,22 @@ def main() -> dict:
         return fp.steady_state(op, exact=exact)
 
     r = steady32()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    ref = numpy_reference()
+    cold_wall, cold_cpu, cold_min = cold(COLD_STEADY, repeats=15, cpu=True)
+    warm_s = warm(steady32)
     res["steady_state_lmax32"] = {
         "error_vs_gibbs": r.error_vs_exact,
-        "warm_s": warm(steady32),
-        "cold_s": cold(COLD_STEADY, repeats=9),
-        "cold_call": "fp.FokkerPlanckProblem(model, lmax=32).steady_state() (exact-law comparison included), fresh interpreter, after the imports, median of 9",
+        "warm_s": warm_s,
+        "cold_s": cold_wall,
+        "cold_cpu_s": cold_cpu,
+        "cold_min_s": cold_min,
+        "cold_over_warm": cold_wall / warm_s,
+        "numpy_reference_s": ref,
+        "cold_over_numpy_reference": cold_wall / ref,
+        "load_average_1min": load,
+        "cold_call": "fp.FokkerPlanckProblem(model, lmax=32).steady_state() (exact-law comparison included), fresh interpreter, after the imports, "
+                     "median of 15 (wall and process CPU time; the least wall time); numpy_reference: a fresh interpreter's import numpy; numpy.zeros(1)",
         "target_s": 0.020,
         "cold_target_s": 0.005,
         "dedalus_reference_s": 0.66,
@@ -152,7 +176,9 @@ if __name__ == "__main__":
     r = main()
     s, ts, rl = r["steady_state_lmax32"], r["time_step_lmax63"], r["relaxation_time_lmax48"]
     print(f"steady state lmax 32 (assembly included): warm {s['warm_s'] * 1e3:.1f} ms (target 20 ms; Dedalus 660 ms to 1e-10), error vs Gibbs {s['error_vs_gibbs']:.2e}")
-    print(f"fresh-process FokkerPlanckProblem(model, lmax=32).steady_state(), exact law included, after the imports: {s['cold_s'] * 1e3:.1f} ms (target 5 ms)")
+    print(f"fresh-process FokkerPlanckProblem(model, lmax=32).steady_state(), exact law included, after the imports: {s['cold_s'] * 1e3:.1f} ms wall, "
+          f"{s['cold_cpu_s'] * 1e3:.1f} ms CPU, least {s['cold_min_s'] * 1e3:.1f} ms (target 5 ms); {s['cold_over_warm']:.2f} x warm, "
+          f"{s['cold_over_numpy_reference']:.3f} x a fresh 'import numpy' ({s['numpy_reference_s'] * 1e3:.0f} ms); load average {s['load_average_1min']}")
     for k in ("sbdf2", "cnab2", "crank-nicolson", "bdf2"):
         print(f"one {k} step at lmax 63: {ts[k]['per_step_s'] * 1e3:.3f} ms (target 0.6 ms; Dedalus 6.3 ms)")
     print(f"matrix-free apply at lmax 63: {ts['matrix_free_apply']['per_apply_s'] * 1e3:.3f} ms; sparse matvec {ts['sparse_matvec']['per_apply_s'] * 1e3:.3f} ms (nnz {ts['sparse_matvec']['nnz']})")
