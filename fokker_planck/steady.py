@@ -16,6 +16,21 @@ has the block form
   done only when the noise has rank ≥ 2 — the diffusion is then hypoelliptic and the
   invariant law unique, so no other block can hide a second zero eigenvalue; with rank
   < 2 the whole matrix is factored and its degeneracy reported.
+* The parity path: when the π-rotations that commute with 𝓛 can be read off the model
+  (:func:`fokker_planck.operators.parity_symmetries`, a proof from the operator, exact tests on
+  ω's coefficients and S), the generator at degree L + 2 is assembled for the parity block of
+  B₀ alone (:meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
+  the full path's quantity, because the block's span V and its complement are both invariant
+  (𝓛 commutes with the rotations, and so does the truncation to any degree):
+  the solution lies in V (the right-hand side does, A maps V to V and the complement to
+  itself, A is non-singular); the residual ‖𝓛x‖ has no component off V; in the truncation
+  estimate G_hl x, y = -G_hh⁻¹ G_hl x and G_lh y lie in the block at degree L + 2 (G_hh maps
+  the block to itself; a singular G_hh on the complement alone does not enter y); the rounding
+  perturbations δ are built on the pattern of |A||x| anyway, which lies in V.  The factor is
+  LAPACK's band LU with partial pivoting when the block, ordered by (m, l, part), is narrow
+  enough for it to be cheap (the generator couples only orders m ± 3), else SuperLU; a model
+  without such a symmetry (an oblique field, a general inertia tensor, anisotropic noise with
+  cross terms, a non-quadratic h) takes the full path above.
 
 The relaxation spectrum, which uses the same block form, is in :mod:`fokker_planck.spectrum`.
 """
@@ -29,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
 
 from .arguments import real
 from .basis import SpectralLayout
@@ -55,7 +71,9 @@ class SteadyStateResult:
     below it, the result is resolved (tail ≤ tolerance, no negative density beyond it, and
     the estimated truncation error :func:`truncation_error` ≤ tolerance) and well
     conditioned (:func:`rounding_sensitivity` ≤ tolerance; high barriers between wells are
-    where it is not).  ``counters`` holds both estimates.
+    where it is not).  ``counters`` holds both estimates, the unknowns and those factored, the
+    stored entries of the generator among the unknowns it was assembled for (degree ≤ lmax;
+    the parity block alone on the parity path) and of the factors.
     """
 
     coefficients: np.ndarray = field(repr=False)
@@ -95,13 +113,16 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
     pattern of |A||x|, a slow mode that symmetry decouples from the solution (the odd mode
     between two symmetric wells) is not excited, as it is not by the LU's own rounding.
     """
+    return _sensitivity(lu.solve, abs(A) @ np.abs(x), x, draws=draws)
+
+
+def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
+    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|."""
     rng = np.random.default_rng(0)
-    ax = abs(A) @ np.abs(x)
-    worst = 0.0
-    for _ in range(draws):
-        delta = ROUNDING_FACTOR * np.finfo(float).eps * rng.choice([-1.0, 1.0], size=x.size) * ax
-        worst = max(worst, float(np.linalg.norm(lu.solve(delta)) / np.linalg.norm(x)))
-    return worst
+    scale = ROUNDING_FACTOR * np.finfo(float).eps
+    delta = np.stack([scale * rng.choice([-1.0, 1.0], size=x.size) * ax for _ in range(draws)], axis=1)
+    moved = np.linalg.norm(solve(delta), axis=0)
+    return float(np.max(moved) / np.linalg.norm(x)) if draws else 0.0
 
 
 #: degrees above lmax that the truncation-error estimate brings in
@@ -120,9 +141,15 @@ def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
     if Ghh.shape[0] == 0:
         return 0.0
     try:
-        y = -spla.splu(sp.csc_matrix(Ghh), permc_spec="COLAMD").solve(Ghl @ x)
+        solve_hh = spla.splu(sp.csc_matrix(Ghh), permc_spec="COLAMD").solve
     except RuntimeError:
         return math.inf
+    return _truncation(solve_hh, Ghl, Glh, x, solve)
+
+
+def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve) -> float:
+    """:func:`truncation_error` from ``solve_hh`` (applies G_hh⁻¹)."""
+    y = -solve_hh(Ghl @ x)
     delta = solve(-(Glh @ y))
     est = math.sqrt(float(np.sum(delta**2) + np.sum(y**2))) / float(np.linalg.norm(x))
     return est if math.isfinite(est) else math.inf
@@ -205,24 +232,36 @@ def _submatrix(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, position: n
     return sp.csc_matrix((v, (r, c)), shape=(n, n))
 
 
-def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
-    """Solve 𝓛P = 0 with ∫P dA = 1 by one sparse LU of the bordered generator (module docstring).
+@dataclass(frozen=True)
+class _System:
+    """The factored bordered generator and its checks, on the working coordinates ``index``
+    (indices into the layout of degree L, increasing, B₀ first) of the steady state.
 
-    ``exact``: a callable density of points (…, 3) to compare with (optional).
-    ``rtol``: the tolerance of ``converged`` (residual and resolution, see
-    :class:`SteadyStateResult`).  Raises :class:`~fokker_planck.errors.SolverError` when the
-    zero eigenvalue is degenerate (no unique invariant law, e.g. a single noise vector
-    without mixing drift) or the solve gives non-finite numbers.
-    """
-    rtol = real("rtol", rtol, minimum=0.0, strict=True)
-    t0 = time.perf_counter()
-    basis = operator.basis
-    # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
-    # couples to the degrees that the truncation drops (the estimate of the truncation error below).
-    # The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
-    # order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.
-    L, K = operator.lmax, operator.lmax + TRUNCATION_PROBE_DEGREES
-    GK = operator.extended(TRUNCATION_PROBE_DEGREES).matrix
+    ``sub``: the positions (in the working coordinates) of the unknowns factored, B₀ first;
+    ``lu``: the factor of A = 𝓛 + e₀e₀ᵀ on them (``solve``); ``A``: A as a sparse matrix where it
+    exists (the full system); ``abs_times(v)``: |A| v; ``residual(x)``: ‖𝓛x‖ over the working
+    coordinates (x on them); ``truncation(x, solve)``: :func:`truncation_error`; ``nnz`` and
+    ``lu_nnz``: the stored entries of 𝓛 among the working coordinates and of the factors."""
+
+    index: np.ndarray
+    sub: np.ndarray
+    lu: object
+    A: sp.spmatrix | None
+    abs_times: object
+    residual: object
+    truncation: object
+    nnz: int
+    lu_nnz: int
+
+
+def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _System:
+    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree K = L + 2.
+
+    The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
+    order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.  The
+    symmetry block of B₀ (:func:`symmetry_block`, from the stored entries) is factored when the
+    noise has rank ≥ 2."""
+    L = operator.lmax
     n, nK = operator.size, GK.shape[0]
     layout_K = SpectralLayout(K)
     lo = layout_K.restriction(L)
@@ -240,36 +279,200 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     kept = np.arange(n) if block is None else block
     position = np.full(nK, -1)
     position[lo[kept]] = np.arange(kept.size)
-    Ab = _submatrix(rows, cols, vals, position, kept.size, extra=(0, 0, 1.0))
-    rhs = np.zeros(kept.size)
-    rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))  # B₀ is the first of the block
-    lu = factor_deflated(operator, Ab)
-    x = np.zeros(n)
-    x[kept] = lu.solve(rhs)
-    if not np.all(np.isfinite(x)):
-        raise SolverError(_singular_message(operator))
-    if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, Ab):
-        raise SolverError(_singular_message(operator))
-    xK = np.zeros(nK)
-    xK[lo] = x
-    res = float(np.linalg.norm((GK @ xK)[lo]) / np.linalg.norm(x))  # ‖𝓛P‖/‖P‖ in L²(dA)
+    A = _submatrix(rows, cols, vals, position, kept.size, extra=(0, 0, 1.0))
+    lu = factor_deflated(operator, A)
 
-    def solve(v: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(v)
-        out[kept] = lu.solve(v[kept])
-        return out
+    def residual(x: np.ndarray) -> float:
+        xK = np.zeros(nK)
+        xK[lo] = x
+        return float(np.linalg.norm((GK @ xK)[lo]))
 
     to_high = np.full(nK, -1)
     to_high[hi] = np.arange(hi.size)
     Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
-    truncation = truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve)
+    return _System(index=np.arange(n), sub=kept, lu=lu, A=A, abs_times=lambda v: abs(A) @ v, residual=residual,
+                   truncation=lambda x, solve: truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve),
+                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz))
+
+
+class _Entries:
+    """A sparse (n_rows, n_cols) matrix as its entries (rows, cols, vals), no two at one place:
+    ``@`` and |·| ``@`` by bincount (no sparse-matrix object)."""
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, shape: tuple[int, int]) -> None:
+        self.rows, self.cols, self.vals, self.shape = rows, cols, vals, shape
+
+    def __matmul__(self, v: np.ndarray) -> np.ndarray:
+        return np.bincount(self.rows, weights=self.vals * v[self.cols], minlength=self.shape[0])
+
+    def abs_times(self, v: np.ndarray) -> np.ndarray:
+        return np.bincount(self.rows, weights=np.abs(self.vals) * v[self.cols], minlength=self.shape[0])
+
+    def part(self, rows: slice, cols: slice) -> "_Entries":
+        """The entries in the index ranges ``rows`` × ``cols`` (slices with start and stop), shifted to them."""
+        ok = (self.rows >= rows.start) & (self.rows < rows.stop) & (self.cols >= cols.start) & (self.cols < cols.stop)
+        return _Entries(self.rows[ok] - rows.start, self.cols[ok] - cols.start, self.vals[ok], (rows.stop - rows.start, cols.stop - cols.start))
+
+
+def _summed(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int) -> _Entries:
+    """Entries of an n × n matrix with duplicates summed and the round-off of cancellations
+    (below 1e-15 of the largest, as :func:`fokker_planck.operators._prune`) dropped."""
+    key = rows * n + cols
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    v = np.add.reduceat(vals[order], first) if first.size else vals[:0]
+    k = key[first]
+    keep = np.abs(v) >= 1e-15 * max(1.0, float(np.abs(v).max(initial=0.0)))
+    k, v = k[keep], v[keep]
+    return _Entries(k // n, k % n, v, (n, n))
+
+
+#: the band LU (LAPACK gbtrf) is used while its work n·kl·(kl + ku) stays below this; else SuperLU
+BAND_WORK_LIMIT = 2.5e7
+
+
+class _BandLU:
+    """LU with partial pivoting (LAPACK gbtrf) of a sparse matrix, in an ordering ``perm`` of its
+    unknowns (perm[i]: the unknown in place i) that makes it banded; ``solve`` as SuperLU's."""
+
+    def __init__(self, E: _Entries, perm: np.ndarray, kl: int, ku: int) -> None:
+        n = E.shape[0]
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        r, c = inv[E.rows], inv[E.cols]
+        ab = np.zeros((2 * kl + ku + 1, n), order="F")
+        ab[kl + ku + r - c, c] = E.vals
+        self.lub, self.piv, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
+        if info < 0:
+            raise AssertionError(f"LAPACK dgbtrf: argument {-info} is invalid")
+        self.singular = info > 0  # U has an exact zero on its diagonal
+        self.perm, self.kl, self.ku, self.shape = perm, kl, ku, (n, n)
+        self.nnz = int(np.count_nonzero(self.lub))
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        xb, info = lapack.dgbtrs(self.lub, self.kl, self.ku, b[self.perm], self.piv)
+        x = np.empty_like(xb)
+        x[self.perm] = xb
+        return x
+
+
+def _factor(E: _Entries, l: np.ndarray, m: np.ndarray, part: np.ndarray):
+    """A factor of the square matrix E (unknowns labelled (l, m, part)) with ``solve``, or None when
+    it is exactly singular: the band LU in the order (m, l, part) — the generator couples only
+    nearby orders, so the bandwidth is about one order's worth of unknowns — when that is cheap
+    (:data:`BAND_WORK_LIMIT`), else SuperLU (COLAMD)."""
+    n = E.shape[0]
+    perm = np.lexsort((part, l, m))
+    inv = np.empty(n, dtype=np.int64)
+    inv[perm] = np.arange(n)
+    d = inv[E.rows] - inv[E.cols]
+    kl, ku = int(max(d.max(initial=0), 0)), int(max(-d.min(initial=0), 0))
+    if n * kl * (kl + ku) <= BAND_WORK_LIMIT:
+        lu = _BandLU(E, perm, kl, ku)
+        return None if lu.singular else lu
+    try:
+        lu = spla.splu(sp.csc_matrix((E.vals, (E.rows, E.cols)), shape=E.shape), permc_spec="COLAMD")
+    except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+        if "singular" in str(exc).lower():
+            return None
+        raise
+    lu.nnz_factors = int(lu.L.nnz + lu.U.nnz)
+    return lu
+
+
+def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, block_K: np.ndarray) -> _System:
+    """The system on the parity block of B₀ (:attr:`FokkerPlanckOperator.parity_block` of the
+    generator at degree L + 2, ``ext``), assembled for that block alone (module docstring).
+
+    The block's basis functions are numbered degrees ≤ L first (both in increasing layout order),
+    so its generator G_b (duplicates summed, round-off of cancellations dropped) has the blocks
+    [[G_ll, G_lh], [G_hl, G_hh]] and A = G_ll + e₀e₀ᵀ.  Within the block, the stored entries may
+    respect the order m too (a model symmetric about e₃): then only the block of B₀'s m is
+    factored (:func:`_block_of`).  The factors: :func:`_factor`."""
+    L = operator.lmax
+    lK = ext.basis.l[block_K]
+    low = lK <= L
+    order = np.concatenate([block_K[low], block_K[~low]])
+    nl, nb = int(np.count_nonzero(low)), order.size
+    lab = [a[order] for a in (ext.basis.l, ext.basis.m, ext.basis.part)]
+    l, m, part = (a[:nl] for a in lab)
+    index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
+    G = _summed(*ext.block_entries(order), nb)
+    low_rows, low_cols = slice(0, nl), slice(nl, nb)
+    Gll, Ghh = G.part(low_rows, low_rows), G.part(low_cols, low_cols)
+    Ghl, Glh = G.part(low_cols, low_rows), G.part(low_rows, low_cols)
+    sub = _block_of(_symmetry_labels(l, m, part), Gll.rows, Gll.cols)
+    if sub is None:
+        sub = np.arange(nl)
+        r, c, v = Gll.rows, Gll.cols, Gll.vals
+    else:
+        position = np.full(nl, -1)
+        position[sub] = np.arange(sub.size)
+        r, c = position[Gll.rows], position[Gll.cols]
+        ok = (r >= 0) & (c >= 0)
+        r, c, v = r[ok], c[ok], Gll.vals[ok]
+    # A = 𝓛 + e₀e₀ᵀ: row 0 of the generator stores nothing (every term is a rotation generator applied to something)
+    A = _Entries(np.concatenate([r, [0]]), np.concatenate([c, [0]]), np.concatenate([v, [1.0]]), (sub.size, sub.size))
+    lu = _factor(A, l[sub], m[sub], part[sub])
+    if lu is None:
+        raise SolverError(_singular_message(operator))
+
+    def truncation(x: np.ndarray, solve) -> float:
+        if nb == nl:
+            return 0.0
+        lu_hh = _factor(Ghh, *(a[nl:] for a in lab))
+        return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve)
+
+    return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: float(np.linalg.norm(Gll @ x)),
+                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz if isinstance(lu, _BandLU) else lu.nnz_factors)
+
+
+def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
+    """Solve 𝓛P = 0 with ∫P dA = 1 by one sparse LU of the bordered generator (module docstring).
+
+    ``exact``: a callable density of points (…, 3) to compare with (optional).
+    ``rtol``: the tolerance of ``converged`` (residual and resolution, see
+    :class:`SteadyStateResult`).  Raises :class:`~fokker_planck.errors.SolverError` when the
+    zero eigenvalue is degenerate (no unique invariant law, e.g. a single noise vector
+    without mixing drift) or the solve gives non-finite numbers.
+    """
+    rtol = real("rtol", rtol, minimum=0.0, strict=True)
+    t0 = time.perf_counter()
+    basis = operator.basis
+    # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
+    # couples to the degrees that the truncation drops (the estimate of the truncation error below)
+    L = operator.lmax
+    ext = operator.extended(TRUNCATION_PROBE_DEGREES)
+    n = operator.size
+    parity = ext.parity_block if operator.model.noise.rank >= 2 else None
+    system = _full_system(operator, ext.matrix, ext.lmax) if parity is None else _parity_system(operator, ext, parity)
+    sub, lu = system.sub, system.lu
+    rhs = np.zeros(sub.size)
+    rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))  # B₀ is the first of the block
+    xw = np.zeros(system.index.size)  # x on the working coordinates
+    xw[sub] = lu.solve(rhs)
+    if not np.all(np.isfinite(xw)):
+        raise SolverError(_singular_message(operator))
+    if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, system.A):
+        raise SolverError(_singular_message(operator))
+    x = np.zeros(n)
+    x[system.index] = xw
+    res = system.residual(xw) / float(np.linalg.norm(xw))  # ‖𝓛P‖/‖P‖ in L²(dA)
+
+    def solve(v: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(v)
+        out[sub] = lu.solve(v[sub])
+        return out
+
+    truncation = system.truncation(xw, solve)
     P = basis.grid_values(x)  # the grid of the basis, without planning SHTns
     err = None
     if exact is not None:
         Pe = exact(basis.points)
         err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
-    sensitivity = rounding_sensitivity(lu, Ab, x[kept])
+    sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
@@ -295,8 +498,8 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         lmax=operator.lmax,
         tolerance=rtol,
         wall_time_s=wall,
-        counters={"unknowns": operator.size, "factored_unknowns": operator.size if block is None else int(block.size), "matrix_nnz": int(np.count_nonzero(in_low)),
-                  "lu_nnz": int(lu.L.nnz + lu.U.nnz), "rounding_sensitivity": sensitivity, "truncation_error": truncation},
+        counters={"unknowns": operator.size, "factored_unknowns": int(sub.size), "matrix_nnz": system.nnz,
+                  "lu_nnz": system.lu_nnz, "rounding_sensitivity": sensitivity, "truncation_error": truncation},
         message="sparse LU of the generator with the mass constraint; "
         + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, truncation error {truncation:.2g} and rounding sensitivity {sensitivity:.2g} within {rtol:g}"
            if converged else "; ".join(problems)),
