@@ -73,6 +73,8 @@ with an InvalidParameterError.
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import time
 from dataclasses import dataclass, field
@@ -522,6 +524,7 @@ class MagnetProblem:
         if not isinstance(magnet, Magnet):
             raise InvalidTypeError(f"magnet must be a fokker_planck.magnets.Magnet, got {magnet!r}")
         self.magnet = magnet
+        self._gauge = (radius, sigma)
         self.mapping = magnet.model(radius=radius, sigma=sigma)
         self.problem = FokkerPlanckProblem(self.mapping.model, lmax=lmax, tol=tol)
         self.tol = self.problem.tol
@@ -875,7 +878,24 @@ class MagnetProblem:
         ``"fdt"``: the same form with one direct split solve per frequency;
         ``"direct"``: ⟨A, (iω - 𝓛)⁻¹ 𝓛₁ P∞⟩ with 𝓛₁ the generator's derivative in the probe field (no split:
         at high barriers and ω below the slowest rate it is not precise, and says so).
+
+        With ``lmax="auto"``, a result whose only shortfall is the slow modes' spectral tail (the estimate
+        says "raise lmax") is recomputed at a higher degree (+ max(4, lmax/8) per try, up to
+        :data:`~fokker_planck.problem.AUTO_MAX`); the result's ``lmax`` says where it was computed.
         """
+        from .problem import _auto_cap
+
+        t0 = time.perf_counter()
+        r, more = self._susceptibility(frequencies, direction=direction, method=method, checks=checks)
+        mp = self
+        while more and self.problem.lmax_choice["requested"] == "auto" and mp.lmax < _auto_cap():
+            mp = MagnetProblem(self.magnet, lmax=min(_auto_cap(), mp.lmax + max(4, mp.lmax // 8)), tol=self.tol,
+                               radius=self._gauge[0], sigma=self._gauge[1])
+            r, more = mp._susceptibility(frequencies, direction=direction, method=method, checks=checks)
+        return dataclasses.replace(r, wall_time_s=time.perf_counter() - t0) if mp is not self else r
+
+    def _susceptibility(self, frequencies, *, direction, method, checks) -> tuple["SusceptibilityResult", bool]:
+        """:meth:`susceptibility` at this lmax, and whether only the slow modes' tail kept it from converging."""
         t0 = time.perf_counter()
         w = finite_array("frequencies [rad/s]", frequencies)
         if w.ndim != 1 or w.size == 0 or np.any(w < 0):
@@ -922,19 +942,22 @@ class MagnetProblem:
         problems = list(notes)
         if not cor.steady_ok:
             problems.append("steady state: " + cor.steady_message)
+        tail_bound = False
         if not worst <= self.tol:
             hint = ""
             if cor.p and cor.slow_tail > 0 and 2 * cor.slow_tail >= worst:
                 hint = f" (the slow modes' spectral tail {cor.slow_tail:.2g} at lmax {self.lmax} bounds it: raise lmax)"
+                tail_bound = True
             problems.append(f"estimated relative error {worst:.2g} > {self.tol:g}{hint}")
         ok = not problems
+        more = tail_bound and len(problems) == 1
         what = detail or f"resolvent solves on a block of {cor.n_block} unknowns"
         return SusceptibilityResult(
             direction=_frozen(e), frequencies=_frozen(w), reduced_frequencies=_frozen(w * mag.neel_time), reduced=out, volume=scale * out,
             static=cor.var, method=method, slow_modes=cor.p, error=worst, converged=ok, tolerance=self.tol, lmax=self.lmax,
             wall_time_s=time.perf_counter() - t0,
             message=(what + (f", {cor.p} slow mode(s) split off" if cor.p else "")) if ok
-            else "NOT CONVERGED: " + "; ".join(problems + [what]))
+            else "NOT CONVERGED: " + "; ".join(problems + [what])), more
 
 
 # -- magnetisation curves ------------------------------------------------------------------------
