@@ -24,6 +24,7 @@ only for ``"dask"``, and says which extra to install when it is missing.
 
 from __future__ import annotations
 
+import logging
 import os
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
@@ -114,7 +115,10 @@ class DaskExecutor(Executor):
                                             "dask scheduler, e.g. tcp://host:8786") from None
         else:
             n = workers or os.cpu_count() or 1
-            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+            # the workers' own log lines are silenced (task errors still reach the caller through their futures):
+            # at close a worker's heartbeat can race the scheduler's shutdown and log a traceback after a good run
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                         silence_logs=logging.CRITICAL)
             self._client = Client(self._cluster)
         self._executor = self._client.get_executor(pure=False)
         self.address = self._client.scheduler.address
