@@ -24,7 +24,8 @@ is the ``converged`` status instead):
 * ``lyapunov``: the exponents λ₁ ≥ λ₂ (≥ … on the heavy top's orbit) and their sum of the
   scheme (:func:`fokker_planck.lyapunov.lyapunov_exponents`, CLT errors over particles);
 * ``steady``: the mean energy E∞h of the spectral steady state (so(3));
-* ``spectrum``: the relaxation time 1/|Re λ₁| of the generator (so(3)), with its estimated error;
+* ``spectrum``: the relaxation time 1/|Re λ₁| of the generator (so(3)), with its estimated error
+  (in model time; a magnet case also in seconds, ``relaxation_time_s``);
 * ``sample``: time averages after the burn-in of the standard observables
   (:class:`fokker_planck.observables.StateObservables`) with their Monte Carlo errors.
 
@@ -157,12 +158,28 @@ def _run_steady(case: Case) -> dict:
             "message": f"lmax {ss.lmax}: {ss.message}"}
 
 
+def _time_unit_s(case: Case) -> float | None:
+    """A magnet case's model time unit in seconds (its model is the c = σ = 1 gauge: the unit is τ_N), else None."""
+    m = case.magnet
+    return None if m is None else float(m.model().time_unit)
+
+
+def _spectrum_quantities(case: Case) -> tuple[str, ...]:
+    """relaxation_time (model time); for a magnet also relaxation_time_s [s]: τ_N changes along a sweep over
+    temperature, volume or damping, so model times at different points are not comparable."""
+    return ("relaxation_time",) + (("relaxation_time_s",) if case.magnet is not None else ())
+
+
 def _run_spectrum(case: Case) -> dict:
     s = _problem(case).spectrum(k=2)
     tau = float(s.relaxation_time)
     err = float(s.errors[0]) * tau if len(s.errors) else math.nan
-    return {"relaxation_time": tau, "relaxation_time_se": err, "status": "ok" if s.converged else "not-converged",
-            "message": f"lmax {s.lmax}: {s.message}"}
+    out = {"relaxation_time": tau, "relaxation_time_se": err}
+    unit = _time_unit_s(case)
+    if unit is not None:
+        out["relaxation_time_s"], out["relaxation_time_s_se"] = tau * unit, err * unit
+    out.update(status="ok" if s.converged else "not-converged", message=f"lmax {s.lmax}: {s.message}")
+    return out
 
 
 def _sample_quantities(case: Case) -> tuple[str, ...]:
@@ -220,7 +237,8 @@ RUNS: dict[str, SweepRun] = {
                  check=_check_lyapunov, contours=(0.0, -1.0)),
         SweepRun("steady", _run_steady, partial(_const, ("mean_energy",)), "mean_energy", "mean energy of the spectral steady state ([solver] lmax, tol)",
                  check=_check_spectral),
-        SweepRun("spectrum", _run_spectrum, partial(_const, ("relaxation_time",)), "relaxation_time", "relaxation time 1/|Re λ₁| of the generator ([solver] lmax, tol)",
+        SweepRun("spectrum", _run_spectrum, _spectrum_quantities, "relaxation_time", "relaxation time 1/|Re λ₁| of the generator ([solver] lmax, tol; "
+                 "magnets also in seconds)",
                  check=_check_spectral),
         SweepRun("sample", _run_sample, _sample_quantities, "energy", "time averages of the standard observables ([monte-carlo] ...)", check=_check_sampler),
     )
@@ -702,7 +720,7 @@ def plot_sweep(plan: SweepPlan, rows: Sequence[Mapping[str, str]], path: str | P
 
     from .plotting import plt, save
 
-    q = quantity or plan.run.main
+    q = quantity or (plan.run.main + "_s" if plan.run.main + "_s" in plan.quantities else plan.run.main)  # SI when there is one
     if q not in plan.quantities:
         raise InvalidParameterError(f"quantity {q!r}: expected one of {', '.join(plan.quantities)}")
     pos = [j for j, k in enumerate(plan.keys) if len(k.values) > 1] or [0]  # keys of one value are fixed, not axes
@@ -710,7 +728,8 @@ def plot_sweep(plan: SweepPlan, rows: Sequence[Mapping[str, str]], path: str | P
     if len(keys) > 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for k in keys for v in k.values):
         return None
     by_point = {int(r["point"]): r for r in rows}
-    label = {"lambda_1": "top exponent λ₁", "mean_energy": "E∞h", "relaxation_time": "relaxation time"}.get(q, q)
+    label = {"lambda_1": "top exponent λ₁", "mean_energy": "E∞h", "relaxation_time": "relaxation time (model time)",
+             "relaxation_time_s": "relaxation time [s]"}.get(q, q)
     if len(keys) == 1:
         x = np.array([pt[pos[0]] for pt in plan.points], dtype=float)
         fig, ax = plt.subplots(figsize=(6, 4))

@@ -353,3 +353,29 @@ def test_validation_with_two_workers_pickles_and_gives_the_same_numbers(path, ov
         one = _quick(path, over, workers=1)
         a = strategy_for(one).run(one, None, "a")
         assert [(c.name, c.statistic, c.p_value) for c in a.checks] == [(c.name, c.statistic, c.p_value) for c in b.checks]
+
+
+def test_magnet_sweep_reports_relaxation_times_in_seconds(tmp_path):
+    """Over temperature the magnet's time unit τ_N changes from point to point, so model times are not
+    comparable: a magnet sweep carries relaxation_time_s = (model time) × (the point's τ_N in seconds), and
+    that column, not the model time, is what agrees with the magnet API's SI relaxation time."""
+    from fokker_planck import magnets as mg
+    from fokker_planck.cli import main
+
+    out = tmp_path / "msw"
+    assert main(["sweep", str(CASES / "magnet-uniaxial.toml"), "--set", "system.temperature=250,350", "--run", "spectrum",
+                 "--executor", "serial", "--out", str(out)]) == 0
+    cols, rows = read_table(out / "sweep.csv")
+    assert "relaxation_time_s" in cols
+    plan_case = load_case(CASES / "magnet-uniaxial.toml")
+    for r in rows:
+        T = float(r["system.temperature"])
+        m = plan_case.magnet
+        magnet = mg.Magnet(anisotropy=m.anisotropy, volume=m.volume, saturation_magnetisation=m.saturation_magnetisation, temperature=T,
+                           damping=m.damping, field=m.field, gyromagnetic_ratio=m.gyromagnetic_ratio)
+        P = mg.MagnetProblem(magnet, lmax=32)
+        ref = P.problem.spectrum(k=2).relaxation_time * P.mapping.time_unit
+        assert float(r["relaxation_time_s"]) == pytest.approx(ref, rel=1e-9)
+    # hotter: faster in seconds, though not in units of the (hotter, shorter) τ_N
+    t_s = [float(r["relaxation_time_s"]) for r in rows]
+    assert t_s[1] < t_s[0]
