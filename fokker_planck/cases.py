@@ -12,7 +12,7 @@ Layout (all sections optional)::
     [system]       kind, inertia, moments, matrix, field, radius, radii, chi, mg, casimir;
                    magnet: anisotropy, k1, k2, axis, axes, tensor, volume, saturation_magnetisation,
                    temperature, damping, field [T], gyromagnetic_ratio, ac_amplitude [T],
-                   ac_angular_frequency [rad/s], ac_direction
+                   ac_angular_frequency [rad/s], ac_direction, ac_sine_direction
     [noise]        sigma | vectors, eta
     [dissipation]  theta, form
     [initial]      kind, mean, kappa
@@ -181,12 +181,14 @@ class Case:
 
     @property
     def ac_field(self) -> dict | None:
-        """A magnet's AC field: {"amplitude" B₁ [T], "angular_frequency" ω [rad/s], "direction" (3 numbers, or None for
-        the default)}, or None when the case has none (B(t) = [system] field + B₁ direction cos ωt)."""
+        """A magnet's AC field: {"amplitude" B₁ [T], "angular_frequency" ω [rad/s], "direction" e (3 numbers, or None for
+        the default), "sine_direction" e′ (3 numbers, or None: linearly polarised)}, or None when the case has none
+        (B(t) = [system] field + B₁(e cos ωt + e′ sin ωt); e′ ⟂ e: a field rotating from e towards e′)."""
         s = self.sections["system"]
         if s["kind"] != "magnet" or s["ac_amplitude"] is None:
             return None
-        return {"amplitude": s["ac_amplitude"], "angular_frequency": s["ac_angular_frequency"], "direction": s["ac_direction"]}
+        return {"amplitude": s["ac_amplitude"], "angular_frequency": s["ac_angular_frequency"], "direction": s["ac_direction"],
+                "sine_direction": s["ac_sine_direction"]}
 
     @property
     def is_heavy_top(self) -> bool:
@@ -262,7 +264,8 @@ APPLIES_TO = {
     ("noise", "eta"): ("heavy-top",),
     # a magnet: its noise and dissipation follow from the physics (fokker_planck.magnets), its own keys
     **{("system", k): ("magnet",) for k in ("anisotropy", "k1", "k2", "axis", "axes", "tensor", "volume", "saturation_magnetisation",
-                                              "temperature", "damping", "gyromagnetic_ratio", "ac_amplitude", "ac_angular_frequency", "ac_direction")},
+                                              "temperature", "damping", "gyromagnetic_ratio", "ac_amplitude", "ac_angular_frequency", "ac_direction",
+                                              "ac_sine_direction")},
     **{k: ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body") for k in (("noise", "sigma"), ("noise", "vectors"), ("dissipation", "theta"),
                                                                             ("dissipation", "form"))},
 }
@@ -324,13 +327,14 @@ def _build_magnet(raw: dict, sections: dict, source: str, options: dict):
     for k in refuses:
         if _given(raw, "system", k):
             raise CaseError(f"{_where(source, options, 'system', k)}: does not apply to anisotropy = {_q(kind)}; remove it")
-    ac_given = [k for k in ("ac_amplitude", "ac_angular_frequency", "ac_direction") if s[k] is not None]
+    ac_given = [k for k in ("ac_amplitude", "ac_angular_frequency", "ac_direction", "ac_sine_direction") if s[k] is not None]
     if ac_given and not (s["ac_amplitude"] is not None and s["ac_angular_frequency"] is not None):
         lacking = " and ".join(k for k in ("ac_amplitude", "ac_angular_frequency") if s[k] is None)
         raise CaseError(f"{_where(source, options, 'system', ac_given[0])}: an AC field needs ac_amplitude [T] and ac_angular_frequency [rad/s]; "
                         f"{lacking} missing")
-    if s["ac_direction"] is not None and not any(s["ac_direction"]):
-        _fail(_where(source, options, "system", "ac_direction"), s["ac_direction"], "a non-zero 3-vector (the AC field's direction)")
+    for key, what in (("ac_direction", "the AC field's direction e"), ("ac_sine_direction", "the direction e′ of the AC field's sin(ωt) component")):
+        if s[key] is not None and not any(s[key]):
+            _fail(_where(source, options, "system", key), s[key], f"a non-zero 3-vector ({what})")
     field = [0.0, 0.0, 0.0] if s["field"] is None else s["field"]
     if len(field) != 3:
         _fail(_where(source, options, "system", "field"), field, "the applied field B [T] of a magnet: a list of 3 finite numbers")

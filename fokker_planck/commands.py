@@ -62,6 +62,14 @@ def _problem(case: Case):
         raise CaseError(f"{case.origin('solver', 'lmax')}: too large for this machine (out of memory); use a smaller lmax") from None
 
 
+def _static_only(case: Case, command: str) -> None:
+    """Refuse (status 2) a magnet case with an AC field in a command that cannot honour a drive: it would run the static field."""
+    if case["system"]["kind"] == "magnet":
+        from .magnet_commands import refuse_ac
+
+        refuse_ac(case, command)
+
+
 def _output(args, inputs: Sequence[str]) -> OutputDirectory:
     """The output directory of a run, checked now (nothing is created until the run writes)."""
     return OutputDirectory(args.out, force=args.force, command=args.argv, inputs=inputs, label="--out")
@@ -183,6 +191,7 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
 def cmd_solve(args) -> dict:
     """``fokker-planck solve``: evolve the case's initial density (or solve for the steady state with --direct) and write solution.npz, summary.json, observables.csv, the snapshots and the figures."""
     case = _case(args.case, args)
+    _static_only(case, "solve")
     _figure_formats(args)  # a bad --format is refused before any work
     if not case.kind.spectral:
         raise UsageError(f"{case.source}: kind = {case['system']['kind']!r} has no spectral solver (its orbit is not compact); it works with 'sample' and 'validate'")
@@ -351,6 +360,7 @@ def _figure_formats(args) -> tuple[str, ...]:
 def cmd_spectrum(args) -> dict:
     """``fokker-planck spectrum``: the slowest eigenvalues of the generator and the relaxation time 1/|Re λ₁| (nothing is written)."""
     case = _case(args.case, args)
+    _static_only(case, "spectrum")
     if not case.kind.spectral:
         raise UsageError(f"{case.source}: the relaxation spectrum needs the spectral solver, which kind = {case['system']['kind']!r} does not have")
     problem = _problem(case)
@@ -423,6 +433,14 @@ def cmd_sample(args) -> dict:
 
     case = _case(args.case, args)
     choice = _sample_executor_choice(args)
+    drive, drive_info = (None, None)
+    if case["system"]["kind"] == "magnet":  # a magnet's AC field ([system] ac_*) drives the sampler
+        from .magnet_commands import ac_drive
+
+        try:
+            drive, drive_info = ac_drive(case)
+        except FokkerPlanckError as exc:
+            raise case.blame(exc, *(("system", k) for k in ("ac_amplitude", "ac_angular_frequency", "ac_direction", "ac_sine_direction"))) from None
     out = _output(args, [args.case])
     mc = case["monte-carlo"]
     init: Any = "uniform"
@@ -443,12 +461,13 @@ def cmd_sample(args) -> dict:
         r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=init,
                    block=mc["block"], workers=mc["workers"], executor=ex, progress=progress, snapshot_times=snapshot_times,
                    record_every=case["validation"]["record_every"],
-                   accumulators=[partial(TimeAverage, features, t_start=burn_in, name="observables")] if averaging else [])
+                   accumulators=[partial(TimeAverage, features, t_start=burn_in, name="observables")] if averaging else [], drive=drive)
         finished = not r.interrupted
     except SolverError:
         raise
     except FokkerPlanckError as exc:
-        raise case.blame(exc, *_MC_KEYS, ("time", "snapshots"), ("validation", "record_every")) from None
+        raise case.blame(exc, *_MC_KEYS, ("time", "snapshots"), ("validation", "record_every"),
+                         *((("system", "ac_angular_frequency"), ("system", "ac_amplitude")) if drive is not None else ())) from None
     except MemoryError:
         raise case.blame(MemoryError("out of memory; use fewer particles or a smaller block"), *_MC_KEYS) from None
     finally:
@@ -474,7 +493,9 @@ def cmd_sample(args) -> dict:
         "interrupted": r.interrupted, "wall_time_s": r.wall_time_s, "particle_steps_per_s": r.particle_steps_per_s, "message": r.message,
         "time_averages": {"from_time": burn_in, "to_time": r.t_end, "record_every_steps": case["validation"]["record_every"],
                           "particles": acc.particles if acc is not None else 0, "observables": averages,
-                          "note": "" if averaging else f"none: the burn-in {case.origin('monte-carlo', 'burn_in')} is not before t_end = {r.t_end:g}"},
+                          "note": "" if averaging else f"none: the burn-in {case.origin('monte-carlo', 'burn_in')} is not before t_end = {r.t_end:g}",
+                          "description": _averages_description(drive, burn_in, r.t_end)},
+        "drive": drive_info,
         "snapshot_times": sorted(r.snapshots),
         "parameters": run_parameters(case, command="sample"), "system": case.system.describe(), "provenance": provenance(),
         "executor": executor_info,
@@ -488,6 +509,9 @@ def cmd_sample(args) -> dict:
                   format_version=1)
         write_json(d / "summary.json", summary)
     lines = [f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out.target / 'samples.npz'}"]
+    if drive_info is not None:
+        lines.append(f"driven by the AC field ({drive_info['polarisation']}): B1 = {drive_info['amplitude_T']:g} T, omega = {drive_info['angular_frequency_rad_per_s']:g} rad/s "
+                     f"(period {drive.period:.6g} tau_N); {summary['time_averages']['description']}")
     if not averaging:
         lines.append(f"no time averages: {summary['time_averages']['note']}")
     elif averages:
@@ -500,11 +524,27 @@ def cmd_sample(args) -> dict:
     return summary
 
 
+def _averages_description(drive, t0: float, t1: float) -> str:
+    """What the time averages of ``sample`` are: of the static field's model, or over a window of the driven run."""
+    if drive is None:
+        return "time averages of the case's (static) model over [from_time, to_time] per path, then over paths"
+    periods = (t1 - t0) / drive.period
+    whole = abs(periods - round(periods)) <= 1e-9 * max(1.0, periods) and round(periods) >= 1
+    return (f"under the AC field B(t) (t = 0 at the start of the run): averages over t in [{t0:g}, {t1:g}] = {periods:.6g} period(s) of "
+            f"{drive.period:.6g}" + (" (whole periods: the period average of the periodic state once burnt in)" if whole else
+                                   " (not a whole number of periods: not the period average of the periodic state)")
+            + "; mean_energy is h of the static field B0 (without the AC term)")
+
+
 def cmd_validate(args) -> dict:
     """``fokker-planck validate``: the validation of each case (solver vs sampler vs exact law) into report.json and report.html; status 1 if a check fails."""
     from .validation import claim_verdict, validate_cases
 
+    from .validation import strategy_for
+
     cases = [_case(c, args) for c in args.cases]
+    for c in cases:  # refused up front: a case a strategy cannot honour (an AC field outside kind "magnet-ac")
+        strategy_for(c)
     out = _output(args, args.cases)
     with out as d:
         report = validate_cases(cases, out=d, mode="full" if args.full else "quick", progress=not args.json)
@@ -635,6 +675,11 @@ def cmd_sweep(args) -> dict:
     from .sweep import plan_sweep, run_sweep
 
     case = _case(args.case, args)
+    _static_only(case, "sweep")
+    for text in args.sets or ():  # nor a sweep that puts an AC field on its points
+        if text.split("=", 1)[0].strip().startswith("system.ac_"):
+            raise UsageError(f"--set {text}: 'sweep' works with the static field only and cannot honour an AC field ([system] ac_*); "
+                             "loop over 'fokker-planck magnet --ac B1:F' or 'fokker-planck validate' with [validation] kind = \"magnet-ac\" instead")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: expected a positive integer")
     if args.executor != "dask" and (args.scheduler is not None or args.local_cluster):

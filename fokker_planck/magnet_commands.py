@@ -34,7 +34,7 @@ from .errors import FokkerPlanckError, SolverError
 from .files import jsonable, write_json
 from .provenance import provenance
 
-__all__ = ["cmd_magnet", "add_si", "magnet_parameters", "parse_curve", "parse_chi", "parse_ac"]
+__all__ = ["cmd_magnet", "add_si", "magnet_parameters", "parse_curve", "parse_chi", "parse_ac", "ac_directions", "ac_drive", "refuse_ac"]
 
 
 def _direction(magnet) -> np.ndarray:
@@ -102,6 +102,44 @@ def _vector(flag: str, text: str | None, magnet) -> np.ndarray | None:
 
 def _probe(text: str | None, magnet) -> np.ndarray:
     return _vector("--probe", text, magnet)
+
+
+def ac_directions(case) -> tuple[np.ndarray, np.ndarray | None]:
+    """(e, e′) of a magnet case's AC field ([system] ac_direction, ac_sine_direction), normalised; e defaults to the
+    static field's direction, else the uniaxial axis, else e₃ (as :meth:`~fokker_planck.magnets.MagnetProblem.periodic_state`);
+    e′ is None for a linearly polarised field."""
+    ac = case.ac_field
+    e = _direction(case.magnet) if ac["direction"] is None else np.asarray(ac["direction"], float) / np.linalg.norm(ac["direction"])
+    e2 = None if ac["sine_direction"] is None else np.asarray(ac["sine_direction"], float) / np.linalg.norm(ac["sine_direction"])
+    return e, e2
+
+
+def ac_drive(case):
+    """The :class:`~fokker_planck.sde.PeriodicDrive` of a magnet case's AC field on its model ``case.system`` and its
+    description (SI and model units), or (None, None) when the case has no AC field."""
+    from .sde import PeriodicDrive
+
+    ac = case.ac_field
+    if ac is None:
+        return None, None
+    e, e2 = ac_directions(case)
+    mapping = case.magnet.model()
+    drive = PeriodicDrive.from_magnet(mapping, amplitude=ac["amplitude"], frequency=ac["angular_frequency"], direction=e, direction2=e2)
+    info = {"field": "B(t) = B0 + B1 (e cos(omega t) + e' sin(omega t))", "static_field_T": np.asarray(case.magnet.field).tolist(),
+            "amplitude_T": ac["amplitude"], "angular_frequency_rad_per_s": ac["angular_frequency"], "direction": e.tolist(),
+            "sine_direction": None if e2 is None else e2.tolist(), "polarisation": "linear" if e2 is None else "rotating" if abs(e @ e2) < 1e-12 else "elliptic",
+            "period_s": 2 * math.pi / ac["angular_frequency"], "period_tau_N": drive.period, "omega_tau_N": drive.frequency,
+            "model_drive": drive.describe(), "t_zero": "t = 0 at the start of the run"}
+    return drive, info
+
+
+def refuse_ac(case, command: str) -> None:
+    """A UsageError when a magnet case has an AC field and ``command`` works with a static field only."""
+    if case.ac_field is None:
+        return
+    raise UsageError(f"{case.origin('system', 'ac_amplitude')}: '{command}' works with the static field only and cannot honour the case's "
+                     "AC field ([system] ac_*); use 'fokker-planck magnet CASE --out DIR' (its periodic state; --ac B1:F to change it), "
+                     "'fokker-planck sample' or 'fokker-planck validate' with [validation] kind = \"magnet-ac\", or remove the ac_* keys")
 
 
 def si_description(case) -> dict:
@@ -219,10 +257,18 @@ def cmd_magnet(args) -> dict:
     f_hz = parse_chi(args.chi) if args.chi else None
     probe = _probe(args.probe, magnet)
     ac = parse_ac(args.ac) if getattr(args, "ac", None) else None
+    ac_source = "--ac" if ac is not None else None
+    if ac is None and case.ac_field is not None:  # the case's own AC field ([system] ac_*), unless --ac replaces it
+        ac = (case.ac_field["amplitude"], case.ac_field["angular_frequency"] / (2 * math.pi))
+        ac_source = case.origin("system", "ac_amplitude")
     if ac is None and (getattr(args, "ac_direction", None) or getattr(args, "rotating", None)):
-        raise UsageError("--ac-direction and --rotating need --ac B1:F")
+        raise UsageError("--ac-direction and --rotating need --ac B1:F (or a case with [system] ac_amplitude and ac_angular_frequency)")
     ac_e = _vector("--ac-direction", getattr(args, "ac_direction", None), magnet)
     ac_e2 = _vector("--rotating", getattr(args, "rotating", None), magnet)
+    if ac_source is not None and ac_source != "--ac":
+        case_e, case_e2 = ac_directions(case)
+        ac_e = case_e if getattr(args, "ac_direction", None) is None else ac_e
+        ac_e2 = case_e2 if getattr(args, "rotating", None) is None else ac_e2
     out = _output(args, [args.case])
     t0 = time.perf_counter()
     solver = case["solver"]
@@ -245,6 +291,8 @@ def cmd_magnet(args) -> dict:
                                     "relaxation_time_s": None if not math.isfinite(rel.relaxation_time) else rel.relaxation_time,
                                     "slow_block_eigenvalues_per_s": [{"re": float(z.real), "im": float(z.imag)} for z in rel.block_eigenvalues],
                                     "variance": rel.variance, "errors": rel.errors, "converged": rel.converged, "message": rel.message}}
+    if ac is not None:
+        summary["static_results"] = "mean_m, relaxation, curve and chi are of the static field B0 ([system] field); the AC field's response is 'periodic'"
     curve = chi = None
     if fields_T is not None:
         u = _direction(magnet)
@@ -267,7 +315,7 @@ def cmd_magnet(args) -> dict:
         periodic = P.periodic_state(amplitude=B1, frequency=2 * np.pi * f_ac, direction=ac_e, sine_direction=ac_e2)
         mu = magnet.moment
         summary["periodic"] = {
-            "amplitude_T": B1, "frequency_Hz": f_ac, "omega_tau_N": 2 * np.pi * f_ac * magnet.neel_time, "direction": periodic.direction.tolist(),
+            "from": ac_source, "amplitude_T": B1, "frequency_Hz": f_ac, "omega_tau_N": 2 * np.pi * f_ac * magnet.neel_time, "direction": periodic.direction.tolist(),
             "sine_direction": None if periodic.sine_direction is None else periodic.sine_direction.tolist(), "static_field_T": np.asarray(magnet.field).tolist(),
             "loss_per_cycle_J": periodic.loss_per_cycle, "loss_power_W": periodic.loss_power,
             "loss_power_per_volume_W_per_m3": periodic.loss_power / magnet.volume,

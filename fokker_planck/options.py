@@ -93,9 +93,11 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "temperature": (POSITIVE, None, "magnet: T [K]"),
         "damping": (POSITIVE, None, "magnet: Gilbert damping α"),
         "gyromagnetic_ratio": (POSITIVE, None, "magnet: γ [rad/(s T)] (default the electron's, 1.76085963023e11)"),
-        "ac_amplitude": (POSITIVE, None, "magnet: amplitude B1 [T] of an AC field B(t) = field + B1 ac_direction cos(ωt) (with ac_angular_frequency)"),
+        "ac_amplitude": (POSITIVE, None, "magnet: amplitude B1 [T] of an AC field B(t) = field + B1 (ac_direction cos(ωt) + ac_sine_direction sin(ωt)) (with ac_angular_frequency)"),
         "ac_angular_frequency": (POSITIVE, None, "magnet: angular frequency ω [rad/s] of the AC field (not Hz: ω = 2π f)"),
-        "ac_direction": (VECTOR3, None, "magnet: direction of the AC field (default: the static field's, else the uniaxial axis, else z)"),
+        "ac_direction": (VECTOR3, None, "magnet: direction e of the AC field (default: the static field's, else the uniaxial axis, else z)"),
+        "ac_sine_direction": (VECTOR3, None, "magnet: direction e′ of a second AC component in quadrature, B(t) = field + B1 (e cos ωt + e′ sin ωt): "
+                              "e′ ⟂ e a field rotating from e towards e′ (default none: linearly polarised)"),
     },
     "noise": {
         "sigma": (POSITIVE, None, "isotropic noise σ_i = σ e_i, i = 1..3 (1..6 for so4-rigid-body; default 0.5 when no vectors are given)"),

@@ -150,7 +150,7 @@ def test_bad_ac_keys_name_the_key(raw, needle):
 
 def test_ac_case_reads_its_field():
     case = load_case(CASES / "magnet-ac.toml")
-    assert case.ac_field == {"amplitude": 0.01, "angular_frequency": 2.0e8, "direction": [0.0, 0.0, 1.0]}
+    assert case.ac_field == {"amplitude": 0.01, "angular_frequency": 2.0e8, "direction": [0.0, 0.0, 1.0], "sine_direction": None}
     assert parse_case({"system": BASE}).ac_field is None
 
 

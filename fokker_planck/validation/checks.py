@@ -275,15 +275,18 @@ def z_check(name: str, value: float, standard_error: float, expected: float, *, 
                  extra={"sampled": float(value), "standard_error": float(standard_error), "expected": float(expected)})
 
 
-def magnet_harmonics_check(mean: np.ndarray, cov: np.ndarray, expected: np.ndarray, *, detail: str = "") -> Check:
-    """Wald χ² of the sampled Fourier features of ⟨m·e⟩(t) over whole periods — (f₀, 2 Re f₁, -2 Im f₁, …, -2 Im f_K),
-    :class:`~fokker_planck.sde.HarmonicAverage` with one feature — against the solver's harmonics ``expected`` (K + 1,)
-    complex (:class:`~fokker_planck.magnets.PeriodicStateResult`: e·m_k)."""
+def magnet_harmonics_check(mean: np.ndarray, cov: np.ndarray, expected: np.ndarray, *, detail: str = "", probes: str = "m·e") -> Check:
+    """Wald χ² of the sampled Fourier features of ⟨m·e_j⟩(t) over whole periods — (f₀, 2 Re f₁, -2 Im f₁, …, -2 Im f_K),
+    each a block over the F probes e_j, the order of :class:`~fokker_planck.sde.HarmonicAverage` — against the solver's
+    harmonics ``expected`` (K + 1,) complex for one probe or (K + 1, F) (:class:`~fokker_planck.magnets.PeriodicStateResult`:
+    e_j·m_k).  ``probes`` names them in the check's name."""
     expected = np.asarray(expected, dtype=complex)
-    want = [expected[0].real] + [v for k in range(1, expected.size) for v in (2 * expected[k].real, -2 * expected[k].imag)]
-    K = expected.size - 1
-    return wald_chi2(f"sampler vs solver periodic state: <m·e> mean and harmonics 1..{K} (in-phase and out-of-phase), Wald χ²",
-                     np.asarray(mean) - np.array(want), cov, detail=detail)
+    if expected.ndim == 1:
+        expected = expected[:, None]
+    want = np.concatenate([expected[0].real] + [part for k in range(1, expected.shape[0]) for part in (2 * expected[k].real, -2 * expected[k].imag)])
+    K = expected.shape[0] - 1
+    return wald_chi2(f"sampler vs solver periodic state: <{probes}> mean and harmonics 1..{K} (in-phase and out-of-phase), Wald χ²",
+                     np.asarray(mean) - want, cov, detail=detail)
 
 
 def magnet_transient_check(values: np.ndarray, expected: np.ndarray, *, times, detail: str = "") -> Check:

@@ -375,14 +375,14 @@ class _PointStart:
         return np.tile(self.point, (n, 1))
 
 
-class _Projection:
-    """States (n, 3) -> (Π·e)/c, the observable m·e (picklable)."""
+class _Projections:
+    """States (n, 3) -> (Π·e_j)/c (n, F), the observables m·e_j for the rows e_j of ``E`` (F, 3) (picklable)."""
 
-    def __init__(self, e, radius: float) -> None:
-        self.e, self.radius = np.asarray(e, dtype=float), float(radius)
+    def __init__(self, E, radius: float) -> None:
+        self.E, self.radius = np.asarray(E, dtype=float), float(radius)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        return (X @ self.e) / self.radius
+        return (X @ self.E.T) / self.radius
 
 
 def _magnet_of(case: Case):
@@ -406,15 +406,19 @@ def _magnet_with_field(magnet, field):
 
 
 def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
-    """The periodic state under B(t) = B₀ + B₁e cos ωt: the harmonic-balance solution against the sampler.
+    """The periodic state under B(t) = B₀ + B₁(e cos ωt + e′ sin ωt): the harmonic-balance solution against the sampler.
 
     The sampler runs the same B(t) (:class:`~fokker_planck.sde.PeriodicDrive`) for a burn-in of whole periods
-    (≥ [monte-carlo] burn_in) and then [validation] periods more, recording m·e [validation] records_per_period
-    times per period; each path's Fourier coefficients over that window (:class:`~fokker_planck.sde.HarmonicAverage`)
-    are independent across paths, so their mean has the CLT covariance.  dt is the largest step ≤ [monte-carlo] dt
-    that divides the record spacing (whole steps per period).  The scheme's dt bias is not in the error bar: the
-    case's dt must make it small against it (Strang, weak order 2: at magnet-ac.toml's particle Im e·m₁ is off by
-    about 1e-3 at dt = 0.038 τ_N and by 1e-4 at 0.01; validation/bench_magnet_sampler.py measures the order)."""
+    (≥ [monte-carlo] burn_in) and then [validation] periods more, recording the probes m·e_j [validation]
+    records_per_period times per period; each path's Fourier coefficients over that window
+    (:class:`~fokker_planck.sde.HarmonicAverage`) are independent across paths, so their mean has the CLT covariance.
+    The probes: e (the AC direction), e′ for a rotating or elliptic field ([system] ac_sine_direction), and
+    [validation] probe when it is another direction.  The loss per cycle -μ∮⟨m⟩·dB = -2πμB₁[Im(e·m₁) + Re(e′·m₁)] is
+    a linear function of the first two probes' features.  dt is the largest step ≤ [monte-carlo] dt that divides
+    the record spacing (whole steps per period).  The scheme's dt bias is not in the error bar: the case's dt must
+    make it small against it (Strang, weak order 2: at magnet-ac.toml's particle Im e·m₁ is off by about 1e-3 at
+    dt = 0.038 τ_N and by 1e-4 at 0.01; validation/bench_magnet_sampler.py measures the order)."""
+    from ..magnet_commands import ac_directions
     from ..magnets import MagnetProblem
     from ..sde import HarmonicAverage, PeriodicDrive
 
@@ -426,26 +430,36 @@ def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
     seed = mc["seed"]
     timings: dict[str, float] = {}
     mp = MagnetProblem(magnet, lmax=sol["lmax"], tol=sol["tol"])
-    e_ac = mp._direction(ac["direction"])
-    e = _probe(case, mp, default=e_ac)
+    e_ac, e_sin = ac_directions(case)
+    probes = [e_ac] + ([e_sin] if e_sin is not None else [])
+    names = ["m·e"] + (["m·e′"] if e_sin is not None else [])
+    if v["probe"] is not None:
+        p = _probe(case, mp)
+        if all(abs(float(p @ q)) < 1 - 1e-12 for q in probes):
+            probes.append(p)
+            names.append("m·probe")
+    E = np.array(probes)  # (F, 3)
+    F = E.shape[0]
     K = v["harmonics"]
     ts = time.perf_counter()
-    ps = mp.periodic_state(amplitude=ac["amplitude"], frequency=ac["angular_frequency"], direction=e_ac)
+    ps = mp.periodic_state(amplitude=ac["amplitude"], frequency=ac["angular_frequency"], direction=e_ac, sine_direction=e_sin)
     timings["solver_s"] = time.perf_counter() - ts
     checks: list[Check] = [Check(name="solver periodic state converged (harmonic balance: tail, residual, rounding, resolution)", kind="deterministic",
                                  statistic=max(ps.harmonic_tail, ps.residual, ps.rounding), dof=None, p_value=None, tolerance=ps.tolerance,
                                  passed=bool(ps.converged), detail=ps.message)]
     if ps.harmonic_count < K:
         raise InvalidParameterError(f"{case.source}: [validation] harmonics = {K} is more than the {ps.harmonic_count} the periodic state carries")
-    expected = ps.harmonics[: K + 1] @ e  # e·m_k
+    expected = ps.harmonics[: K + 1] @ E.T  # (K + 1, F): e_j·m_k
     # the burn-in against the slowest relaxation of the static problems at the extremes of the field and at B₀
+    # (a rotating field: B₀ ± B₁e and B₀ ± B₁e′)
     taus = []
-    for sgn in (-1.0, 0.0, 1.0):
-        mk = _magnet_with_field(magnet, np.asarray(magnet.field) + sgn * ac["amplitude"] * e_ac)
+    extremes = [(0.0, e_ac), (-1.0, e_ac), (1.0, e_ac)] + ([(-1.0, e_sin), (1.0, e_sin)] if e_sin is not None else [])
+    for sgn, u in extremes:
+        mk = _magnet_with_field(magnet, np.asarray(magnet.field) + sgn * ac["amplitude"] * u)
         spec = FokkerPlanckProblem(mk.model().model, lmax=mp.lmax).spectrum(k=1)
         taus.append((spec.relaxation_time, spec.converged, sgn))
     tau = max(t for t, _, _ in taus)
-    drive = PeriodicDrive.from_magnet(mp.mapping, amplitude=ac["amplitude"], frequency=ac["angular_frequency"], direction=e_ac)
+    drive = PeriodicDrive.from_magnet(mp.mapping, amplitude=ac["amplitude"], frequency=ac["angular_frequency"], direction=e_ac, direction2=e_sin)
     P = drive.period
     n_rec = v["records_per_period"]
     every = max(1, math.ceil(P / n_rec / mc["dt"]))
@@ -454,36 +468,45 @@ def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
     burn = burn_periods * P
     periods = v["periods"]
     t_end = (burn_periods + periods) * P
-    checks.append(Check(name="burn-in covers >= 8 relaxation times (static fields B₀ and B₀ ± B₁e; initial bias <= e^-8)", kind="deterministic",
+    fields = "B₀ and B₀ ± B₁e" + (", B₀ ± B₁e′" if e_sin is not None else "")
+    checks.append(Check(name=f"burn-in covers >= 8 relaxation times (static fields {fields}; initial bias <= e^-8)", kind="deterministic",
                         statistic=burn / tau, dof=None, p_value=None, tolerance=BURN_IN_RELAXATION_TIMES,
                         passed=bool(all(c for _, c, _ in taus) and burn >= BURN_IN_RELAXATION_TIMES * tau),
                         detail=f"burn-in {burn_periods} period(s) = {burn:.4g} τ_N; relaxation times 1/|Re λ₁| " +
-                               ", ".join(f"{t:.4g}" + ("" if c else " (NOT converged)") for t, c, _ in taus) + " τ_N at B₀ - B₁e, B₀, B₀ + B₁e"))
-    acc = partial(HarmonicAverage, _Projection(e, case.system.radius), frequency=drive.frequency, harmonics=K, t_start=burn, name="harmonics")
+                               ", ".join(f"{t:.4g}" + ("" if c else " (NOT converged)") for t, c, _ in taus) + f" τ_N at {fields}"))
+    acc = partial(HarmonicAverage, _Projections(E, case.system.radius), frequency=drive.frequency, harmonics=K, t_start=burn, name="harmonics")
     ts = time.perf_counter()
     r = sample(case.system, particles=mc["particles"], dt=dt, t_end=t_end, seed=seed, scheme=mc["scheme"], accumulators=[acc],
                record_every=every, block=mc["block"], workers=mc["workers"], keep_final=False, drive=drive)
     timings["sampler_s"] = time.perf_counter() - ts
     h = r.accumulators[0]
-    sampled = h.harmonics()[:, 0]
-    se = np.sqrt(np.diag(h.cov))
+    sampled = h.harmonics()  # (K + 1, F)
     detail = (f"{h.particles} paths, {periods} period(s) of {P:.4g} τ_N after a burn-in of {burn:.4g} τ_N, {n_rec} records per period, "
               f"dt = {dt:.4g} τ_N ({r.scheme}); effective sample size >= {float(np.min(h.effective_sample_size)):.0f}; "
-              f"e·m₁ sampled {sampled[1].real:.5f}{sampled[1].imag:+.5f}i, solver {expected[1].real:.5f}{expected[1].imag:+.5f}i")
-    checks.append(magnet_harmonics_check(h.mean, h.cov, expected, detail=detail))
-    # the loop area: loss per cycle = -2πμB₁ Im(e·m₁) (the out-of-phase feature is -2 Im m₁)
+              + "; ".join(f"{nm}: first harmonic sampled {sampled[1, j].real:.5f}{sampled[1, j].imag:+.5f}i, solver "
+                          f"{expected[1, j].real:.5f}{expected[1, j].imag:+.5f}i" for j, nm in enumerate(names)))
+    checks.append(magnet_harmonics_check(h.mean, h.cov, expected, detail=detail, probes=", ".join(names)))
+    # the loop area: loss per cycle = -2πμB₁[Im(e·m₁) + Re(e′·m₁)]; features: -2 Im f₁ at 2F + j, 2 Re f₁ at F + j
     mu, B1 = magnet.moment, ac["amplitude"]
-    scale = np.pi * mu * B1  # loss = πμB₁ × (-2 Im e·m₁)
-    checks.append(z_check("sampler vs solver: dynamic hysteresis loss per cycle -μ∮<m>·dB [J] (z-test)", float(scale * h.mean[2]),
-                          float(scale * se[2]), float(ps.loss_per_cycle) if e_ac @ e > 1 - 1e-12 else float(scale * -2 * expected[1].imag),
-                          detail=f"loss per cycle = πμB₁·(-2 Im e·m₁), μB₁/kT = {mu * B1 / magnet.thermal_energy:.4g}"))
+    g = np.zeros(h.mean.size)
+    g[2 * F] = np.pi * mu * B1
+    if e_sin is not None:
+        g[F + 1] = -np.pi * mu * B1
+    loss, loss_se = float(g @ h.mean), float(math.sqrt(max(float(g @ h.cov @ g), 0.0)))
+    checks.append(z_check("sampler vs solver: dynamic hysteresis loss per cycle -μ∮<m>·dB [J] (z-test)", loss, loss_se, float(ps.loss_per_cycle),
+                          detail="loss per cycle = -2πμB₁[Im(e·m₁) + Re(e′·m₁)]" + ("" if e_sin is not None else " (e′ = 0)")
+                                 + f", μB₁/kT = {mu * B1 / magnet.thermal_energy:.4g}"))
     info = {"particles": r.particles_done, "steps": r.steps, "dt": dt, "t_end": t_end, "burn_in": burn, "scheme": r.scheme, "seed": seed,
             "records_per_period": n_rec, "periods": periods, "harmonics": K, "lmax": mp.lmax,
             "effective_sample_size": float(np.min(h.effective_sample_size)), "drive": drive.describe(), "period_tau_N": P,
-            "period_s": P * mp.mapping.time_unit, "probe": e.tolist(), "ac_direction": e_ac.tolist(),
-            "sampled_harmonics": [[float(z.real), float(z.imag)] for z in sampled], "solver_harmonics": [[float(z.real), float(z.imag)] for z in expected],
-            "features_mean": h.mean.tolist(), "features_cov": h.cov.tolist(), "loss_per_cycle_J": {"solver": ps.loss_per_cycle, "sampled": float(scale * h.mean[2]),
-                                                                       "standard_error": float(scale * se[2])},
+            "period_s": P * mp.mapping.time_unit, "probe": e_ac.tolist(), "probes": E.tolist(), "probe_names": names, "ac_direction": e_ac.tolist(),
+            "ac_sine_direction": None if e_sin is None else e_sin.tolist(),
+            "sampled_harmonics": [[float(z.real), float(z.imag)] for z in sampled[:, 0]],
+            "solver_harmonics": [[float(z.real), float(z.imag)] for z in expected[:, 0]],
+            "sampled_harmonics_by_probe": [[[float(z.real), float(z.imag)] for z in col] for col in sampled.T],
+            "solver_harmonics_by_probe": [[[float(z.real), float(z.imag)] for z in col] for col in expected.T],
+            "features_mean": h.mean.tolist(), "features_cov": h.cov.tolist(),
+            "loss_per_cycle_J": {"solver": ps.loss_per_cycle, "sampled": loss, "standard_error": loss_se},
             "relaxation_times_tau_N": [t for t, _, _ in taus], "solver_harmonic_count": ps.harmonic_count}
     return Outcome(checks=checks, info=info, figures={}, timings=timings)
 
@@ -557,6 +580,10 @@ STRATEGIES: dict[str, Strategy] = {
 def strategy_for(case: Case) -> Strategy:
     """The strategy that validates ``case`` (the rule is in the module docstring)."""
     kind, system = case["validation"]["kind"], case.kind.name
+    if case.ac_field is not None and kind != "magnet-ac":
+        raise InvalidParameterError(f"{case.origin('system', 'ac_amplitude')}: [validation] kind = {kind!r} validates the static field only and "
+                                    "cannot honour the case's AC field ([system] ac_*); use [validation] kind = \"magnet-ac\" (the periodic "
+                                    "state, sampler vs solver), or remove the ac_* keys")
     chosen = STRATEGIES[kind]
     if system in chosen.systems:
         return chosen
