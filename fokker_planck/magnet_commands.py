@@ -16,7 +16,10 @@ the loss power [W] (-μ∮⟨m⟩·dB and its rate) and the harmonics of ⟨m⟩
 The numerics are :mod:`fokker_planck.magnets`.
 
 The other commands (solve, spectrum, sample, validate) work on the magnet's model (c = σ = 1, θ = α, model
-time in τ_N); :func:`add_si` adds the SI quantities to their summaries.
+time in τ_N); :func:`add_si` adds the SI quantities to their summaries.  A case's AC field ([system] ac_amplitude,
+ac_angular_frequency, ac_direction, ac_sine_direction) is honoured by ``magnet`` (its periodic state, unless --ac
+replaces it), ``sample`` (the sampler under :func:`ac_drive`) and ``validate`` with [validation] kind = "magnet-ac";
+``solve``, ``spectrum``, ``sweep`` and the other validation kinds refuse it (:func:`refuse_ac`): they would run B₀ alone.
 """
 
 from __future__ import annotations

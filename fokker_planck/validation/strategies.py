@@ -21,10 +21,11 @@ invariant      so4        steady state on S² × S²: solver vs exact (when know
 transient      so4        from the uniform law: at each time, iid samples' products of
                           harmonics vs the SDIRK3-evolved density
 exponent-sum   so3        Σλ of the tangent dynamics vs the exact sum from the solver's E∞h
-magnet-ac      so3        a magnet under B₀ + B₁e cos ωt ([system] ac_*): the sampler's
-               (magnet)   per-path Fourier coefficients of m·e over whole periods after the
-                          burn-in vs the harmonic-balance periodic state (mean, in-phase and
-                          out-of-phase parts; the loss per cycle); burn-in vs relaxation time
+magnet-ac      so3        a magnet under B₀ + B₁(e cos ωt + e′ sin ωt) ([system] ac_*; e′ for
+               (magnet)   a rotating field): the sampler's per-path Fourier coefficients of m·e
+                          (and m·e′) over whole periods after the burn-in vs the harmonic-balance
+                          periodic state (mean, in-phase and out-of-phase parts; the loss per
+                          cycle); burn-in vs relaxation time
 magnet-        so3        a magnet from the point start m = [validation] start: ⟨m·e⟩ at
 transient      (magnet)   [validation] times, iid paths vs the backward equation
 =============  =========  =================================================================
@@ -32,7 +33,8 @@ transient      (magnet)   [validation] times, iid paths vs the backward equation
 "systems" are names of :data:`fokker_planck.systems.SYSTEMS`.  :func:`strategy_for` picks a
 case's strategy: its kind's, if that applies to the case's system; else the system's only
 strategy if it has one (the heavy top: its case files may leave [validation] kind at the
-default); else an InvalidParameterError naming the [system] kinds the kind needs.
+default); else an InvalidParameterError naming the [system] kinds the kind needs.  A magnet case
+with an AC field ([system] ac_*) is refused by every kind but magnet-ac (they would validate B₀ alone).
 
 A strategy's ``run(case, out, tag)`` returns an :class:`Outcome`; figures go to ``out``
 (none if None) as ``{tag}-*.png``.
