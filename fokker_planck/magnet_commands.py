@@ -153,6 +153,7 @@ def si_description(case) -> dict:
     mm = magnet.model()
     mean, err, _ = gibbs_magnetisation(magnet, np.asarray(magnet.field)[None, :], tol=case["solver"]["tol"])
     return {"magnet": magnet.describe(), "model": mm.describe(), "time_unit": "tau_N (model time t' = t / tau_N)",
+            "equilibrium_field": "the static field B0 ([system] field)" + ("; the case's AC field is not in it" if case.ac_field is not None else ""),
             "neel_time_s": magnet.neel_time, "equilibrium_mean_m": mean[0].tolist(), "equilibrium_mean_m_error": float(err[0])}
 
 
@@ -174,7 +175,7 @@ def add_si(case, summary: dict, command: str) -> None:
     summary["magnet"] = info
     m = info["equilibrium_mean_m"]
     line = (f"\nmagnet: tau_N = {tau:.6g} s (the model's time unit), barrier {case.magnet.anisotropy_kT:.4g} kT, xi = muB/kT = {case.magnet.zeeman_kT:.4g}; "
-            f"<m> at equilibrium ({m[0]:+.6f}, {m[1]:+.6f}, {m[2]:+.6f})")
+            f"<m> at equilibrium{' in the static field B0 (no AC field)' if case.ac_field is not None else ''} ({m[0]:+.6f}, {m[1]:+.6f}, {m[2]:+.6f})")
     if info.get("relaxation_time_s") is not None:
         line += f"; relaxation time 1/|Re lambda_1| = {info['relaxation_time_s']:.6g} s"
     if "time_s" in info:
