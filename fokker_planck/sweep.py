@@ -403,6 +403,9 @@ def plan_sweep(case: Case, sets: Sequence[str | SweepKey], *, run: str | SweepRu
         over[("monte-carlo", "seed")] = point_seed(base_seed, i)
         labels[("monte-carlo", "seed")] = f"point {i}'s seed {over[('monte-carlo', 'seed')]}"
         c = apply_overrides(case, over, options=labels)
+        if c.ac_field is not None:  # no run here can honour an AC field: refused, not silently run static
+            raise CaseError(f"{c.origin('system', 'ac_amplitude')}: a sweep works with the static field only and cannot honour the case's "
+                            "AC field ([system] ac_*); loop over fokker_planck.magnets.MagnetProblem.periodic_state, or remove the ac_* keys")
         if run.check is not None:
             try:
                 run.check(c)

@@ -379,3 +379,13 @@ def test_magnet_sweep_reports_relaxation_times_in_seconds(tmp_path):
     # hotter: faster in seconds, though not in units of the (hotter, shorter) τ_N
     t_s = [float(r["relaxation_time_s"]) for r in rows]
     assert t_s[1] < t_s[0]
+
+
+def test_plan_sweep_refuses_an_ac_magnet_case():
+    """The API (not only the command line) refuses a sweep of a case with an AC field: every run here would
+    silently use the static field."""
+    case = load_case(CASES / "magnet-ac.toml")
+    assert case.ac_field is not None
+    for run in ("spectrum", "steady", "sample"):
+        with pytest.raises(CaseError, match="ac_amplitude"):
+            plan_sweep(case, ["system.temperature=290,300"], run=run)
