@@ -279,3 +279,43 @@ def test_driven_sampler_refusals_and_a_zero_drive_is_the_static_run():
     b = sample(m, particles=32, dt=0.01, t_end=0.2, seed=1, scheme="strang", drive=PeriodicDrive(cos=(0.0, 0.0, 0.0), frequency=1.0))
     c = sample(m, particles=32, dt=0.01, t_end=0.2, seed=1, scheme="strang", drive=PeriodicDrive(cos=(2.0, 0.0, 0.0), frequency=1.0))
     assert np.array_equal(a.final, b.final) and np.max(np.abs(a.final - c.final)) > 1e-3
+
+
+# -- periodic states: the half-period symmetry of a uniaxial magnet whose axis is not a coordinate axis ---------
+_U111 = tuple(np.ones(3) / math.sqrt(3.0))
+_E_PERP = (1.0 / math.sqrt(2.0), -1.0 / math.sqrt(2.0), 0.0)
+
+
+def _tilted_pair(barrier: float, lmax):
+    """The same physics twice: easy axis e₃ with the AC field along e₁, and easy axis (1,1,1)/√3 with the AC field
+    along (1,-1,0)/√2 (both ⟂ the axis, B₀ = 0, ξ₁ = 0.5, ωτ_N = 0.1): a rotation maps one onto the other."""
+    from .test_magnets import uniaxial
+
+    out = []
+    for axis, e in (((0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), (_U111, _E_PERP)):
+        m = uniaxial(barrier, damping=1.0, axis=axis)
+        P = mg.MagnetProblem(m, lmax=lmax)
+        out.append((P.periodic_state(amplitude=0.5 * KT / m.moment, frequency=0.1 / m.neel_time, direction=e, points=16), np.asarray(e)))
+    return out
+
+
+@pytest.mark.xfail(strict=True, reason="periodic_state finds the half-period-symmetric sector from the sparsity of the "
+                   "spherical-harmonic matrices, so only pi-rotations about coordinate axes are seen: a uniaxial magnet "
+                   "with B0 = 0 and its axis along (1,1,1) is solved on the whole block (4x the unknowns), although the "
+                   "docstring says 'uniaxial, B0 = 0: any e' is solved on the sector")
+def test_tilted_uniaxial_axis_keeps_the_half_period_sector():
+    (ref, e0), (tilted, e1) = _tilted_pair(3.0, 8)
+    assert ref.symmetric
+    assert e1 @ tilted.harmonics[1] == pytest.approx(e0 @ ref.harmonics[1], rel=1e-12, abs=0)  # (this part holds today)
+    assert tilted.symmetric and tilted.unknowns == ref.unknowns
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="at 15 kT the tilted-axis magnet (a rotated copy of a converged case) is reported "
+                   "NOT CONVERGED, ill-conditioned (rounding 1e-9) with a message that says no rotation by pi exchanges "
+                   "the wells (one does: about the axis' normal (1,-1,0)/sqrt2 x axis); 13 s against 0.6 s")
+def test_tilted_uniaxial_axis_at_15kT_converges_like_its_rotated_copy():
+    (ref, e0), (tilted, e1) = _tilted_pair(15.0, "auto")
+    assert ref.converged, ref.message
+    assert e1 @ tilted.harmonics[1] == pytest.approx(e0 @ ref.harmonics[1], rel=1e-9, abs=0)
+    assert tilted.converged, tilted.message
