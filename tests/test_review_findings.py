@@ -319,3 +319,25 @@ def test_tilted_uniaxial_axis_at_15kT_converges_like_its_rotated_copy():
     assert ref.converged, ref.message
     assert e1 @ tilted.harmonics[1] == pytest.approx(e0 @ ref.harmonics[1], rel=1e-9, abs=0)
     assert tilted.converged, tilted.message
+
+
+# -- periodic states at a low damping: the preconditioned GMRES stagnates ----------------------------------------
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="at damping 0.02 (3 kT, rotating field xi1 = 1 about the axis, omega tau_N = 0.5) "
+                   "the block Gauss-Seidel preconditioner in k no longer contracts (the field's precession couples the "
+                   "harmonics ~1/alpha): on a 689-unknown sector (lmax 8, K = 8) GMRES(120) reduces the residual by 0.04 "
+                   "per restart and the call takes minutes; 156 steps at damping 0.05, 12 at 0.5")
+def test_periodic_state_at_low_damping_converges_on_a_tiny_system():
+    import time
+
+    from .test_magnets import uniaxial
+
+    m = uniaxial(3.0, damping=0.02, xi=0.5)
+    P = mg.MagnetProblem(m, lmax=8)
+    B1, w = KT / m.moment, 0.5 / m.neel_time
+    t0 = time.perf_counter()
+    r = P.periodic_state(amplitude=B1, frequency=w, direction=(1, 0, 0), sine_direction=(0, 1, 0), points=16, harmonics=8)
+    took = time.perf_counter() - t0
+    mk = _whole_space_harmonics(P, B1, w, (1, 0, 0), (0, 1, 0), 14)
+    assert r.residual <= 1e-12 and np.max(np.abs(mk[:9] - r.harmonics)) <= 1e-12, r.message
+    assert took < 20.0, f"{took:.0f} s for {r.unknowns} unknowns"
