@@ -341,3 +341,27 @@ def test_periodic_state_at_low_damping_converges_on_a_tiny_system():
     mk = _whole_space_harmonics(P, B1, w, (1, 0, 0), (0, 1, 0), 14)
     assert r.residual <= 1e-12 and np.max(np.abs(mk[:9] - r.harmonics)) <= 1e-12, r.message
     assert took < 20.0, f"{took:.0f} s for {r.unknowns} unknowns"
+
+
+# -- grid values: Clenshaw (no SHTns) against direct evaluation, and SHTns' own accuracy ---------------------------
+def _grid_case(L: int = 64):
+    from fokker_planck.basis import SphereBasis
+
+    b = SphereBasis(lmax=L, extra_degree=2)
+    x = np.random.default_rng(0).normal(size=b.size) / (1.0 + b.l)
+    rows = np.arange(0, b.nlat, 6)  # a subset of latitudes, poles included
+    ref = b.evaluate(x, b.points[rows])  # direct summation of the real harmonics (stable recurrences)
+    return b, x, rows, ref
+
+
+def test_clenshaw_grid_values_are_the_field_to_round_off():
+    b, x, rows, ref = _grid_case()
+    assert np.max(np.abs(b.grid_values(x)[rows] - ref)) <= 1e-14 * np.max(np.abs(ref)) * 10
+
+
+@pytest.mark.xfail(strict=True, reason="SphereBasis plans SHTns with set_grid's default polar_opt = 1e-10 (and this build's "
+                   "recurrence): synthesis errs by 1-2e-12 relative at lmax 33-128 (checked against mpmath at the worst "
+                   "node: grid_values 9e-16, SHTns 2.3e-12), not round-off as basis.grid_values' docstring implies")
+def test_shtns_synthesis_is_the_field_to_round_off():
+    b, x, rows, ref = _grid_case()
+    assert np.max(np.abs(b.synthesis(x)[rows] - ref)) <= 1e-14 * np.max(np.abs(ref)) * 10
