@@ -365,3 +365,20 @@ def test_clenshaw_grid_values_are_the_field_to_round_off():
 def test_shtns_synthesis_is_the_field_to_round_off():
     b, x, rows, ref = _grid_case()
     assert np.max(np.abs(b.synthesis(x)[rows] - ref)) <= 1e-14 * np.max(np.abs(ref)) * 10
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="a large AC amplitude stalls the same preconditioned GMRES: 2 kT, oblique B0 (xi 0.5), "
+                   "xi1 = 6 along the axis, omega tau_N = 0.5, lmax 8: no result after a minute (xi1 = 3: 24 steps, 2 s)")
+def test_periodic_state_with_a_large_amplitude_finishes_on_a_tiny_system():
+    import time
+
+    from .test_magnets import uniaxial
+
+    m = uniaxial(2.0, damping=0.3, xi=0.5, field_dir=(1.0, 0.0, 1.0))
+    P = mg.MagnetProblem(m, lmax=8)
+    t0 = time.perf_counter()
+    r = P.periodic_state(amplitude=6.0 * KT / m.moment, frequency=0.5 / m.neel_time, direction=(0, 0, 1), points=16)
+    took = time.perf_counter() - t0
+    assert r.residual <= 1e-12 and r.harmonic_tail <= 1e-10, r.message
+    assert took < 20.0, f"{took:.0f} s for {r.unknowns} unknowns"
