@@ -90,7 +90,8 @@ class QuadraticHamiltonian:
 
     def __post_init__(self) -> None:
         A = _finite_array("matrix", self.matrix, (3, 3))
-        if not np.allclose(A, A.T, rtol=0, atol=1e-14 * max(1.0, np.abs(A).max())):
+        # |A - Aᵀ| ≤ atol entrywise (np.allclose with rtol = 0 on finite values, without its first-call cost)
+        if not float(np.abs(A - A.T).max()) <= 1e-14 * max(1.0, float(np.abs(A).max())):
             raise InvalidParameterError(f"matrix must be symmetric, got {A.tolist()}")
         b = _finite_array("field", self.field, (3,))
         A = 0.5 * (A + A.T)
@@ -99,11 +100,11 @@ class QuadraticHamiltonian:
         b.setflags(write=False)
         object.__setattr__(self, "matrix", A)
         object.__setattr__(self, "field", b)
-        object.__setattr__(self, "degree", 2 if np.any(A != 0) else (1 if np.any(b != 0) else 0))
+        object.__setattr__(self, "degree", 2 if A.any() else (1 if b.any() else 0))
 
     def value(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)
-        return 0.5 * np.einsum("...i,ij,...j->...", Pi, self.matrix, Pi) + Pi @ self.field
+        return 0.5 * np.sum((Pi @ self.matrix) * Pi, axis=-1) + Pi @ self.field
 
     def gradient(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)
@@ -194,15 +195,29 @@ class Noise:
     def isotropic_sigma(self) -> float | None:
         """σ if S = σ² 𝟙 (to round-off), else None."""
         S = self.covariance
-        s2 = np.trace(S) / 3.0
-        if np.allclose(S, s2 * np.eye(3), rtol=0, atol=1e-13 * max(s2, 1e-300)):
+        s2 = float(S[0, 0] + S[1, 1] + S[2, 2]) / 3.0
+        # |S - s² 𝟙| ≤ atol entrywise (np.allclose with rtol = 0 on finite values, without its first-call cost)
+        if float(np.abs(S - s2 * np.eye(3)).max()) <= 1e-13 * max(s2, 1e-300):
             return math.sqrt(s2)
         return None
 
     @cached_property
     def rank(self) -> int:
-        """Number of independent noise directions (ergodic on the sphere when ≥ 2)."""
-        return int(np.linalg.matrix_rank(self.vectors, tol=1e-12 * np.abs(self.vectors).max()))
+        """Number of independent noise directions (ergodic on the sphere when ≥ 2): the singular values
+        of the vectors (k, 3) above 1e-12 of their largest entry.
+
+        When every vector lies along a coordinate axis (isotropic or axis-aligned noise), the columns
+        have disjoint supports, so they are exactly orthogonal and the singular values are exactly the
+        column norms: those are compared with the same threshold, without an SVD (the first LAPACK
+        call of a process costs more than the rest of this class).  Otherwise: the SVD's rank."""
+        v = self.vectors
+        top = float(np.abs(v).max())
+        tol = 1e-12 * top
+        nonzero = v != 0
+        if int(nonzero.sum(axis=1).max()) <= 1:
+            norms = top * np.sqrt(np.sum((v / top) ** 2, axis=0))  # (scaled: no overflow or underflow of the squares)
+            return int(np.count_nonzero(norms > tol))
+        return int(np.linalg.matrix_rank(v, tol=tol))
 
     def describe(self) -> dict:
         return {"vectors": self.vectors.tolist()}
@@ -244,7 +259,8 @@ class Model:
                 "densities scale as 1/c² and moments as powers of c, which must stay finite, normal floats"
             )
         object.__setattr__(self, "radius", c)
-        if not isinstance(self.hamiltonian, Hamiltonian):
+        # (the runtime Protocol check is slow: the package's own Hamiltonians are known to satisfy it)
+        if type(self.hamiltonian) not in (QuadraticHamiltonian, FunctionHamiltonian) and not isinstance(self.hamiltonian, Hamiltonian):
             raise InvalidTypeError(
                 f"hamiltonian must provide value, gradient, degree and quadratic_form, got {self.hamiltonian!r}"
             )

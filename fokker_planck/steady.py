@@ -107,7 +107,7 @@ ROUNDING_FACTOR = 16.0
 def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -> float:
     """How far rounding-size perturbations of A x = b move x: max over ``draws`` of ‖A⁻¹δ‖/‖x‖.
 
-    δ = 16 ε s∘(|A||x|) with random signs s (a fixed seed), the size and the sparsity
+    δ = 16 ε s∘(|A||x|) with pseudo-random signs s (fixed, :func:`random_signs`), the size and the sparsity
     pattern of the backward error of a sparse LU (statistical condition estimation,
     C. S. Kenney, A. J. Laub, SIAM J. Matrix Anal. Appl. 15 (1994) 36).  Because δ keeps the
     pattern of |A||x|, a slow mode that symmetry decouples from the solution (the odd mode
@@ -116,13 +116,33 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
     return _sensitivity(lu.solve, abs(A) @ np.abs(x), x, draws=draws)
 
 
+def random_signs(n: int, draws: int) -> np.ndarray:
+    """Signs ±1 of shape (n, draws), pseudo-random and fixed (the same in every process): bit 63 of
+    SplitMix64 (S. Vigna's finaliser of a Weyl sequence, as in Steele, Lea and Flood, OOPSLA 2014)
+    of the counter draw·n + i.
+
+    What statistical condition estimation needs of its signs is only that they be independent of
+    the matrix: a sign pattern that followed its structure (alternating signs against a parity
+    block, say) could miss or single out a mode.  A fixed seed of numpy's PCG64 gives exactly that
+    guarantee and no more (the matrix does not know the seed); so does this hash, whose output
+    bits pass the same statistical test batteries, at a fraction of the cost of a generator's
+    first construction in a process (0.25 ms, half the rest of the check)."""
+    k = np.arange(1, n * draws + 1, dtype=np.uint64).reshape(draws, n).T
+    z = k * np.uint64(0x9E3779B97F4A7C15)  # (modulo 2⁶⁴)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z ^= z >> np.uint64(31)
+    return 1.0 - 2.0 * (z >> np.uint64(63)).astype(float)
+
+
 def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
-    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|."""
-    rng = np.random.default_rng(0)
-    scale = ROUNDING_FACTOR * np.finfo(float).eps
-    delta = np.stack([scale * rng.choice([-1.0, 1.0], size=x.size) * ax for _ in range(draws)], axis=1)
+    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|;
+    the signs: :func:`random_signs`."""
+    if not draws:
+        return 0.0
+    delta = (ROUNDING_FACTOR * np.finfo(float).eps) * random_signs(x.size, draws) * ax[:, None]
     moved = np.linalg.norm(solve(delta), axis=0)
-    return float(np.max(moved) / np.linalg.norm(x)) if draws else 0.0
+    return float(np.max(moved) / np.linalg.norm(x))
 
 
 #: degrees above lmax that the truncation-error estimate brings in
