@@ -341,12 +341,14 @@ def _grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) 
     F = np.empty((mr.size, ct.size))
     y1 = np.zeros((mr.size, ct.size))  # y_{k+1}, y_{k+2}
     y2 = np.zeros_like(y1)
-    for k in range(L, -1, -1):
-        y = Act[k + 1] * y1
-        y += Br[k + 2] * y2
-        y += C[k][:, None]
-        F[ends[k] : ends[k + 1]] = y[ends[k] : ends[k + 1]]  # y_m of order m = k is final
-        y1, y2 = y, y1
+    tmp = np.empty_like(y1)
+    Cc = C[:, :, None]
+    for k in range(L, -1, -1):  # y_k = α_{k+1} y_{k+1} + β_{k+2} y_{k+2} + c_k, in place (y_{k+2} is not needed after)
+        np.multiply(Br[k + 2], y2, out=y2)
+        y2 += np.multiply(Act[k + 1], y1, out=tmp)
+        y2 += Cc[k]
+        F[ends[k] : ends[k + 1]] = y2[ends[k] : ends[k + 1]]  # y_m of order m = k is final
+        y1, y2 = y2, y1
     _, _, diag = _legendre_recurrence(L)
     st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
     pmm = np.cumprod(diag[:, None] * np.where(np.arange(L + 1)[:, None] > 0, st, 1.0), axis=0) / math.sqrt(4.0 * math.pi)

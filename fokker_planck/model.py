@@ -104,7 +104,7 @@ class QuadraticHamiltonian:
 
     def value(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)
-        return 0.5 * np.sum((Pi @ self.matrix) * Pi, axis=-1) + Pi @ self.field
+        return 0.5 * np.einsum("...i,...i->...", Pi @ self.matrix, Pi) + Pi @ self.field
 
     def gradient(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)

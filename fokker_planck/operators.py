@@ -161,11 +161,13 @@ def _band_tables(K: int) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.n
     dn = np.abs((2 * l - 1) * (2 * l + 1))
     lpm, lmm = l + m, l - m
     # all eight tables at once: sign · one · √(max(num, 0)/den), den > 0 (outside the valid (l, m) masked by 0)
-    num = np.stack(np.broadcast_arrays((lpm + 1) * (lpm + 2), lmm * (lmm - 1), (lmm + 1) * (lmm + 2), lpm * (lpm - 1),
-                                       (l + 1) ** 2 - m * m, l * l - m * m, lmm * (lpm + 1), lpm * (lmm + 1)))
-    den = np.stack(np.broadcast_arrays(up, dn, up, dn, up, dn, np.ones_like(up), np.ones_like(up)))
+    num = np.empty((8,) + one.shape)
+    for i, v in enumerate(((lpm + 1) * (lpm + 2), lmm * (lmm - 1), (lmm + 1) * (lmm + 2), lpm * (lpm - 1),
+                           (l + 1) ** 2 - m * m, l * l - m * m, lmm * (lpm + 1), lpm * (lmm + 1))):
+        num[i] = v
+    den = np.concatenate([up, dn, up, dn, up, dn, np.ones_like(up), np.ones_like(up)], axis=1).T[:, :, None]  # (8, l, 1)
     sign = np.array([-1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0])[:, None, None]
-    t = (sign * one) * np.sqrt(np.maximum(num, 0.0) / den)
+    t = (sign * one) * np.sqrt(np.maximum(num, 0.0, out=num) / den)
     t.flags.writeable = False
     nu = {0: {(1, 1): t[0], (-1, 1): t[1]}, 1: {(1, -1): t[2], (-1, -1): t[3]}, 2: {(1, 0): t[4], (-1, 0): t[5]}}
     mm = one * m
