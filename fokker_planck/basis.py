@@ -152,8 +152,15 @@ class SphereBasis:
         #: degree, order and part (0: cosine/zonal, 1: sine) of every real index, shape (size,)
         self.l, self.m, self.part = _layout_arrays(L)
         self._nlm = (L + 1) * (L + 2) // 2
-        self._pos = self.m[: self._nlm] > 0
-        self._scale = np.where(self._pos, SQRT2, 1.0)
+
+    @cached_property
+    def _pos(self) -> np.ndarray:
+        """Where the SHTns coefficients (nlm,) have m > 0 (the complex conversions; built on first use)."""
+        return self.m[: self._nlm] > 0
+
+    @cached_property
+    def _scale(self) -> np.ndarray:
+        return np.where(self._pos, SQRT2, 1.0)
 
     @cached_property
     def _sh(self):

@@ -186,10 +186,12 @@ class Noise:
         """σ_i = σ e_i, i = 1, 2, 3 (σ > 0)."""
         return cls(vectors=real("sigma", sigma, minimum=0.0, strict=True) * np.eye(3))
 
-    @property
+    @cached_property
     def covariance(self) -> np.ndarray:
-        """S = Σ_i σ_i σ_iᵀ, shape (3, 3)."""
-        return self.vectors.T @ self.vectors
+        """S = Σ_i σ_i σ_iᵀ, shape (3, 3) (read-only)."""
+        S = self.vectors.T @ self.vectors
+        S.setflags(write=False)
+        return S
 
     @cached_property
     def isotropic_sigma(self) -> float | None:

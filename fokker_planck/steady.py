@@ -348,6 +348,30 @@ def _summed(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int) -> _En
     return _Entries(k // n, k % n, v, (n, n))
 
 
+def _summed_blocks(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int, nl: int) -> tuple[_Entries, ...]:
+    """:func:`_summed` of an n × n matrix, split at index ``nl`` into its blocks (G_ll, G_lh, G_hl, G_hh),
+    each shifted to its own indices: one stable sort by (block, row, column), so each block's entries
+    are those of :func:`_summed`, in the same order, with the same sums and the same dropped round-off."""
+    group = (rows >= nl).astype(np.int64) * 2 + (cols >= nl)
+    key = (group * n + rows) * n + cols
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    v = np.add.reduceat(vals[order], first) if first.size else vals[:0]
+    k = key[first]
+    keep = np.abs(v) >= 1e-15 * max(1.0, float(np.abs(v).max(initial=0.0)))
+    k, v = k[keep], v[keep]
+    cut = np.searchsorted(k, np.arange(1, 4) * (n * n))
+    rc, c = np.divmod(k, n)
+    r = rc % n
+    nh = n - nl
+    out = []
+    for g, (lo, hi) in enumerate(zip(np.concatenate([[0], cut]), np.concatenate([cut, [k.size]]))):
+        r0, c0 = (nl if g >= 2 else 0), (nl if g % 2 else 0)
+        out.append(_Entries(r[lo:hi] - r0, c[lo:hi] - c0, v[lo:hi], (nh if g >= 2 else nl, nh if g % 2 else nl)))
+    return tuple(out)
+
+
 #: the band LU (LAPACK gbtrf) is used while its work n·kl·(kl + ku) stays below this; else SuperLU
 BAND_WORK_LIMIT = 2.5e7
 
@@ -418,10 +442,7 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     lab = [a[order] for a in (ext.basis.l, ext.basis.m, ext.basis.part)]
     l, m, part = (a[:nl] for a in lab)
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
-    G = _summed(*ext.block_entries(order), nb)
-    low_rows, low_cols = slice(0, nl), slice(nl, nb)
-    Gll, Ghh = G.part(low_rows, low_rows), G.part(low_cols, low_cols)
-    Ghl, Glh = G.part(low_cols, low_rows), G.part(low_rows, low_cols)
+    Gll, Glh, Ghl, Ghh = _summed_blocks(*ext.block_entries(order), nb, nl)
     sub = _block_of(_symmetry_labels(l, m, part), Gll.rows, Gll.cols)
     if sub is None:
         sub = np.arange(nl)
