@@ -55,6 +55,29 @@ def cold(body: str, repeats: int = 5, *, cpu: bool = False):
     return wall, statistics.median(t[1] for t in times), min(t[0] for t in times)
 
 
+def cold_side_by_side(other: str, repeats: int = 21) -> dict:
+    """COLD_STEADY in fresh interpreters alternately from the checkout ``other`` (e.g. the main branch)
+    and from this one, so both see the same machine load: median wall and CPU time of each, the least
+    wall time, their ratios, and the load average before and after."""
+    here = str(Path(__file__).resolve().parents[1])
+    code = COLD.format(body=COLD_STEADY).replace("print(json.dumps([", "print(json.dumps([fp.__file__, ")
+    runs: dict = {other: [], here: []}
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    for _ in range(repeats):
+        for root in runs:
+            out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True).stdout
+            f, wall, cpu = json.loads(out.strip().splitlines()[-1])
+            if not Path(f).resolve().is_relative_to(Path(root).resolve()):
+                raise AssertionError(f"the run in {root} imported {f}")
+            runs[root].append((wall, cpu))
+    stats = {root: {"wall_s": statistics.median(w for w, _ in v), "cpu_s": statistics.median(c for _, c in v), "min_wall_s": min(w for w, _ in v)}
+             for root, v in runs.items()}
+    a, b = stats[other], stats[here]
+    return {"other": other, "this": here, "repeats": repeats, "stats": stats,
+            "ratio_wall": b["wall_s"] / a["wall_s"], "ratio_cpu": b["cpu_s"] / a["cpu_s"], "ratio_min_wall": b["min_wall_s"] / a["min_wall_s"],
+            "load_average_1min": [load0, os.getloadavg()[0] if hasattr(os, "getloadavg") else None], "call": COLD_STEADY}
+
+
 def numpy_reference(repeats: int = 9) -> float:
     """Median wall time of ``import numpy; numpy.zeros(1)`` in a fresh interpreter (the machine's speed now)."""
     return statistics.median(float(subprocess.run([sys.executable, "-c", NUMPY_REFERENCE], capture_output=True, text=True, check=True).stdout)
@@ -173,6 +196,15 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--compare":  # only the fresh-process steady state, against another checkout
+        c = cold_side_by_side(sys.argv[2])
+        for root, v in c["stats"].items():
+            print(f"{root}: fresh steady state {v['wall_s'] * 1e3:.2f} ms wall, {v['cpu_s'] * 1e3:.2f} ms CPU, least {v['min_wall_s'] * 1e3:.2f} ms (median of {c['repeats']})")
+        print(f"this / other: wall {c['ratio_wall']:.3f}, CPU {c['ratio_cpu']:.3f}, least {c['ratio_min_wall']:.3f}; load average {c['load_average_1min']}")
+        path = OUT.with_name("benchmarks-solver-compare.json")
+        write_json(path, {"provenance": provenance(), "cold_steady_side_by_side": c})
+        print(f"wrote {path}")
+        sys.exit(0)
     r = main()
     s, ts, rl = r["steady_state_lmax32"], r["time_step_lmax63"], r["relaxation_time_lmax48"]
     print(f"steady state lmax 32 (assembly included): warm {s['warm_s'] * 1e3:.1f} ms (target 20 ms; Dedalus 660 ms to 1e-10), error vs Gibbs {s['error_vs_gibbs']:.2e}")
