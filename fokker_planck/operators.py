@@ -298,6 +298,43 @@ _NU_OF_N = np.array([[0.5, 0.5, 0.0], [-0.5j, 0.5j, 0.0], [0.0, 0.0, 1.0]])
 _GENERATORS_OF_LADDER = np.array([[0.5j, 0.5j, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0j]])
 
 
+def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
+    """The coefficients of Ω_k = -Σ_j V_jk ω_j = b0_k + Σ_p b1_kp ν_p + Σ_(p≤q) b2_kpq ν_p ν_q
+    (:func:`_quadratic_drift_bands`) as nested lists of complex numbers [k], [k][p], [k][p][q]:
+    with U = -Vᵀ, b0 = U w0, b1 = c U W1 T, b2_kpq = c² Σ U_kj W2_jab T_ap T_bq, symmetrised onto
+    p ≤ q (b2_kpq + b2_kqp for p < q).  Plain Python on these 3 × 3 (× 3) arrays, skipping the zeros
+    (cheaper than numpy's first calls in a fresh process)."""
+    U = (-_GENERATORS_OF_LADDER.T).tolist()
+    T = _NU_OF_N.tolist()
+    w0, W1, W2 = (np.asarray(a, dtype=float).tolist() for a in (w0, W1, W2))
+    R = range(3)
+    b0 = [sum(U[k][j] * w0[j] for j in R if U[k][j] != 0 and w0[j] != 0) + 0j for k in R]
+    UW1 = [[sum(U[k][j] * W1[j][a] for j in R if U[k][j] != 0 and W1[j][a] != 0) + 0j for a in R] for k in R]
+    b1 = [[c * sum(UW1[k][a] * T[a][p] for a in R if T[a][p] != 0) for p in R] for k in R]
+    b2 = [[[0j] * 3 for _ in R] for _ in R]
+    for j in R:
+        for a in R:
+            for b in R:
+                w = W2[j][a][b]
+                if w == 0:
+                    continue
+                for k in R:
+                    if U[k][j] == 0:
+                        continue
+                    u = c * c * U[k][j] * w
+                    for p in R:
+                        if T[a][p] == 0:
+                            continue
+                        for q in R:
+                            if T[b][q] != 0:
+                                b2[k][p][q] += u * T[a][p] * T[b][q]
+    for k in R:  # ν_p ν_q = ν_q ν_p: the terms p > q onto p < q
+        for p in R:
+            for q in range(p + 1, 3):
+                b2[k][p][q] += b2[k][q][p]
+    return b0, b1, b2
+
+
 def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray, step: int = 1) -> dict:
     """The complex bands of -Σ_j L_j P M_{ω_j} P for ω_j = w0_j + c W1_ja n_a + c² W2_jab n_a n_b
     (P: degree ≤ lmax), exact, over the sources of :func:`_source_orders` (tables of degree lmax + 1).
@@ -312,13 +349,10 @@ def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, 
     L = int(lmax)
     K = L + 1
     nu, jp, jm, mm, one = _band_tables(K)
-    U = -_GENERATORS_OF_LADDER.T  # Ω_k = Σ_j U_kj ω_j
-    T = _NU_OF_N
-    b0 = U @ np.asarray(w0, dtype=complex)
-    b1 = c * (U @ np.asarray(W1, dtype=complex) @ T)
-    b2 = c * c * np.einsum("kj,jab,ap,bq->kpq", U, np.asarray(W2, dtype=complex), T, T)
-    b2 = b2 + np.swapaxes(b2, 1, 2) - np.einsum("kpp,pq->kpq", b2, np.eye(3))  # p ≤ q: ν_p ν_q = ν_q ν_p
-    nz0, nz1, nz2 = (b0 != 0).tolist(), (b1 != 0).tolist(), (b2 != 0).tolist()
+    b0, b1, b2 = _omega_ladder_coefficients(c, w0, W1, W2)
+    nz0 = [z != 0 for z in b0]
+    nz1 = [[z != 0 for z in row] for row in b1]
+    nz2 = [[[z != 0 for z in row] for row in plane] for plane in b2]
     products = {}  # the model-independent ν_p ν_q, p ≤ q (real bands)
     for p in range(3):
         for q in range(p, 3):
@@ -332,11 +366,11 @@ def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, 
         for p in range(3):
             if nz1[k][p]:
                 for key, tab in nu[p].items():
-                    _accumulate(omega, key, b1[k, p] * _band_view(tab, L, step=step))
+                    _accumulate(omega, key, b1[k][p] * _band_view(tab, L, step=step))
         for (p, q), bands in products.items():
             if nz2[k][p][q]:
                 for key, band in bands.items():
-                    _accumulate(omega, key, b2[k, p, q] * band)
+                    _accumulate(omega, key, b2[k][p][q] * band)
         _compose({(0, (1, -1, 0)[k]): ladder}, omega, L, into=drift, step=step)
     return drift
 
@@ -404,13 +438,16 @@ def parity_symmetries(model: Model, poly=None) -> tuple[bool, bool, bool]:
     poly = model.omega_polynomial() if poly is None else poly
     if poly is None:
         return (False, False, False)
-    w0, W1, W2 = poly
-    s = _AXIS_SIGNS  # (axis, j)
-    s2 = s[:, :, None] * s[:, None, :]
-    odd = ((s < 0) & (w0 != 0)).any(axis=1)  # a coefficient of sign product -1 that does not vanish
-    odd |= ((s2 < 0) & ((W1 != 0) | (model.noise.covariance != 0))).any(axis=(1, 2))
-    odd |= ((s2[:, :, :, None] * s[:, None, None, :] < 0) & (W2 != 0)).any(axis=(1, 2, 3))
-    return tuple(bool(not o) for o in odd)  # type: ignore[return-value]
+    # (27 + 9 + 3 numbers: plain Python, which costs less than numpy's first calls on such small arrays)
+    w0, W1, W2 = (np.asarray(a).tolist() for a in poly)
+    S = model.noise.covariance.tolist()
+    out = []
+    for s in _AXIS_SIGNS.tolist():  # s_j of the rotation about one axis
+        odd = any(s[j] < 0 and w0[j] != 0 for j in range(3))  # a coefficient of sign product -1 that does not vanish
+        odd = odd or any(s[j] * s[a] < 0 and (W1[j][a] != 0 or S[j][a] != 0) for j in range(3) for a in range(3))
+        odd = odd or any(s[j] * s[a] * s[b] < 0 and W2[j][a][b] != 0 for j in range(3) for a in range(3) for b in range(3))
+        out.append(not odd)
+    return tuple(out)  # type: ignore[return-value]
 
 
 #: spectral content of ω above its declared degree (relative) that counts as aliasing
