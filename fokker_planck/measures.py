@@ -224,11 +224,11 @@ def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float)
     qf = hamiltonian.quadratic_form()
     if qf is None:
         return None
-    A, b = (np.asarray(q, dtype=float) for q in qf)
-    off = np.sum(np.abs(A), axis=1) - np.abs(np.diag(A))  # Gershgorin: the eigenvalues of A lie in ∪ [A_ii ∓ off_i]
-    lam_lo, lam_hi = float(np.min(np.diag(A) - off)), float(np.max(np.diag(A) + off))
+    A, b = (np.asarray(q, dtype=float).tolist() for q in qf)  # (3 × 3 and 3 numbers: plain Python)
+    off = [(abs(A[i][0]) + abs(A[i][1]) + abs(A[i][2])) - abs(A[i][i]) for i in range(3)]  # Gershgorin: the eigenvalues
+    lam_lo, lam_hi = min(A[i][i] - off[i] for i in range(3)), max(A[i][i] + off[i] for i in range(3))  # lie in ∪ [A_ii ∓ off_i]
     c = float(radius)
-    reach = c * math.sqrt(float(b @ b))
+    reach = c * math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
     h_lo, h_hi = 0.5 * c * c * lam_lo - reach, 0.5 * c * c * lam_hi + reach
     t = 0.5 * beta * (h_hi - h_lo)
     if not math.isfinite(t):

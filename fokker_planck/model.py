@@ -317,9 +317,13 @@ class Model:
         theta = self.dissipation.theta
         if theta > 0:
             if self.dissipation.form == "casimir":
-                # -θ (Π × (AΠ + b))_j = -θ ε_jae Π_a (A_ed Π_d + b_e)
-                W1 += -theta * np.einsum("jae,e->ja", eps, b)
-                W2 += -theta * np.einsum("jae,ed->jad", eps, A)
+                # -θ (Π × (AΠ + b))_j = -θ ε_jae Π_a (A_ed Π_d + b_e); for j ≠ a one e = 3 - j - a has ε_jae ≠ 0,
+                # so the sums over e are single terms (built in plain Python: no einsum first call)
+                Al, bl = A.tolist(), b.tolist()
+                sign = [[float(eps[j, a, 3 - j - a]) if j != a else 0.0 for a in range(3)] for j in range(3)]
+                W1 += -theta * np.array([[sign[j][a] * bl[3 - j - a] if j != a else 0.0 for a in range(3)] for j in range(3)])
+                W2 += -theta * np.array([[[sign[j][a] * Al[3 - j - a][d] if j != a else 0.0 for d in range(3)] for a in range(3)]
+                                         for j in range(3)])
             else:
                 # θ Σ_i σ_ij ε_eab Π_a σ_ib (AΠ + b)_e = T_jae Π_a (AΠ + b)_e,  T = θ S_jb ε_eab
                 T = theta * np.einsum("jb,eab->jae", self.noise.covariance, eps)
