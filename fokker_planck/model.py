@@ -188,18 +188,37 @@ class Noise:
 
     @cached_property
     def covariance(self) -> np.ndarray:
-        """S = Σ_i σ_i σ_iᵀ, shape (3, 3) (read-only)."""
-        S = self.vectors.T @ self.vectors
+        """S = Σ_i σ_i σ_iᵀ, shape (3, 3) (read-only).  When no two vectors share an axis and each lies
+        along one (isotropic or axis-aligned noise), S is diagonal with the single squares σ_ij²: built
+        so in plain Python (the same numbers as the matrix product; no first matmul in a fresh process)."""
+        if self._axis_aligned and all(sum(1 for row in self._rows if row[j] != 0) <= 1 for j in range(3)):
+            S = np.zeros((3, 3))
+            for row in self._rows:
+                for j, x in enumerate(row):
+                    if x != 0:
+                        S[j, j] = x * x
+        else:
+            S = self.vectors.T @ self.vectors
         S.setflags(write=False)
         return S
 
     @cached_property
+    def _rows(self) -> list:
+        """The vectors as lists of floats (k × 3)."""
+        return self.vectors.tolist()
+
+    @cached_property
+    def _axis_aligned(self) -> bool:
+        """Whether every vector has at most one nonzero component."""
+        return all(sum(1 for x in row if x != 0) <= 1 for row in self._rows)
+
+    @cached_property
     def isotropic_sigma(self) -> float | None:
         """σ if S = σ² 𝟙 (to round-off), else None."""
-        S = self.covariance
-        s2 = float(S[0, 0] + S[1, 1] + S[2, 2]) / 3.0
-        # |S - s² 𝟙| ≤ atol entrywise (np.allclose with rtol = 0 on finite values, without its first-call cost)
-        if float(np.abs(S - s2 * np.eye(3)).max()) <= 1e-13 * max(s2, 1e-300):
+        S = self.covariance.tolist()
+        s2 = (S[0][0] + S[1][1] + S[2][2]) / 3.0
+        # |S - s² 𝟙| ≤ atol entrywise (np.allclose with rtol = 0 on finite values; 9 numbers in plain Python)
+        if max(abs(S[i][j] - (s2 if i == j else 0.0)) for i in range(3) for j in range(3)) <= 1e-13 * max(s2, 1e-300):
             return math.sqrt(s2)
         return None
 
@@ -212,14 +231,13 @@ class Noise:
         have disjoint supports, so they are exactly orthogonal and the singular values are exactly the
         column norms: those are compared with the same threshold, without an SVD (the first LAPACK
         call of a process costs more than the rest of this class).  Otherwise: the SVD's rank."""
-        v = self.vectors
-        top = float(np.abs(v).max())
+        rows = self._rows
+        top = max(abs(x) for row in rows for x in row)
         tol = 1e-12 * top
-        nonzero = v != 0
-        if int(nonzero.sum(axis=1).max()) <= 1:
-            norms = top * np.sqrt(np.sum((v / top) ** 2, axis=0))  # (scaled: no overflow or underflow of the squares)
-            return int(np.count_nonzero(norms > tol))
-        return int(np.linalg.matrix_rank(v, tol=tol))
+        if self._axis_aligned:  # (in plain Python; scaled by top: no overflow or underflow of the squares)
+            norms = [top * math.sqrt(sum((row[j] / top) * (row[j] / top) for row in rows)) for j in range(3)]
+            return sum(1 for x in norms if x > tol)
+        return int(np.linalg.matrix_rank(self.vectors, tol=tol))
 
     def describe(self) -> dict:
         return {"vectors": self.vectors.tolist()}

@@ -81,6 +81,13 @@ def test_isotropic_sigma_decides_as_allclose(rel, where):
         assert n.isotropic_sigma == math.sqrt(s2)
 
 
+@pytest.mark.parametrize("vectors", AXIS_ALIGNED + [[[0, 0.3, 0], [0.7, 0, 0]], [[1.0, 1.0, 0], [0, 1.0, 1.0]]])
+def test_covariance_is_the_matrix_product(vectors):
+    v = np.asarray(vectors, dtype=float)
+    with np.errstate(over="ignore"):  # (1e200: both overflow to inf alike)
+        assert np.array_equal(fp.Noise(vectors=v).covariance, v.T @ v)
+
+
 def test_covariance_is_read_only_and_cached():
     n = fp.Noise(vectors=[[1.0, 2.0, 0.0], [0.0, 1.0, 3.0]])
     assert n.covariance is n.covariance
