@@ -70,11 +70,13 @@ def cold_side_by_side(other: str, repeats: int = 21) -> dict:
             if not Path(f).resolve().is_relative_to(Path(root).resolve()):
                 raise AssertionError(f"the run in {root} imported {f}")
             runs[root].append((wall, cpu))
-    stats = {root: {"wall_s": statistics.median(w for w, _ in v), "cpu_s": statistics.median(c for _, c in v), "min_wall_s": min(w for w, _ in v)}
+    stats = {root: {"wall_s": statistics.median(w for w, _ in v), "cpu_s": statistics.median(c for _, c in v), "min_wall_s": min(w for w, _ in v),
+                    "p25_wall_s": float(np.percentile([w for w, _ in v], 25))}  # (on a shared machine the lower quantiles move least)
              for root, v in runs.items()}
     a, b = stats[other], stats[here]
     return {"other": other, "this": here, "repeats": repeats, "stats": stats,
             "ratio_wall": b["wall_s"] / a["wall_s"], "ratio_cpu": b["cpu_s"] / a["cpu_s"], "ratio_min_wall": b["min_wall_s"] / a["min_wall_s"],
+            "ratio_p25_wall": b["p25_wall_s"] / a["p25_wall_s"],
             "load_average_1min": [load0, os.getloadavg()[0] if hasattr(os, "getloadavg") else None], "call": COLD_STEADY}
 
 
@@ -199,8 +201,10 @@ if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--compare":  # only the fresh-process steady state, against another checkout
         c = cold_side_by_side(sys.argv[2])
         for root, v in c["stats"].items():
-            print(f"{root}: fresh steady state {v['wall_s'] * 1e3:.2f} ms wall, {v['cpu_s'] * 1e3:.2f} ms CPU, least {v['min_wall_s'] * 1e3:.2f} ms (median of {c['repeats']})")
-        print(f"this / other: wall {c['ratio_wall']:.3f}, CPU {c['ratio_cpu']:.3f}, least {c['ratio_min_wall']:.3f}; load average {c['load_average_1min']}")
+            print(f"{root}: fresh steady state {v['wall_s'] * 1e3:.2f} ms wall, {v['cpu_s'] * 1e3:.2f} ms CPU (medians of {c['repeats']}), "
+                  f"25th percentile {v['p25_wall_s'] * 1e3:.2f} ms, least {v['min_wall_s'] * 1e3:.2f} ms")
+        print(f"this / other: wall {c['ratio_wall']:.3f}, CPU {c['ratio_cpu']:.3f}, 25th percentile {c['ratio_p25_wall']:.3f}, least {c['ratio_min_wall']:.3f}; "
+              f"load average {c['load_average_1min']}")
         path = OUT.with_name("benchmarks-solver-compare.json")
         write_json(path, {"provenance": provenance(), "cold_steady_side_by_side": c})
         print(f"wrote {path}")
