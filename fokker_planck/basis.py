@@ -152,8 +152,15 @@ class SphereBasis:
         #: degree, order and part (0: cosine/zonal, 1: sine) of every real index, shape (size,)
         self.l, self.m, self.part = _layout_arrays(L)
         self._nlm = (L + 1) * (L + 2) // 2
-        self._pos = self.m[: self._nlm] > 0
-        self._scale = np.where(self._pos, SQRT2, 1.0)
+
+    @cached_property
+    def _pos(self) -> np.ndarray:
+        """Where the SHTns coefficients (nlm,) have m > 0 (the complex conversions; built on first use)."""
+        return self.m[: self._nlm] > 0
+
+    @cached_property
+    def _scale(self) -> np.ndarray:
+        return np.where(self._pos, SQRT2, 1.0)
 
     @cached_property
     def _sh(self):
@@ -341,12 +348,14 @@ def _grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) 
     F = np.empty((mr.size, ct.size))
     y1 = np.zeros((mr.size, ct.size))  # y_{k+1}, y_{k+2}
     y2 = np.zeros_like(y1)
-    for k in range(L, -1, -1):
-        y = Act[k + 1] * y1
-        y += Br[k + 2] * y2
-        y += C[k][:, None]
-        F[ends[k] : ends[k + 1]] = y[ends[k] : ends[k + 1]]  # y_m of order m = k is final
-        y1, y2 = y, y1
+    tmp = np.empty_like(y1)
+    Cc = C[:, :, None]
+    for k in range(L, -1, -1):  # y_k = α_{k+1} y_{k+1} + β_{k+2} y_{k+2} + c_k, in place (y_{k+2} is not needed after)
+        np.multiply(Br[k + 2], y2, out=y2)
+        y2 += np.multiply(Act[k + 1], y1, out=tmp)
+        y2 += Cc[k]
+        F[ends[k] : ends[k + 1]] = y2[ends[k] : ends[k + 1]]  # y_m of order m = k is final
+        y1, y2 = y2, y1
     _, _, diag = _legendre_recurrence(L)
     st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
     pmm = np.cumprod(diag[:, None] * np.where(np.arange(L + 1)[:, None] > 0, st, 1.0), axis=0) / math.sqrt(4.0 * math.pi)

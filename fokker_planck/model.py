@@ -90,7 +90,8 @@ class QuadraticHamiltonian:
 
     def __post_init__(self) -> None:
         A = _finite_array("matrix", self.matrix, (3, 3))
-        if not np.allclose(A, A.T, rtol=0, atol=1e-14 * max(1.0, np.abs(A).max())):
+        # |A - Aᵀ| ≤ atol entrywise (np.allclose with rtol = 0 on finite values, without its first-call cost)
+        if not float(np.abs(A - A.T).max()) <= 1e-14 * max(1.0, float(np.abs(A).max())):
             raise InvalidParameterError(f"matrix must be symmetric, got {A.tolist()}")
         b = _finite_array("field", self.field, (3,))
         A = 0.5 * (A + A.T)
@@ -99,11 +100,11 @@ class QuadraticHamiltonian:
         b.setflags(write=False)
         object.__setattr__(self, "matrix", A)
         object.__setattr__(self, "field", b)
-        object.__setattr__(self, "degree", 2 if np.any(A != 0) else (1 if np.any(b != 0) else 0))
+        object.__setattr__(self, "degree", 2 if A.any() else (1 if b.any() else 0))
 
     def value(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)
-        return 0.5 * np.einsum("...i,ij,...j->...", Pi, self.matrix, Pi) + Pi @ self.field
+        return 0.5 * np.einsum("...i,...i->...", Pi @ self.matrix, Pi) + Pi @ self.field
 
     def gradient(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)
@@ -185,24 +186,58 @@ class Noise:
         """σ_i = σ e_i, i = 1, 2, 3 (σ > 0)."""
         return cls(vectors=real("sigma", sigma, minimum=0.0, strict=True) * np.eye(3))
 
-    @property
+    @cached_property
     def covariance(self) -> np.ndarray:
-        """S = Σ_i σ_i σ_iᵀ, shape (3, 3)."""
-        return self.vectors.T @ self.vectors
+        """S = Σ_i σ_i σ_iᵀ, shape (3, 3) (read-only).  When no two vectors share an axis and each lies
+        along one (isotropic or axis-aligned noise), S is diagonal with the single squares σ_ij²: built
+        so in plain Python (the same numbers as the matrix product; no first matmul in a fresh process)."""
+        if self._axis_aligned and all(sum(1 for row in self._rows if row[j] != 0) <= 1 for j in range(3)):
+            S = np.zeros((3, 3))
+            for row in self._rows:
+                for j, x in enumerate(row):
+                    if x != 0:
+                        S[j, j] = x * x
+        else:
+            S = self.vectors.T @ self.vectors
+        S.setflags(write=False)
+        return S
+
+    @cached_property
+    def _rows(self) -> list:
+        """The vectors as lists of floats (k × 3)."""
+        return self.vectors.tolist()
+
+    @cached_property
+    def _axis_aligned(self) -> bool:
+        """Whether every vector has at most one nonzero component."""
+        return all(sum(1 for x in row if x != 0) <= 1 for row in self._rows)
 
     @cached_property
     def isotropic_sigma(self) -> float | None:
         """σ if S = σ² 𝟙 (to round-off), else None."""
-        S = self.covariance
-        s2 = np.trace(S) / 3.0
-        if np.allclose(S, s2 * np.eye(3), rtol=0, atol=1e-13 * max(s2, 1e-300)):
+        S = self.covariance.tolist()
+        s2 = (S[0][0] + S[1][1] + S[2][2]) / 3.0
+        # |S - s² 𝟙| ≤ atol entrywise (np.allclose with rtol = 0 on finite values; 9 numbers in plain Python)
+        if max(abs(S[i][j] - (s2 if i == j else 0.0)) for i in range(3) for j in range(3)) <= 1e-13 * max(s2, 1e-300):
             return math.sqrt(s2)
         return None
 
     @cached_property
     def rank(self) -> int:
-        """Number of independent noise directions (ergodic on the sphere when ≥ 2)."""
-        return int(np.linalg.matrix_rank(self.vectors, tol=1e-12 * np.abs(self.vectors).max()))
+        """Number of independent noise directions (ergodic on the sphere when ≥ 2): the singular values
+        of the vectors (k, 3) above 1e-12 of their largest entry.
+
+        When every vector lies along a coordinate axis (isotropic or axis-aligned noise), the columns
+        have disjoint supports, so they are exactly orthogonal and the singular values are exactly the
+        column norms: those are compared with the same threshold, without an SVD (the first LAPACK
+        call of a process costs more than the rest of this class).  Otherwise: the SVD's rank."""
+        rows = self._rows
+        top = max(abs(x) for row in rows for x in row)
+        tol = 1e-12 * top
+        if self._axis_aligned:  # (in plain Python; scaled by top: no overflow or underflow of the squares)
+            norms = [top * math.sqrt(sum((row[j] / top) * (row[j] / top) for row in rows)) for j in range(3)]
+            return sum(1 for x in norms if x > tol)
+        return int(np.linalg.matrix_rank(self.vectors, tol=tol))
 
     def describe(self) -> dict:
         return {"vectors": self.vectors.tolist()}
@@ -244,7 +279,8 @@ class Model:
                 "densities scale as 1/c² and moments as powers of c, which must stay finite, normal floats"
             )
         object.__setattr__(self, "radius", c)
-        if not isinstance(self.hamiltonian, Hamiltonian):
+        # (the runtime Protocol check is slow: the package's own Hamiltonians are known to satisfy it)
+        if type(self.hamiltonian) not in (QuadraticHamiltonian, FunctionHamiltonian) and not isinstance(self.hamiltonian, Hamiltonian):
             raise InvalidTypeError(
                 f"hamiltonian must provide value, gradient, degree and quadratic_form, got {self.hamiltonian!r}"
             )
@@ -299,9 +335,13 @@ class Model:
         theta = self.dissipation.theta
         if theta > 0:
             if self.dissipation.form == "casimir":
-                # -θ (Π × (AΠ + b))_j = -θ ε_jae Π_a (A_ed Π_d + b_e)
-                W1 += -theta * np.einsum("jae,e->ja", eps, b)
-                W2 += -theta * np.einsum("jae,ed->jad", eps, A)
+                # -θ (Π × (AΠ + b))_j = -θ ε_jae Π_a (A_ed Π_d + b_e); for j ≠ a one e = 3 - j - a has ε_jae ≠ 0,
+                # so the sums over e are single terms (built in plain Python: no einsum first call)
+                Al, bl = A.tolist(), b.tolist()
+                sign = [[float(eps[j, a, 3 - j - a]) if j != a else 0.0 for a in range(3)] for j in range(3)]
+                W1 += -theta * np.array([[sign[j][a] * bl[3 - j - a] if j != a else 0.0 for a in range(3)] for j in range(3)])
+                W2 += -theta * np.array([[[sign[j][a] * Al[3 - j - a][d] if j != a else 0.0 for d in range(3)] for a in range(3)]
+                                         for j in range(3)])
             else:
                 # θ Σ_i σ_ij ε_eab Π_a σ_ib (AΠ + b)_e = T_jae Π_a (AΠ + b)_e,  T = θ S_jb ε_eab
                 T = theta * np.einsum("jb,eab->jae", self.noise.covariance, eps)

@@ -107,7 +107,7 @@ ROUNDING_FACTOR = 16.0
 def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -> float:
     """How far rounding-size perturbations of A x = b move x: max over ``draws`` of ‖A⁻¹δ‖/‖x‖.
 
-    δ = 16 ε s∘(|A||x|) with random signs s (a fixed seed), the size and the sparsity
+    δ = 16 ε s∘(|A||x|) with pseudo-random signs s (fixed, :func:`random_signs`), the size and the sparsity
     pattern of the backward error of a sparse LU (statistical condition estimation,
     C. S. Kenney, A. J. Laub, SIAM J. Matrix Anal. Appl. 15 (1994) 36).  Because δ keeps the
     pattern of |A||x|, a slow mode that symmetry decouples from the solution (the odd mode
@@ -116,13 +116,33 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
     return _sensitivity(lu.solve, abs(A) @ np.abs(x), x, draws=draws)
 
 
+def random_signs(n: int, draws: int) -> np.ndarray:
+    """Signs ±1 of shape (n, draws), pseudo-random and fixed (the same in every process): bit 63 of
+    SplitMix64 (S. Vigna's finaliser of a Weyl sequence, as in Steele, Lea and Flood, OOPSLA 2014)
+    of the counter draw·n + i.
+
+    What statistical condition estimation needs of its signs is only that they be independent of
+    the matrix: a sign pattern that followed its structure (alternating signs against a parity
+    block, say) could miss or single out a mode.  A fixed seed of numpy's PCG64 gives exactly that
+    guarantee and no more (the matrix does not know the seed); so does this hash, whose output
+    bits pass the same statistical test batteries, at a fraction of the cost of a generator's
+    first construction in a process (0.25 ms, half the rest of the check)."""
+    k = np.arange(1, n * draws + 1, dtype=np.uint64).reshape(draws, n).T
+    z = k * np.uint64(0x9E3779B97F4A7C15)  # (modulo 2⁶⁴)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z ^= z >> np.uint64(31)
+    return 1.0 - 2.0 * (z >> np.uint64(63)).astype(float)
+
+
 def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
-    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|."""
-    rng = np.random.default_rng(0)
-    scale = ROUNDING_FACTOR * np.finfo(float).eps
-    delta = np.stack([scale * rng.choice([-1.0, 1.0], size=x.size) * ax for _ in range(draws)], axis=1)
+    """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|;
+    the signs: :func:`random_signs`."""
+    if not draws:
+        return 0.0
+    delta = (ROUNDING_FACTOR * np.finfo(float).eps) * random_signs(x.size, draws) * ax[:, None]
     moved = np.linalg.norm(solve(delta), axis=0)
-    return float(np.max(moved) / np.linalg.norm(x)) if draws else 0.0
+    return float(np.max(moved) / np.linalg.norm(x))
 
 
 #: degrees above lmax that the truncation-error estimate brings in
@@ -328,6 +348,30 @@ def _summed(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int) -> _En
     return _Entries(k // n, k % n, v, (n, n))
 
 
+def _summed_blocks(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int, nl: int) -> tuple[_Entries, ...]:
+    """:func:`_summed` of an n × n matrix, split at index ``nl`` into its blocks (G_ll, G_lh, G_hl, G_hh),
+    each shifted to its own indices: one stable sort by (block, row, column), so each block's entries
+    are those of :func:`_summed`, in the same order, with the same sums and the same dropped round-off."""
+    group = (rows >= nl).astype(np.int64) * 2 + (cols >= nl)
+    key = (group * n + rows) * n + cols
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    v = np.add.reduceat(vals[order], first) if first.size else vals[:0]
+    k = key[first]
+    keep = np.abs(v) >= 1e-15 * max(1.0, float(np.abs(v).max(initial=0.0)))
+    k, v = k[keep], v[keep]
+    cut = np.searchsorted(k, np.arange(1, 4) * (n * n))
+    rc, c = np.divmod(k, n)
+    r = rc % n
+    nh = n - nl
+    out = []
+    for g, (lo, hi) in enumerate(zip(np.concatenate([[0], cut]), np.concatenate([cut, [k.size]]))):
+        r0, c0 = (nl if g >= 2 else 0), (nl if g % 2 else 0)
+        out.append(_Entries(r[lo:hi] - r0, c[lo:hi] - c0, v[lo:hi], (nh if g >= 2 else nl, nh if g % 2 else nl)))
+    return tuple(out)
+
+
 #: the band LU (LAPACK gbtrf) is used while its work n·kl·(kl + ku) stays below this; else SuperLU
 BAND_WORK_LIMIT = 2.5e7
 
@@ -398,10 +442,7 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     lab = [a[order] for a in (ext.basis.l, ext.basis.m, ext.basis.part)]
     l, m, part = (a[:nl] for a in lab)
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
-    G = _summed(*ext.block_entries(order), nb)
-    low_rows, low_cols = slice(0, nl), slice(nl, nb)
-    Gll, Ghh = G.part(low_rows, low_rows), G.part(low_cols, low_cols)
-    Ghl, Glh = G.part(low_cols, low_rows), G.part(low_rows, low_cols)
+    Gll, Glh, Ghl, Ghh = _summed_blocks(*ext.block_entries(order), nb, nl)
     sub = _block_of(_symmetry_labels(l, m, part), Gll.rows, Gll.cols)
     if sub is None:
         sub = np.arange(nl)
