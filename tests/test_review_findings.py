@@ -86,9 +86,6 @@ def _drive_honoured(rc: int, summary: dict) -> bool:
     return "driven" in summary.get("message", "") or "drive" in summary or "ac_field" in summary
 
 
-@pytest.mark.xfail(strict=True, reason="fokker-planck sample ignores the case's [system] ac_amplitude/ac_angular_frequency "
-                   "(only the magnet-ac validation strategy reads Case.ac_field): it samples the static field while "
-                   "summary.json lists the AC keys among its parameters")
 def test_sample_command_does_not_silently_drop_the_ac_field(tmp_path, capsys):
     out = tmp_path / "mc"
     rc = main(["sample", _ac_case(tmp_path), "--particles", "64", "--dt", "0.02", "--t-end", "0.04", "--out", str(out)])
@@ -96,8 +93,6 @@ def test_sample_command_does_not_silently_drop_the_ac_field(tmp_path, capsys):
     assert _drive_honoured(rc, summary), summary.get("message")
 
 
-@pytest.mark.xfail(strict=True, reason="fokker-planck solve ignores the case's AC field: it solves the static-field steady "
-                   "state and compares it with the static Gibbs law, with no word about B1 cos(wt)")
 def test_solve_command_does_not_silently_drop_the_ac_field(tmp_path, capsys):
     out = tmp_path / "solve"
     rc = main(["solve", _ac_case(tmp_path), "--direct", "--lmax", "32", "--out", str(out), "--no-plot"])
