@@ -262,6 +262,26 @@ class Dissipation:
         return {"theta": self.theta, "form": self.form}
 
 
+def _check_quadratic_form(hamiltonian) -> None:
+    """A user Hamiltonian's ``quadratic_form()`` (A, b) must be finite, of shapes (3, 3) and (3,), with A symmetric:
+    the exact assembly, the sampler and the Gibbs normaliser read ∇h = AΠ + b from it, which holds only for
+    symmetric A (a non-symmetric A gave a drift that is not -∇h, and a steady state 'converged' 1.6 off the Gibbs
+    law of the same h).  ½Π·AΠ does not change when A is replaced by (A + Aᵀ)/2, so that is what to return."""
+    qf = hamiltonian.quadratic_form()
+    if qf is None:
+        return
+    try:
+        A, b = (np.asarray(q, dtype=float) for q in qf)
+    except (TypeError, ValueError):
+        raise InvalidTypeError(f"quadratic_form() of {hamiltonian!r} must return (A, b) of real arrays, got {qf!r}") from None
+    if A.shape != (3, 3) or b.shape != (3,) or not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+        raise InvalidParameterError(f"quadratic_form() of {hamiltonian!r} must return finite A (3, 3) and b (3,), got shapes {A.shape}, {b.shape}")
+    asym = float(np.max(np.abs(A - A.T)))
+    if asym > 1e-12 * max(float(np.max(np.abs(A))), 1e-300):
+        raise InvalidParameterError(f"quadratic_form() of {hamiltonian!r} returned a non-symmetric A (max |A - Aᵀ| = {asym:.3g}); "
+                                    f"h = ½Π·AΠ + b·Π needs A symmetric: return (A + Aᵀ)/2, which defines the same h")
+
+
 @dataclass(frozen=True)
 class Model:
     """A stochastic Lie–Poisson system on S²_c: Hamiltonian, noise, dissipation, radius c = |Π| (the Casimir is ½c²)."""
@@ -284,6 +304,8 @@ class Model:
             raise InvalidTypeError(
                 f"hamiltonian must provide value, gradient, degree and quadratic_form, got {self.hamiltonian!r}"
             )
+        if type(self.hamiltonian) is not QuadraticHamiltonian:  # (its own constructor checks A and b)
+            _check_quadratic_form(self.hamiltonian)
         if not isinstance(self.noise, Noise):
             raise InvalidTypeError(f"noise must be a Noise, got {self.noise!r}")
         if not isinstance(self.dissipation, Dissipation):

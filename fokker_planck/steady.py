@@ -55,6 +55,11 @@ from .resolution import Resolution, check_resolution
 __all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity", "symmetry_block", "truncation_error"]
 
 
+#: a known exact law may differ from a converged steady state by at most this many times rtol in the max norm (the
+#: checks bound an L²-relative error; the factor covers the change of norm): beyond it the result is NOT CONVERGED
+EXACT_LAW_SLACK = 10.0
+
+
 @dataclass(frozen=True)
 class SteadyStateResult:
     """The outcome of :func:`steady_state`.
@@ -71,7 +76,8 @@ class SteadyStateResult:
     below it, the result is resolved (tail ≤ tolerance, no negative density beyond it, and
     the estimated truncation error :func:`truncation_error` ≤ tolerance) and well
     conditioned (:func:`rounding_sensitivity` ≤ tolerance; high barriers between wells are
-    where it is not).  ``counters`` holds both estimates, the unknowns and those factored, the
+    where it is not), and, when an exact law is known, within :data:`EXACT_LAW_SLACK` × tolerance
+    of it.  ``counters`` holds both estimates, the unknowns and those factored, the
     stored entries of the generator among the unknowns it was assembled for (degree ≤ lmax;
     the parity block alone on the parity path) and of the factors.
     """
@@ -526,6 +532,11 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         )
     if not resolution.resolved:
         problems.append(resolution.message)
+    if err is not None and not err <= EXACT_LAW_SLACK * rtol:
+        # the checks above bound the error of the discretised law; a known exact law this far off means the model's
+        # claimed law or its discretisation is wrong (e.g. a Hamiltonian whose quadratic_form disagrees with its gradient)
+        problems.append(f"the known exact invariant law differs by {err:.2g} (max relative), more than {EXACT_LAW_SLACK:g} x rtol: "
+                        "the model's drift and its claimed law disagree")
     converged = not problems
     wall = time.perf_counter() - t0  # the solve, the exact-law comparison and the checks
     return SteadyStateResult(

@@ -57,9 +57,6 @@ class _NonSymmetricForm:
         return self.A, np.zeros(3)
 
 
-@pytest.mark.xfail(strict=True, reason="Model.omega_polynomial/omega_coefficients take W1 = -A from quadratic_form without "
-                   "symmetrising: for a non-symmetric A the drift is not -grad h, yet the steady state says converged "
-                   "(error vs the Gibbs law 1.6); Gershgorin on a non-symmetric A also misbounds the normaliser's range")
 def test_nonsymmetric_quadratic_form_is_symmetrised_or_refused():
     h = _NonSymmetricForm([[1.0, 0.6, 0.0], [-0.6, 0.5, 0.0], [0.0, 0.0, 1.0 / 3.0]])  # symmetric part: the rigid body (1, 2, 3)
     assert isinstance(h, Hamiltonian)
@@ -377,3 +374,19 @@ def test_periodic_state_with_a_large_amplitude_finishes_on_a_tiny_system():
     took = time.perf_counter() - t0
     assert r.residual <= 1e-12 and r.harmonic_tail <= 1e-10, r.message
     assert took < 20.0, f"{took:.0f} s for {r.unknowns} unknowns"
+
+
+def test_a_steady_state_far_from_its_known_exact_law_is_not_converged():
+    """Every other check can pass while the model's drift and its claimed law disagree (found with a user
+    Hamiltonian whose quadratic_form did not match its gradient): a known exact law more than 10 tol off makes
+    the steady state NOT CONVERGED, and says why."""
+    model = Model(hamiltonian=fp.rigid_body([1.0, 2.0, 3.0]), noise=Noise.isotropic(1.0), dissipation=Dissipation(theta=0.5))
+    P = fp.FokkerPlanckProblem(model, lmax=24)
+    good = P.steady_state()
+    assert good.converged and good.error_vs_exact <= 1e-13
+    wrong = Model(hamiltonian=fp.rigid_body([1.0, 2.0, 3.3]), noise=Noise.isotropic(1.0), dissipation=Dissipation(theta=0.5))
+    from fokker_planck.measures import exact_invariant_density
+    from fokker_planck.steady import steady_state
+
+    r = steady_state(P.operator, exact=exact_invariant_density(wrong), rtol=1e-10)
+    assert not r.converged and "exact invariant law differs" in r.message
