@@ -510,6 +510,58 @@ class PeriodicStateResult:
     unknowns: int = 0
 
 
+def _is_signed_permutation(R: np.ndarray) -> bool:
+    return bool(np.all(np.sort(np.abs(R), axis=1)[:, :2] == 0.0))
+
+
+def _anisotropy_frame(magnet: "Magnet", prefer: np.ndarray | None = None) -> tuple[np.ndarray, "Magnet"] | None:
+    """(R, the same magnet in the frame R) with R a rotation (rows: the new axes in the old coordinates) that puts
+    the anisotropy's axes on the coordinate axes, or None when they are there already (a signed permutation).
+
+    Brown's equation is rotation-covariant: the magnet R·(magnet) under the field R B(t) has ⟨m⟩ = R⟨m⟩.  The
+    symmetries the solvers detect exactly (π-rotations about coordinate axes, read off the matrices' sparsity)
+    are then those of the magnet, whatever its axes' orientation (a random easy axis is the common case).
+    For a uniaxial magnet the new first axis is ``prefer``'s part ⟂ the easy axis when it has one (a probe or AC
+    direction then lies in a coordinate plane: sparser matrices)."""
+    an = magnet.anisotropy
+    if isinstance(an, UniaxialAnisotropy):
+        u = np.asarray(an.axis, float)
+        if _is_signed_permutation(u[None, :]):
+            return None
+        a = None
+        if prefer is not None:
+            a = np.asarray(prefer, float) - (np.asarray(prefer, float) @ u) * u
+            a = a / np.linalg.norm(a) if np.linalg.norm(a) > 1e-8 else None
+        if a is None:
+            k = int(np.argmin(np.abs(u)))
+            a = np.eye(3)[k] - u[k] * u
+            a /= np.linalg.norm(a)
+        R = np.array([a, np.cross(u, a), u])
+        new = UniaxialAnisotropy(k1=an.k1, axis=(0.0, 0.0, 1.0))
+    elif isinstance(an, CubicAnisotropy):
+        R = np.array(an.axes, float)
+        if _is_signed_permutation(R):
+            return None
+        if np.linalg.det(R) < 0:  # the cubic energy is even in each α_i: flip one axis to make R a rotation
+            R[2] = -R[2]
+        new = CubicAnisotropy(k1=an.k1, k2=an.k2)
+    elif isinstance(an, TensorAnisotropy):
+        K = np.asarray(an.tensor, float)
+        if _is_signed_permutation(K + np.eye(3) * 0.0) and np.count_nonzero(K - np.diag(np.diag(K))) == 0:
+            return None
+        vals, V = np.linalg.eigh(K)
+        R = V.T.copy()
+        if np.linalg.det(R) < 0:
+            R[2] = -R[2]
+        new = TensorAnisotropy(tensor=np.diag(vals))
+    else:
+        return None
+    rotated = Magnet(anisotropy=new, volume=magnet.volume, saturation_magnetisation=magnet.saturation_magnetisation,
+                     temperature=magnet.temperature, damping=magnet.damping, field=R @ np.asarray(magnet.field, float),
+                     gyromagnetic_ratio=magnet.gyromagnetic_ratio)
+    return R, rotated
+
+
 # -- the problem ------------------------------------------------------------------------------
 class MagnetProblem:
     """Brown's equation for ``magnet`` truncated at ``lmax`` (or "auto"), results to ``tol``.
@@ -638,6 +690,16 @@ class MagnetProblem:
         points = integer("points", points, minimum=8)
         if harmonics != "auto":
             harmonics = integer("harmonics", harmonics, minimum=1)
+        frame = _anisotropy_frame(self.magnet, prefer=e)
+        if frame is not None:  # solve where the anisotropy's axes are the coordinate axes, and rotate back
+            R, rotated = frame
+            mp = MagnetProblem(rotated, lmax=self.lmax, tol=self.tol, radius=self._gauge[0], sigma=self._gauge[1])
+            r = mp.periodic_state(amplitude=B1, frequency=w, direction=R @ e, sine_direction=None if e2 is None else R @ e2,
+                                  harmonics=harmonics, points=points)
+            return dataclasses.replace(r, direction=_frozen(e), sine_direction=None if e2 is None else _frozen(e2),
+                                       harmonics=r.harmonics @ R, mean=_frozen(r.mean @ R), field=_frozen(r.field @ R),
+                                       wall_time_s=time.perf_counter() - t0,
+                                       message=r.message + "; solved in the anisotropy's frame and rotated back")
         op = self.problem.operator
         c = op.model.radius
         n = op.size

@@ -195,7 +195,7 @@ PERIODIC_CASES = {
     "uniaxial-B0-x-e-y": (mg.UniaxialAnisotropy(k1=_K1), (1, 0, 0), (0, 1, 0), None, True),
     "uniaxial-rotating-about-x-B0-x": (mg.UniaxialAnisotropy(k1=_K1), (1, 0, 0), (0, 1, 0), (0, 0, 1), True),
     "uniaxial-elliptic-nonorthogonal": (mg.UniaxialAnisotropy(k1=_K1), (0, 0, 0), (1, 0, 0), (1, 1, 0), True),
-    "uniaxial-axis-111": (mg.UniaxialAnisotropy(k1=_K1, axis=(1, 1, 1)), (0, 0, 0), (1, 0, 0), None, False),
+    "uniaxial-axis-111": (mg.UniaxialAnisotropy(k1=_K1, axis=(1, 1, 1)), (0, 0, 0), (1, 0, 0), None, True),  # solved in the axis frame
     "cubic-B0-z-e-x": (mg.CubicAnisotropy(k1=_K1), (0, 0, 1), (1, 0, 0), None, True),
     "cubic-111": (mg.CubicAnisotropy(k1=_K1), (0, 0, 0), (1, 1, 1), None, False),
     "tensor-B0-x": (mg.TensorAnisotropy(np.array([[-1.0, 0.3, 0.1], [0.3, 0.2, 0.0], [0.1, 0.0, 0.5]]) * _K1), (1, 0, 0), (0, 1, 0), None, False),
@@ -291,10 +291,6 @@ def _tilted_pair(barrier: float, lmax):
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="periodic_state finds the half-period-symmetric sector from the sparsity of the "
-                   "spherical-harmonic matrices, so only pi-rotations about coordinate axes are seen: a uniaxial magnet "
-                   "with B0 = 0 and its axis along (1,1,1) is solved on the whole block (4x the unknowns), although the "
-                   "docstring says 'uniaxial, B0 = 0: any e' is solved on the sector")
 def test_tilted_uniaxial_axis_keeps_the_half_period_sector():
     (ref, e0), (tilted, e1) = _tilted_pair(3.0, 8)
     assert ref.symmetric
@@ -302,10 +298,6 @@ def test_tilted_uniaxial_axis_keeps_the_half_period_sector():
     assert tilted.symmetric and tilted.unknowns == ref.unknowns
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="at 15 kT the tilted-axis magnet (a rotated copy of a converged case) is reported "
-                   "NOT CONVERGED, ill-conditioned (rounding 1e-9) with a message that says no rotation by pi exchanges "
-                   "the wells (one does: about the axis' normal (1,-1,0)/sqrt2 x axis); 13 s against 0.6 s")
 def test_tilted_uniaxial_axis_at_15kT_converges_like_its_rotated_copy():
     (ref, e0), (tilted, e1) = _tilted_pair(15.0, "auto")
     assert ref.converged, ref.message
