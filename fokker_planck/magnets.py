@@ -562,6 +562,11 @@ def _anisotropy_frame(magnet: "Magnet", prefer: np.ndarray | None = None) -> tup
     return R, rotated
 
 
+#: harmonic systems (15.15) up to this many unknowns are solved by one sparse LU (fill-in is harmless there; the
+#: preconditioned GMRES stalls at low damping and large amplitudes), larger ones by GMRES
+PERIODIC_DIRECT_LIMIT = 12000
+
+
 # -- the problem ------------------------------------------------------------------------------
 class MagnetProblem:
     """Brown's equation for ``magnet`` truncated at ``lmax`` (or "auto"), results to ``tol``.
@@ -783,9 +788,29 @@ class MagnetProblem:
                     z[offs[a]:offs[a + 1]] += block_solve(int(ks[a]), subp[p, 1 - p] @ z[offs[a + 1]:offs[a + 2]])
                 return z
 
-            return apply, precondition, offs, N, r0
+            direct = None
+            if N <= PERIODIC_DIRECT_LIMIT:  # small: one sparse LU of the whole system (GMRES stalls at low damping)
+                rows = []
+                for a, k in enumerate(ks):
+                    p = k % 2
+                    row = [None] * len(ks)
+                    row[a] = (1j * k * om) * sp.identity(sizes[a], format="csr") - sub0[p]
+                    if a > 0:
+                        row[a - 1] = -subm[p, 1 - p]
+                    if a + 1 < len(ks):
+                        row[a + 1] = -subp[p, 1 - p]
+                    rows.append(row)
+                A = (sp.bmat(rows, format="csc") + sp.csc_matrix(([1.0], ([r0], [r0])), shape=(N, N))).astype(complex).tocsc()
+                direct = spla.splu(A, permc_spec="COLAMD").solve
+            return apply, precondition, offs, N, r0, direct
 
-        def krylov(apply, precondition, N, b, y0=None, rtol=1e-13):
+        def krylov(apply, precondition, N, b, y0=None, rtol=1e-13, direct=None):
+            """Right-preconditioned GMRES (:func:`_gmres`) to a true residual ≤ rtol‖b‖ (restarts from the true residual);
+            with ``direct`` (an LU's solve) one direct solve and its refinement instead."""
+            if direct is not None:
+                y = direct(np.asarray(b, complex))
+                y = y + direct(np.asarray(b, complex) - apply(y))  # one step of iterative refinement
+                return y, 0
             """Right-preconditioned GMRES (:func:`_gmres`) to a true residual ≤ rtol‖b‖ (restarts from the true residual)."""
             y = np.zeros(N, complex) if y0 is None else y0.astype(complex)
             nb = float(np.linalg.norm(b))
@@ -802,7 +827,7 @@ class MagnetProblem:
             return y, its
 
         def solve(K, start=None):
-            apply, precondition, offs, N, r0 = system(K)
+            apply, precondition, offs, N, r0, direct = system(K)
             rhs = np.zeros(N, complex)
             rhs[r0] = mass0
             y0 = None
@@ -812,12 +837,12 @@ class MagnetProblem:
                 for k in range(-min(K, Kp), min(K, Kp) + 1):
                     v = start[abs(k)] if k >= 0 else np.conj(start[-k])
                     y0[offs[K + k]:offs[K + k + 1]] = v[idx[k % 2]]
-            y, its = krylov(apply, precondition, N, rhs, y0)
+            y, its = krylov(apply, precondition, N, rhs, y0, direct=direct)
             res = float(np.linalg.norm(apply(y) - rhs) / np.linalg.norm(y))
             P = np.zeros((K + 1, n), complex)
             for k in range(K + 1):
                 P[k, idx[k % 2]] = y[offs[K + k]:offs[K + k + 1]]
-            return P, res, (apply, precondition, N, y, its, rhs)
+            return P, res, (apply, precondition, N, y, its, rhs, direct)
 
         if harmonics == "auto":
             K, P = 8, None
@@ -836,13 +861,13 @@ class MagnetProblem:
             tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
         # statistical condition estimation as for the steady state (fokker_planck.steady.rounding_sensitivity):
         # δ = 16ε s∘(|A||y|) with random signs, ‖A⁻¹δ‖/‖y‖ (two draws)
-        apply, precondition, N, y, its, rhs = sysinfo
+        apply, precondition, N, y, its, rhs, direct = sysinfo
         rng = np.random.default_rng(0)
         ay = apply(np.abs(y).astype(complex), absolute=True)
         rounding = 0.0
         for _ in range(2):
             delta = ROUNDING_FACTOR * EPS * rng.choice([-1.0, 1.0], size=N) * ay
-            z, _ = krylov(apply, precondition, N, delta.astype(complex), rtol=1e-2)  # a norm estimate: two digits suffice
+            z, _ = krylov(apply, precondition, N, delta.astype(complex), rtol=1e-2, direct=direct)  # a norm estimate: two digits suffice
             rounding = max(rounding, float(np.linalg.norm(z) / np.linalg.norm(y)))
         # the solve's own error, ‖A⁻¹r‖/‖y‖ for its residual r, estimated as the rounding estimate scaled from ‖δ‖ to ‖r‖
         rr = float(np.linalg.norm(apply(y) - rhs))
@@ -877,7 +902,7 @@ class MagnetProblem:
             problems.append(f"the periodic densities are under-resolved at lmax {op.lmax}: spectral tail {stail:.2g} of |P_0| > {self.tol:g}")
         ok = not problems
         how = (f"harmonic balance with K = {K} harmonics on the {'half-period-symmetric sector' if symmetric else 'block'} of "
-               f"{N} unknowns, {its} preconditioned GMRES steps")
+               f"{N} unknowns, " + ("one sparse LU" if direct is not None else f"{its} preconditioned GMRES steps"))
         return PeriodicStateResult(direction=_frozen(e), amplitude=B1, frequency=w, harmonics=mk, times=_frozen(tt), mean=_frozen(mean),
                                    field=_frozen(field), loss_per_cycle=loss, loss_power=loss * w / (2 * np.pi), harmonic_count=K,
                                    harmonic_tail=tail, rounding=rounding, residual=res, converged=ok, tolerance=self.tol, lmax=self.lmax,

@@ -306,11 +306,6 @@ def test_tilted_uniaxial_axis_at_15kT_converges_like_its_rotated_copy():
 
 
 # -- periodic states at a low damping: the preconditioned GMRES stagnates ----------------------------------------
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="at damping 0.02 (3 kT, rotating field xi1 = 1 about the axis, omega tau_N = 0.5) "
-                   "the block Gauss-Seidel preconditioner in k no longer contracts (the field's precession couples the "
-                   "harmonics ~1/alpha): on a 689-unknown sector (lmax 8, K = 8) GMRES(120) reduces the residual by 0.04 "
-                   "per restart and the call takes minutes; 156 steps at damping 0.05, 12 at 0.5")
 def test_periodic_state_at_low_damping_converges_on_a_tiny_system():
     import time
 
@@ -351,9 +346,6 @@ def test_shtns_synthesis_is_the_field_to_round_off():
     assert np.max(np.abs(b.synthesis(x)[rows] - ref)) <= 1e-14 * np.max(np.abs(ref)) * 10
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="a large AC amplitude stalls the same preconditioned GMRES: 2 kT, oblique B0 (xi 0.5), "
-                   "xi1 = 6 along the axis, omega tau_N = 0.5, lmax 8: no result after a minute (xi1 = 3: 24 steps, 2 s)")
 def test_periodic_state_with_a_large_amplitude_finishes_on_a_tiny_system():
     import time
 
