@@ -210,7 +210,11 @@ class SphereBasis:
         return self.from_complex(self._sh.analys(f))
 
     def grid_values(self, x: np.ndarray) -> np.ndarray:
-        """The values :meth:`synthesis` gives (to round-off), computed without SHTns.
+        """The field's values on the grid, to round-off (about 1e-15 relative), computed without SHTns.
+
+        :meth:`synthesis` (SHTns, planned with its default polar optimisation) agrees with it to about
+        1e-12 relative at lmax 33-128 and is the less accurate of the two (checked against mpmath:
+        tests/test_review_findings.py).
 
         For one or a few fields this is cheaper than planning the transform: Clenshaw's
         recurrence in l for all orders at once on the Gauss latitudes, then one matrix product
