@@ -130,24 +130,31 @@ def _rotate(a0, a1, a2, v0, v1, v2):
 def so3_lie_trotter(P, nsteps, dt, A, bvec, Km, sig, rng):
     """The paper's split step: Lie–Euler drift rotation, then the noise rotation exp(-ξ̂),
     ξ = Σ_i σ_i ΔW_i.  Weak order 1.  P (n, 3) is updated in place."""
-    sq = math.sqrt(dt)
-    k = sig.shape[0]
     C = _so3_coefficients(A, bvec, Km)
     for _ in range(nsteps):
-        for i in range(P.shape[0]):
-            p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
-            o0, o1, o2 = _omega(p0, p1, p2, C)
-            p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
-            x0 = 0.0
-            x1 = 0.0
-            x2 = 0.0
-            for j in range(k):
-                z = rng.standard_normal() * sq
-                x0 += sig[j, 0] * z
-                x1 += sig[j, 1] * z
-                x2 += sig[j, 2] * z
-            p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
-            P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
+        _so3_lie_trotter_pass(P, dt, C, sig, rng)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _so3_lie_trotter_pass(P, dt, C, sig, rng):
+    """One Lie–Trotter step of every particle with the drift coefficients C: the Lie–Euler drift
+    rotation, then the noise rotation exp(-ξ̂), ξ = Σ_i σ_i ΔW_i (particle by particle, noise in order)."""
+    sq = math.sqrt(dt)
+    k = sig.shape[0]
+    for i in range(P.shape[0]):
+        p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
+        o0, o1, o2 = _omega(p0, p1, p2, C)
+        p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
+        x0 = 0.0
+        x1 = 0.0
+        x2 = 0.0
+        for j in range(k):
+            z = rng.standard_normal() * sq
+            x0 += sig[j, 0] * z
+            x1 += sig[j, 1] * z
+            x2 += sig[j, 2] * z
+        p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
+        P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
 
 
 
@@ -523,24 +530,8 @@ def _so3_driven_coefficients(A, b0, bc, bs, Km, t, omega):
 def so3_lie_trotter_driven(P, nsteps, dt, step0, A, bvec, Km, sig, bc, bs, omega, rng):
     """:func:`so3_lie_trotter` with the field b(t) = b + cos(ωt) b_c + sin(ωt) b_s frozen at the start
     t_n = n dt of each step (n = step0, step0 + 1, ...: the global step index).  Weak order 1."""
-    sq = math.sqrt(dt)
-    k = sig.shape[0]
     for n in range(nsteps):
-        C = _so3_driven_coefficients(A, bvec, bc, bs, Km, float(step0 + n) * dt, omega)
-        for i in range(P.shape[0]):
-            p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
-            o0, o1, o2 = _omega(p0, p1, p2, C)
-            p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
-            x0 = 0.0
-            x1 = 0.0
-            x2 = 0.0
-            for j in range(k):
-                z = rng.standard_normal() * sq
-                x0 += sig[j, 0] * z
-                x1 += sig[j, 1] * z
-                x2 += sig[j, 2] * z
-            p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
-            P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
+        _so3_lie_trotter_pass(P, dt, _so3_driven_coefficients(A, bvec, bc, bs, Km, float(step0 + n) * dt, omega), sig, rng)
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")

@@ -343,15 +343,20 @@ class _Entries:
 def _summed(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int) -> _Entries:
     """Entries of an n × n matrix with duplicates summed and the round-off of cancellations
     (below 1e-15 of the largest, as :func:`fokker_planck.operators._prune`) dropped."""
-    key = rows * n + cols
+    k, v = _sum_duplicates(rows * n + cols, vals)
+    return _Entries(k // n, k % n, v, (n, n))
+
+
+def _sum_duplicates(key: np.ndarray, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted distinct keys, the sums of their values): one stable sort, the sums in the input order of each
+    key's values, and sums below 1e-15 of the largest (the round-off of cancellations) dropped."""
     order = np.argsort(key, kind="stable")
     key = key[order]
     first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
     v = np.add.reduceat(vals[order], first) if first.size else vals[:0]
     k = key[first]
     keep = np.abs(v) >= 1e-15 * max(1.0, float(np.abs(v).max(initial=0.0)))
-    k, v = k[keep], v[keep]
-    return _Entries(k // n, k % n, v, (n, n))
+    return k[keep], v[keep]
 
 
 def _summed_blocks(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int, nl: int) -> tuple[_Entries, ...]:
@@ -359,14 +364,7 @@ def _summed_blocks(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int,
     each shifted to its own indices: one stable sort by (block, row, column), so each block's entries
     are those of :func:`_summed`, in the same order, with the same sums and the same dropped round-off."""
     group = (rows >= nl).astype(np.int64) * 2 + (cols >= nl)
-    key = (group * n + rows) * n + cols
-    order = np.argsort(key, kind="stable")
-    key = key[order]
-    first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
-    v = np.add.reduceat(vals[order], first) if first.size else vals[:0]
-    k = key[first]
-    keep = np.abs(v) >= 1e-15 * max(1.0, float(np.abs(v).max(initial=0.0)))
-    k, v = k[keep], v[keep]
+    k, v = _sum_duplicates((group * n + rows) * n + cols, vals)
     cut = np.searchsorted(k, np.arange(1, 4) * (n * n))
     rc, c = np.divmod(k, n)
     r = rc % n
