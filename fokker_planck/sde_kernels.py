@@ -414,17 +414,25 @@ def so3_strang(P, nsteps, dt, A, bvec, Km, sig, rng):
         S[0, i], S[1, i], S[2, i] = P[i, 0], P[i, 1], P[i, 2]
     B, fw, Z, SX, nbig = _draw_buffers(n, k)
     for _ in range(nsteps):
-        for lo in range(0, n, B):
-            m = min(B, n - lo)
-            _draw_block(rng, m, k, -math.sqrt(dt), r, fw, Z, SX, nbig)
-            x0, x1, x2 = S[0, lo:lo + m], S[1, lo:lo + m], S[2, lo:lo + m]
-            _so3_drift_pass(x0, x1, x2, m, h, C)
-            for jj in range(k):
-                jb = k - 1 - jj
-                _so3_noise_pass(x0, x1, x2, m, fw, Z[jj], SX[:, jj], (U[jj, 0], U[jj, 1], U[jj, 2], r[jj]), (U[jb, 0], U[jb, 1], U[jb, 2], r[jb]), nbig[jj] > 0)
-            _so3_drift_pass(x0, x1, x2, m, h, C)
+        _so3_strang_step(S, n, B, k, dt, h, U, r, fw, Z, SX, nbig, C, C, rng)
     for i in range(n):
         P[i, 0], P[i, 1], P[i, 2] = S[0, i], S[1, i], S[2, i]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _so3_strang_step(S, n, B, k, dt, h, U, r, fw, Z, SX, nbig, Ca, Cb, rng):
+    """One Strang step of the states S (3, n), block by block of B particles: the drift half step h with
+    the coefficients Ca, the noise rotations (random numbers drawn per block, in the kernels' order), the
+    drift half step with Cb (Ca = Cb for a static field)."""
+    for lo in range(0, n, B):
+        m = min(B, n - lo)
+        _draw_block(rng, m, k, -math.sqrt(dt), r, fw, Z, SX, nbig)
+        x0, x1, x2 = S[0, lo:lo + m], S[1, lo:lo + m], S[2, lo:lo + m]
+        _so3_drift_pass(x0, x1, x2, m, h, Ca)
+        for jj in range(k):
+            jb = k - 1 - jj
+            _so3_noise_pass(x0, x1, x2, m, fw, Z[jj], SX[:, jj], (U[jj, 0], U[jj, 1], U[jj, 2], r[jj]), (U[jb, 0], U[jb, 1], U[jb, 2], r[jb]), nbig[jj] > 0)
+        _so3_drift_pass(x0, x1, x2, m, h, Cb)
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
@@ -554,14 +562,6 @@ def so3_strang_driven(P, nsteps, dt, step0, A, bvec, Km, sig, bc, bs, omega, rng
         t = float(step0 + step) * dt
         Ca = _so3_driven_coefficients(A, bvec, bc, bs, Km, t + 0.25 * dt, omega)
         Cb = _so3_driven_coefficients(A, bvec, bc, bs, Km, t + 0.75 * dt, omega)
-        for lo in range(0, n, B):
-            m = min(B, n - lo)
-            _draw_block(rng, m, k, -math.sqrt(dt), r, fw, Z, SX, nbig)
-            x0, x1, x2 = S[0, lo:lo + m], S[1, lo:lo + m], S[2, lo:lo + m]
-            _so3_drift_pass(x0, x1, x2, m, h, Ca)
-            for jj in range(k):
-                jb = k - 1 - jj
-                _so3_noise_pass(x0, x1, x2, m, fw, Z[jj], SX[:, jj], (U[jj, 0], U[jj, 1], U[jj, 2], r[jj]), (U[jb, 0], U[jb, 1], U[jb, 2], r[jb]), nbig[jj] > 0)
-            _so3_drift_pass(x0, x1, x2, m, h, Cb)
+        _so3_strang_step(S, n, B, k, dt, h, U, r, fw, Z, SX, nbig, Ca, Cb, rng)
     for i in range(n):
         P[i, 0], P[i, 1], P[i, 2] = S[0, i], S[1, i], S[2, i]
