@@ -43,8 +43,10 @@ from .sde_kernels import (
     _draw_buffers,
     _ht_coefficients,
     _ht_generator,
+    _ht_noise_generator,
     _ht_noise_pass,
     _noise_angle,
+    _noise_sum,
     _omega,
     _rodrigues,
     _rotate,
@@ -133,14 +135,7 @@ def so3_lie_trotter_tangent(P, T, logs, nsteps, step0, every, flush, dt, A, bvec
             u0, u1, u2 = _drift_tangent(dt, p0, p1, p2, o0, o1, o2, T[i, 0, 0], T[i, 0, 1], T[i, 0, 2], C)
             w0, w1, w2 = _drift_tangent(dt, p0, p1, p2, o0, o1, o2, T[i, 1, 0], T[i, 1, 1], T[i, 1, 2], C)
             p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
-            x0 = 0.0
-            x1 = 0.0
-            x2 = 0.0
-            for j in range(k):
-                z = rng.standard_normal() * sq
-                x0 += sig[j, 0] * z
-                x1 += sig[j, 1] * z
-                x2 += sig[j, 2] * z
+            x0, x1, x2 = _noise_sum(rng, sig, sq)
             p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
             u0, u1, u2 = _rotate(-x0, -x1, -x2, u0, u1, u2)
             w0, w1, w2 = _rotate(-x0, -x1, -x2, w0, w1, w2)
@@ -366,15 +361,7 @@ def heavy_top_lie_trotter_tangent(X, T, logs, nsteps, step0, every, flush, dt, A
                 T[i, j, 0], T[i, j, 1], T[i, j, 2], T[i, j, 3], T[i, j, 4], T[i, j, 5] = _ht_drift_tangent(
                     dt, x0, x1, x2, u0, u1, u2, P0, P1, P2, G0, G1, G2, T[i, j, 0], T[i, j, 1], T[i, j, 2], T[i, j, 3], T[i, j, 4], T[i, j, 5], H)
             P0, P1, P2, G0, G1, G2 = _act_cayley(x0, x1, x2, u0, u1, u2, dt, P0, P1, P2, G0, G1, G2)
-            x0 = x1 = x2 = u0 = u1 = u2 = 0.0
-            for jj in range(k):
-                z = rng.standard_normal() * sq
-                x0 -= sig[jj, 0] * z
-                x1 -= sig[jj, 1] * z
-                x2 -= sig[jj, 2] * z
-                u0 -= eta[jj, 0] * z
-                u1 -= eta[jj, 1] * z
-                u2 -= eta[jj, 2] * z
+            x0, x1, x2, u0, u1, u2 = _ht_noise_generator(rng, sig, eta, sq)
             P0, P1, P2, G0, G1, G2 = _act(x0, x1, x2, u0, u1, u2, 1.0, P0, P1, P2, G0, G1, G2)
             for j in range(4):
                 T[i, j, 0], T[i, j, 1], T[i, j, 2], T[i, j, 3], T[i, j, 4], T[i, j, 5] = _act(

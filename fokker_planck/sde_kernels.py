@@ -136,6 +136,37 @@ def so3_lie_trotter(P, nsteps, dt, A, bvec, Km, sig, rng):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
+def _noise_sum(rng, sig, sq):
+    """ξ = Σ_j σ_j z_j √dt (``sq`` = √dt) for k fresh normals z_j, in the order j = 0 … k-1: the so(3) noise
+    increment of one particle and one step."""
+    x0 = 0.0
+    x1 = 0.0
+    x2 = 0.0
+    for j in range(sig.shape[0]):
+        z = rng.standard_normal() * sq
+        x0 += sig[j, 0] * z
+        x1 += sig[j, 1] * z
+        x2 += sig[j, 2] * z
+    return x0, x1, x2
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _ht_noise_generator(rng, sig, eta, sq):
+    """-(Σ_j σ_j z_j √dt, Σ_j η_j z_j √dt) for k fresh normals z_j: the heavy top's noise generator (its
+    rotation and translation parts) of one particle and one step."""
+    x0 = x1 = x2 = u0 = u1 = u2 = 0.0
+    for j in range(sig.shape[0]):
+        z = rng.standard_normal() * sq
+        x0 -= sig[j, 0] * z
+        x1 -= sig[j, 1] * z
+        x2 -= sig[j, 2] * z
+        u0 -= eta[j, 0] * z
+        u1 -= eta[j, 1] * z
+        u2 -= eta[j, 2] * z
+    return x0, x1, x2, u0, u1, u2
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def _so3_lie_trotter_pass(P, dt, C, sig, rng):
     """One Lie–Trotter step of every particle with the drift coefficients C: the Lie–Euler drift
     rotation, then the noise rotation exp(-ξ̂), ξ = Σ_i σ_i ΔW_i (particle by particle, noise in order)."""
@@ -145,14 +176,7 @@ def _so3_lie_trotter_pass(P, dt, C, sig, rng):
         p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
         o0, o1, o2 = _omega(p0, p1, p2, C)
         p0, p1, p2 = _cayley(dt * o0, dt * o1, dt * o2, p0, p1, p2)
-        x0 = 0.0
-        x1 = 0.0
-        x2 = 0.0
-        for j in range(k):
-            z = rng.standard_normal() * sq
-            x0 += sig[j, 0] * z
-            x1 += sig[j, 1] * z
-            x2 += sig[j, 2] * z
+        x0, x1, x2 = _noise_sum(rng, sig, sq)
         p0, p1, p2 = _rotate(-x0, -x1, -x2, p0, p1, p2)
         P[i, 0], P[i, 1], P[i, 2] = p0, p1, p2
 
@@ -259,15 +283,7 @@ def heavy_top_lie_trotter(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta
             P0, P1, P2, G0, G1, G2 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
             x0, x1, x2, u0, u1, u2 = _ht_generator(P0, P1, P2, G0, G1, G2, H)
             P0, P1, P2, G0, G1, G2 = _act_cayley(x0, x1, x2, u0, u1, u2, dt, P0, P1, P2, G0, G1, G2)
-            x0 = x1 = x2 = u0 = u1 = u2 = 0.0
-            for j in range(k):
-                z = rng.standard_normal() * sq
-                x0 -= sig[j, 0] * z
-                x1 -= sig[j, 1] * z
-                x2 -= sig[j, 2] * z
-                u0 -= eta[j, 0] * z
-                u1 -= eta[j, 1] * z
-                u2 -= eta[j, 2] * z
+            x0, x1, x2, u0, u1, u2 = _ht_noise_generator(rng, sig, eta, sq)
             P0, P1, P2, G0, G1, G2 = _act(x0, x1, x2, u0, u1, u2, 1.0, P0, P1, P2, G0, G1, G2)
             X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5] = P0, P1, P2, G0, G1, G2
 
