@@ -85,13 +85,32 @@ class LocalExecutor(ProcessPoolExecutor):
 
     def stop(self) -> None:
         """Cancel the queued tasks and terminate the worker processes now (not when they finish)."""
-        procs = list((getattr(self, "_processes", None) or {}).values())  # CPython's pool keeps them here
-        self.shutdown(wait=False, cancel_futures=True)
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
-        for proc in procs:
-            proc.join(timeout=1.0)
+        terminate_process_pool(self)
+
+
+def terminate_process_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel ``pool``'s queued tasks and end its worker processes now (not when they finish).
+
+    A worker terminated while it writes a result leaves half a message in the result pipe; the pool's
+    manager thread then waits for the rest forever, and the interpreter, which joins that thread at
+    exit, hangs.  Once the workers are gone the parent's own write end of that pipe is closed too, so
+    the read ends (EOF) and the thread finishes.
+    """
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # CPython's pool keeps them here
+    queue = getattr(pool, "_result_queue", None)  # (shutdown drops the reference)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=1.0)
+    if procs and not any(proc.is_alive() for proc in procs):
+        writer = getattr(queue, "_writer", None)
+        if writer is not None:
+            try:
+                writer.close()
+            except OSError:
+                pass
 
 
 class DaskExecutor(Executor):

@@ -728,14 +728,10 @@ class _SigintDeferred:
 
 
 def _stop_pool(ex: ProcessPoolExecutor) -> None:
-    """Cancel the queued batches and end the worker processes now (not when they finish)."""
-    procs = list(getattr(ex, "_processes", {}).values())  # CPython's pool keeps them here
-    ex.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
-        if proc.is_alive():
-            proc.terminate()
-    for proc in procs:
-        proc.join(timeout=1.0)
+    """Cancel the queued batches and end the worker processes now (:func:`executors.terminate_process_pool`)."""
+    from .executors import terminate_process_pool
+
+    terminate_process_pool(ex)
 
 
 def _advance(kernel, X, nsteps, dt, args, rng, chunk, *, step0, where, hint, monitor=None, tick=None, timed=False):
