@@ -452,6 +452,11 @@ def parity_symmetries(model: Model, poly=None) -> tuple[bool, bool, bool]:
 
 #: spectral content of ω above its declared degree (relative) that counts as aliasing
 ALIASING_TOL = 1e-12
+#: monomial coefficients of ω below this times max |ω| are the round-off of its fit, set to zero (:meth:`FokkerPlanckOperator._general_drift_matrix`)
+FIT_ROUNDOFF = 1e-13
+#: entries of the general drift matrix below this times its largest are round-off, dropped (64 ulps: sums of up to
+#: 35 products of a fit; 1e-15 kept couplings of 8e-15 that an ulp in the fitting grid creates or removes)
+GENERAL_PRUNE = 64 * 2.0**-52
 
 
 def check_omega_degree(model: Model) -> None:
@@ -603,6 +608,20 @@ class FokkerPlanckOperator:
         ok = (r >= 0) & (c >= 0)
         return r[ok], c[ok], vals[ok]
 
+    def ladder_coefficients(self) -> np.ndarray:
+        """For a quadratic h, the 48 complex numbers of the compiled assembly
+        (:func:`fokker_planck.native.generator_blocks`): b0 (3), b1 (3 × 3), b2 (3 × 3 × 3) of
+        :func:`_omega_ladder_coefficients`, then the diffusion ½ VᵀSV (3 × 3) as in :func:`_diffusion_bands`."""
+        if self.omega_poly is None:
+            raise AssertionError("ladder_coefficients needs a quadratic h (omega_poly)")
+        b0, b1, b2 = _omega_ladder_coefficients(self.model.radius, *self.omega_poly)
+        V = _GENERATORS_OF_LADDER.tolist()  # (plain Python on 3 × 3: cheaper than numpy's first calls)
+        S = self.model.noise.covariance.tolist()
+        R = range(3)
+        SV = [[sum(S[j][k] * V[k][q] for k in R) for q in R] for j in R]
+        D = [0.5 * sum(V[j][p] * SV[j][q] for j in R) for p in R for q in R]
+        return np.array(b0 + [z for row in b1 for z in row] + [z for plane in b2 for row in plane for z in row] + D, dtype=complex)
+
     @cached_property
     def _gens(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
         return rotation_generators(self.lmax)
@@ -653,7 +672,11 @@ class FokkerPlanckOperator:
         V = np.stack([n[:, 0] ** a * n[:, 1] ** b * n[:, 2] ** c for a, b, c in alphas], axis=1)
         W = self.model.omega(probe.points).reshape(-1, 3)
         C, *_ = np.linalg.lstsq(V, W, rcond=None)
-        misfit = float(np.max(np.abs(V @ C - W))) / max(float(np.max(np.abs(W))), 1e-300)
+        scale = max(float(np.max(np.abs(W))), 1e-300)
+        # coefficients at the fit's round-off are noise (the monomials are dependent on the sphere, n·n = 1, and an ulp
+        # in the grid moves them): kept, they couple basis functions that a symmetry of h keeps apart, by ~1e-14
+        C[np.abs(C) <= FIT_ROUNDOFF * scale] = 0.0
+        misfit = float(np.max(np.abs(V @ C - W))) / scale
         if misfit > 1e3 * ALIASING_TOL:
             raise InvalidParameterError(f"ω(Π) is not a polynomial of degree {d} on the orbit (misfit {misfit:.2g}); give the Hamiltonian's true degree")
         K = self.lmax + d
@@ -670,7 +693,8 @@ class FokkerPlanckOperator:
             Mw = sum((C[i, j] * mono[alpha] for i, alpha in enumerate(alphas) if C[i, j] != 0), sp.csr_matrix(mono[(0, 0, 0)].shape))
             out = out - self._gens[j] @ (R @ sp.csr_matrix(Mw) @ E)
         out = out.tocsr()
-        out.data[np.abs(out.data) < 1e-15 * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
+        # the round-off of the fit and of the sums over monomials (each entry sums ~(d+1)(d+2)(d+3)/6 products) is dropped
+        out.data[np.abs(out.data) < GENERAL_PRUNE * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
         out.eliminate_zeros()
         return out
 

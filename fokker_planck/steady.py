@@ -46,6 +46,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
+from . import native
 from .arguments import real
 from .basis import SpectralLayout
 from .errors import SolverError
@@ -376,6 +377,19 @@ def _summed_blocks(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int,
     return tuple(out)
 
 
+def _generator_blocks(ext: FokkerPlanckOperator, order: np.ndarray, labels, nl: int) -> tuple[_Entries, ...]:
+    """The generator's entries between the basis functions ``order`` (labels (l, m, part) of each),
+    summed and split at ``nl`` as :func:`_summed_blocks` of :meth:`FokkerPlanckOperator.block_entries`:
+    by the compiled kernel for a quadratic h (:func:`fokker_planck.native.generator_blocks`, the same
+    entries to round-off), else by numpy."""
+    if ext.omega_poly is not None and native.enabled():
+        position = np.full(ext.size, -1, dtype=np.int64)
+        position[order] = np.arange(order.size)
+        blocks = native.generator_blocks(ext.lmax, ext.ladder_coefficients(), ext.model.noise.isotropic_sigma, labels, position, nl)
+        return tuple(_Entries(*b) for b in blocks)
+    return _summed_blocks(*ext.block_entries(order), order.size, nl)
+
+
 #: the band LU (LAPACK gbtrf) is used while its work n·kl·(kl + ku) stays below this; else SuperLU
 BAND_WORK_LIMIT = 2.5e7
 
@@ -446,7 +460,7 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     lab = [a[order] for a in (ext.basis.l, ext.basis.m, ext.basis.part)]
     l, m, part = (a[:nl] for a in lab)
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
-    Gll, Glh, Ghl, Ghh = _summed_blocks(*ext.block_entries(order), nb, nl)
+    Gll, Glh, Ghl, Ghh = _generator_blocks(ext, order, lab, nl)
     sub = _block_of(_symmetry_labels(l, m, part), Gll.rows, Gll.cols)
     if sub is None:
         sub = np.arange(nl)

@@ -1,0 +1,105 @@
+"""The compiled kernels (``fokker_planck/_native.c``) and their Python interfaces.
+
+Loops of the direct steady state that numpy runs as hundreds of small array operations,
+each a few microseconds (tens on its first call in a fresh process):
+
+* :func:`grid_synthesis`: Σ_k x_k B_k on the Gauss grid, the same sums as
+  :func:`fokker_planck.basis._grid_synthesis` (Clenshaw in l, then the Fourier sum in φ);
+* :func:`generator_blocks`: the Galerkin entries of the generator between a set of basis
+  functions for a quadratic ω, summed and split in blocks, as
+  :meth:`fokker_planck.operators.FokkerPlanckOperator.block_entries` followed by
+  :func:`fokker_planck.steady._summed_blocks` (the same closed-form matrix elements applied to
+  one basis function at a time instead of band by band);
+* :func:`layout` and :func:`gauss_nodes`: :func:`fokker_planck.basis._layout_arrays` and
+  :func:`fokker_planck.basis.gauss_legendre_nodes` (the Newton iteration of the numpy version,
+  per node and in extended precision: SHTns' nodes);
+* :func:`gibbs_sum`: the sum of :func:`fokker_planck.measures._polynomial_normaliser` over the
+  nodes of its rule, for h = ½Π·AΠ + b·Π, without building the nodes.
+
+The numpy versions are the reference: the tests compare both (``tests/test_native.py``), and
+they are the path taken when the extension is not built (``AVAILABLE`` False; pip builds it
+with the package) or when ``FOKKER_PLANCK_NATIVE=0`` is set at import (``USE``).  The results
+agree to round-off (sums in another order), not bit for bit.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+try:
+    from . import _native
+except ImportError:  # (not built: the numpy paths)
+    _native = None
+
+__all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum"]
+
+#: whether the compiled module is importable
+AVAILABLE = _native is not None
+#: whether to use it when it is (``FOKKER_PLANCK_NATIVE=0`` at import: the numpy paths)
+USE = os.environ.get("FOKKER_PLANCK_NATIVE", "1") != "0"
+
+
+def enabled() -> bool:
+    """Whether the compiled kernels are used: built, and :data:`USE`."""
+    return AVAILABLE and USE
+
+
+def layout(lmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(l, m, part) of the real layout of degree ≤ lmax, each ((lmax+1)²,) int64 (m-major, cosine then sine)."""
+    n = (int(lmax) + 1) ** 2
+    out = np.empty((3, n), dtype=np.int64)
+    _native.layout(int(lmax), out[0], out[1], out[2])
+    return out[0], out[1], out[2]
+
+
+def gauss_nodes(n: int) -> np.ndarray:
+    """The n Gauss–Legendre nodes cos ϑ_j, descending (n even): Newton's iteration in extended
+    precision, rounded (SHTns' nodes)."""
+    nodes = np.empty(int(n))
+    _native.gauss_nodes(int(n), nodes)
+    return nodes
+
+
+def gibbs_sum(A, b, beta: float, h_lo: float, radius: float, degree: int) -> float:
+    """Σ w exp(-β(h - h_lo)) over the rule :func:`fokker_planck.measures._polynomial_rule` (degree, radius)
+    for h = ½Π·AΠ + b·Π (A (3, 3), b (3,))."""
+    A = np.ascontiguousarray(A, dtype=float).reshape(9)
+    b = np.ascontiguousarray(b, dtype=float).reshape(3)
+    return _native.gibbs_sum(A, b, float(beta), float(h_lo), float(radius), int(degree))
+
+
+def grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) -> np.ndarray:
+    """Σ_k x_k B_k on the grid ``cos_theta`` × (2πj/nphi), shape (nlat, nphi); x: (lmax+1)² real coefficients."""
+    x = np.ascontiguousarray(x, dtype=float)
+    ct = np.ascontiguousarray(cos_theta, dtype=float)
+    if x.shape != ((lmax + 1) ** 2,) or ct.ndim != 1:
+        raise ValueError(f"expected coefficients of shape ({(lmax + 1) ** 2},) and 1-d cos_theta, got {x.shape} and {ct.shape}")
+    out = np.empty((ct.size, int(nphi)))
+    _native.grid_synthesis(x, int(lmax), ct, int(nphi), out)
+    return out
+
+
+def generator_blocks(lmax: int, coefficients: np.ndarray, sigma: float | None, labels, position: np.ndarray, nl: int):
+    """The generator's entries between the basis functions ``labels`` = (l, m, part) (arrays (nb,)) of
+    the real layout of degree ``lmax``, at their positions 0 … nb-1 (``position``: ((lmax+1)²,), the
+    position of each real index, -1 outside), duplicates summed and round-off of cancellations
+    (below 1e-15 of the largest) dropped, split at ``nl`` into the blocks (G_ll, G_lh, G_hl, G_hh)
+    as (rows, cols, vals, shape) each shifted to its own indices, ordered by (row, column), read-only.
+
+    ``coefficients``: 48 complex numbers: b0 (3), b1 (3 × 3), b2 (3 × 3 × 3, p ≤ q read) of
+    :func:`fokker_planck.operators._omega_ladder_coefficients`, then ½VᵀSV (3 × 3) of the
+    diffusion, read when ``sigma`` is None (else the isotropic -½σ²l(l+1))."""
+    l, m, part = (np.ascontiguousarray(a, dtype=np.int64) for a in labels)
+    nb = l.size
+    coef = np.ascontiguousarray(coefficients, dtype=complex)
+    pos = np.ascontiguousarray(position, dtype=np.int64)
+    if coef.shape != (48,) or m.shape != (nb,) or part.shape != (nb,) or pos.shape != ((lmax + 1) ** 2,) or not 0 <= nl <= nb:
+        raise ValueError("generator_blocks: inconsistent shapes")
+    mode = 0 if sigma is not None else 1
+    r, c, v, (c1, c2, c3) = _native.generator_block(int(lmax), coef, mode, float(sigma or 0.0), l, m, part, pos, int(nl))
+    rows, cols, vals = np.frombuffer(r, dtype=np.int64), np.frombuffer(c, dtype=np.int64), np.frombuffer(v)  # (read-only)
+    n, nh = vals.size, nb - nl
+    return [(rows[lo:hi], cols[lo:hi], vals[lo:hi], shape)
+            for lo, hi, shape in ((0, c1, (nl, nl)), (c1, c2, (nl, nh)), (c2, c3, (nh, nl)), (c3, n, (nh, nh)))]

@@ -1,0 +1,8 @@
+"""The compiled kernels of fokker_planck (everything else is in pyproject.toml).
+
+fokker_planck/native.py says what they are, how they are tested against their numpy
+references, and what happens without them."""
+
+from setuptools import Extension, setup
+
+setup(ext_modules=[Extension("fokker_planck._native", ["fokker_planck/_native.c"], extra_compile_args=["-O2", "-std=c99"])])

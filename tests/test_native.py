@@ -1,0 +1,177 @@
+"""The compiled kernels (fokker_planck/_native.c) against their numpy references.
+
+* the extension is built (a failed build must not fall back in silence: CI installs it);
+* grid synthesis, the real layout and the Gauss nodes equal the numpy versions (to round-off,
+  exactly, and to an ulp of SHTns' nodes);
+* the generator's entries between any set of basis functions equal the assembled matrix's for
+  every kind of quadratic model (fields, couplings, anisotropic noise), and, on the parity block,
+  the numpy path's summed blocks entry for entry (same pattern and order);
+* the direct steady state with and without them agrees to round-off; the fresh path takes them
+  (neither numpy assembly nor numpy synthesis is called);
+* bad buffers are refused with ValueError, not read out of bounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fokker_planck as fp
+from fokker_planck import basis, native, steady
+
+from .test_fast_steady import MODELS
+
+EPS = np.finfo(float).eps
+
+
+def test_the_extension_is_built_and_used():
+    assert native.AVAILABLE, "fokker_planck._native is not built: pip install -e . compiles it (a C compiler is needed, as for shtns)"
+    assert native.enabled()
+
+
+@pytest.mark.parametrize("L", [2, 5, 16, 33, 64])
+def test_grid_synthesis_equals_the_numpy_clenshaw(L, rng):
+    b = basis.SphereBasis(lmax=L, extra_degree=2)
+    for x in (rng.standard_normal(b.size), np.where(b.m % 2 == 0, rng.standard_normal(b.size), 0.0), np.zeros(b.size)):
+        want = basis._grid_synthesis(x, L, b.cos_theta, b.nphi)
+        got = native.grid_synthesis(x, L, b.cos_theta, b.nphi)
+        # both sum L + 1 terms of a stable recurrence: a few ulps per degree of the largest value
+        assert np.max(np.abs(got - want)) <= 4 * (L + 1) * EPS * max(np.max(np.abs(want)), 1e-300)
+
+
+@pytest.mark.parametrize("L", [0, 1, 2, 7, 32, 100])
+def test_layout_equals_the_numpy_layout(L):
+    for got, want in zip(native.layout(L), basis._layout_arrays_numpy(L)):
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("n", [32, 34, 66, 258, 1024])
+def test_gauss_nodes_are_shtns_nodes(n):
+    nodes = native.gauss_nodes(n)
+    assert np.max(np.abs(nodes - basis._gauss_legendre_nodes_numpy(n))) <= 2 * EPS
+    b = basis.SphereBasis(lmax=n - 2, extra_degree=0)
+    assert b.nlat == n
+    assert np.array_equal(nodes, np.asarray(b._sh.cos_theta))  # (extended precision, rounded)
+
+
+def _block_inputs(op, order, nl):
+    position = np.full(op.size, -1, dtype=np.int64)
+    position[order] = np.arange(order.size)
+    labels = [a[order] for a in (op.basis.l, op.basis.m, op.basis.part)]
+    return op.ladder_coefficients(), op.model.noise.isotropic_sigma, labels, position, nl
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_generator_blocks_are_the_matrix_entries(name, rng):
+    model, _ = MODELS[name]
+    op = fp.FokkerPlanckOperator(model, lmax=11)
+    want_full = op.matrix.toarray()
+    for keep in (op.size, op.size // 2):
+        order = rng.permutation(op.size)[:keep]
+        nl = order.size // 3
+        blocks = native.generator_blocks(op.lmax, *_block_inputs(op, order, nl))
+        got = np.zeros((order.size,) * 2)
+        for g, (r, c, v, shape) in enumerate(blocks):
+            assert shape == ((nl if g < 2 else order.size - nl), (nl if g % 2 == 0 else order.size - nl))
+            assert np.all(np.diff(r * shape[1] + c) > 0), "not in (row, column) order or duplicated"
+            got[r + (nl if g >= 2 else 0), c + (nl if g % 2 else 0)] = v
+        want = want_full[np.ix_(order, order)]
+        # the same closed-form elements summed in another order
+        assert np.max(np.abs(got - want)) <= 16 * EPS * np.max(np.abs(want))
+
+
+def test_parity_blocks_equal_the_numpy_summed_blocks(paper_model):
+    op = fp.FokkerPlanckOperator(paper_model, lmax=34)
+    block = op.parity_block
+    low = op.basis.l[block] <= 32
+    order = np.concatenate([block[low], block[~low]])
+    nl = int(np.count_nonzero(low))
+    want = steady._summed_blocks(*op.block_entries(order), order.size, nl)
+    got = native.generator_blocks(op.lmax, *_block_inputs(op, order, nl))
+    for W, (r, c, v, shape) in zip(want, got):
+        assert W.shape == shape and np.array_equal(W.rows, r) and np.array_equal(W.cols, c)
+        assert np.max(np.abs(W.vals - v)) <= 16 * EPS * np.max(np.abs(W.vals))
+
+
+@pytest.mark.parametrize("name", ["paper", "field along e1", "diagonal noise, noise-matched", "uniaxial magnet"])
+def test_steady_state_with_and_without_the_kernels(name, monkeypatch):
+    model, _ = MODELS[name]
+    with_native = fp.FokkerPlanckProblem(model, lmax=24).steady_state()
+    monkeypatch.setattr(native, "USE", False)
+    basis._layout_arrays.cache_clear()
+    basis.gauss_legendre_nodes.cache_clear()
+    without = fp.FokkerPlanckProblem(model, lmax=24).steady_state()
+    assert with_native.converged == without.converged
+    x, y = with_native.coefficients, without.coefficients
+    assert np.max(np.abs(x - y)) <= 1e3 * EPS * np.max(np.abs(y))  # (a solve amplifies round-off by its conditioning)
+    assert with_native.min_density == pytest.approx(without.min_density, rel=1e-12, abs=1e-14)
+    for key in ("truncation_error", "rounding_sensitivity"):
+        a, b = with_native.counters[key], without.counters[key]
+        assert a == pytest.approx(b, rel=0.5, abs=1e-15)  # (estimates from random perturbations of round-off size)
+    for key in ("factored_unknowns", "matrix_nnz", "lu_nnz"):
+        assert with_native.counters[key] == without.counters[key]
+    basis._layout_arrays.cache_clear()
+    basis.gauss_legendre_nodes.cache_clear()
+
+
+def test_the_fresh_steady_state_takes_the_compiled_paths(paper_model, monkeypatch):
+    def refuse(*a, **k):
+        raise AssertionError("numpy path taken")
+
+    monkeypatch.setattr(steady, "_summed_blocks", refuse)
+    monkeypatch.setattr(basis, "_grid_synthesis", refuse)
+    r = fp.FokkerPlanckProblem(paper_model, lmax=32).steady_state()
+    assert r.converged and r.error_vs_exact < 1e-13
+
+
+def test_bad_buffers_are_refused():
+    with pytest.raises(ValueError, match="x"):
+        native._native.grid_synthesis(np.zeros(3), 4, np.zeros(6), 12, np.empty((6, 12)))
+    with pytest.raises(ValueError, match="out"):
+        native._native.grid_synthesis(np.zeros(25), 4, np.zeros(6), 12, np.empty((5, 12)))
+    with pytest.raises(ValueError, match="position"):
+        native._native.generator_block(4, np.zeros(48, complex), 0, 0.5, np.zeros(2, np.int64), np.zeros(2, np.int64),
+                                       np.zeros(2, np.int64), np.zeros(3, np.int64), 1)
+    with pytest.raises(ValueError, match="col_m"):  # float labels: items of the wrong size are refused too
+        native._native.generator_block(4, np.zeros(48, complex), 0, 0.5, np.zeros(2, np.int64), np.zeros(2, np.float32),
+                                       np.zeros(2, np.int64), np.zeros(25, np.int64), 1)
+    with pytest.raises(ValueError, match="nl"):
+        native._native.generator_block(4, np.zeros(48, complex), 0, 0.5, np.zeros(2, np.int64), np.zeros(2, np.int64),
+                                       np.zeros(2, np.int64), np.zeros(25, np.int64), 3)
+    with pytest.raises(ValueError, match="not a basis function"):
+        native._native.generator_block(4, np.zeros(48, complex), 0, 0.5, np.array([2, 5]), np.array([1, 1]),
+                                       np.zeros(2, np.int64), np.zeros(25, np.int64), 1)
+    with pytest.raises(ValueError, match="position"):
+        native._native.generator_block(4, np.zeros(48, complex), 0, 0.5, np.array([2, 3]), np.array([1, 1]),
+                                       np.zeros(2, np.int64), np.full(25, 2), 1)
+    with pytest.raises(ValueError, match="even"):
+        native._native.gauss_nodes(5, np.empty(5))
+    with pytest.raises(ValueError, match="shapes"):
+        native.generator_blocks(4, np.zeros(47, complex), 0.5, [np.zeros(2, np.int64)] * 3, np.zeros(25, np.int64), 1)
+
+
+def test_the_general_drift_pattern_does_not_hang_on_an_ulp_of_the_fitting_grid(monkeypatch):
+    """The compiled Gauss nodes are SHTns' (the numpy ones differ by an ulp at some nodes); the least-squares
+    fit of ω (cubic anisotropy, a degree-4 h) must give the same coupling pattern on both grids, or the
+    symmetry sectors read off it (magnets' periodic states) depend on round-off."""
+    from fokker_planck import magnets as mg
+
+    def pattern():
+        basis.gauss_legendre_nodes.cache_clear()
+        kT = mg.BOLTZMANN * 300.0
+        V = 3.0 * kT / 1e4  # a 3 kT barrier, B₀ of 1 kT along e₃ (the case of test_review_findings' periodic states)
+        magnet = mg.Magnet(anisotropy=mg.CubicAnisotropy(k1=1e4), volume=V, saturation_magnetisation=4.8e5, temperature=300.0,
+                           damping=0.5, field=np.array([0.0, 0.0, kT / (4.8e5 * V)]))
+        op = mg.MagnetProblem(magnet, lmax=8).problem.operator
+        M = op.matrix.tocsr()
+        M.sort_indices()
+        return M
+
+    with_native = pattern()
+    monkeypatch.setattr(native, "USE", False)
+    without = pattern()
+    basis.gauss_legendre_nodes.cache_clear()
+    assert with_native.nnz == without.nnz
+    assert np.array_equal(with_native.indptr, without.indptr) and np.array_equal(with_native.indices, without.indices)
+    assert np.max(np.abs(with_native.data - without.data)) <= 1e-12 * np.max(np.abs(without.data))
+
