@@ -5,4 +5,4 @@ references, and what happens without them."""
 
 from setuptools import Extension, setup
 
-setup(ext_modules=[Extension("fokker_planck._native", ["fokker_planck/_native.c"], extra_compile_args=["-O2", "-std=c99"])])
+setup(ext_modules=[Extension("fokker_planck._native", ["fokker_planck/_native.c"], extra_compile_args=["-O3", "-std=c99"])])

@@ -7,6 +7,8 @@
  *   layout           (l, m, part) of the real layout (fokker_planck.basis._layout_arrays)
  *   gauss_nodes      the Gauss–Legendre nodes (fokker_planck.basis.gauss_legendre_nodes)
  *   gibbs_sum        the polynomial-rule Gibbs normaliser of a quadratic h (fokker_planck.measures._polynomial_normaliser)
+ *   gibbs_values     the Gibbs density of a quadratic h at points (fokker_planck.measures.GibbsDensity)
+ *   band_order       the (m, l, part) ordering of the band LU and its bandwidths (fokker_planck.steady._factor)
  *
  * The mathematics, the layout and the conventions are those of the Python functions named
  * above (their docstrings state them; fokker_planck/conventions.py names the conventions).
@@ -466,6 +468,35 @@ static PyObject *gauss_nodes(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* h = ½ p·Ap + b·p */
+static inline double quadratic_h(const double *A, const double *b, const double *p) {
+    double h = 0.0;
+    for (int a = 0; a < 3; a++) h += p[a] * (0.5 * (A[3 * a] * p[0] + A[3 * a + 1] * p[1] + A[3 * a + 2] * p[2]) + b[a]);
+    return h;
+}
+
+/* gibbs_values(A, b, beta, h_shift, log_z, points, out): out = exp(-β(h(p) - h_shift) - log Z) at the
+ * points (N, 3) (measures.GibbsDensity.__call__ for h = ½Π·AΠ + b·Π) */
+static PyObject *gibbs_values(PyObject *self, PyObject *args) {
+    PyObject *oA, *ob, *opts, *oout;
+    double beta, shift, log_z;
+    if (!PyArg_ParseTuple(args, "OOdddOO", &oA, &ob, &beta, &shift, &log_z, &opts, &oout)) return NULL;
+    buf_t bf[4];
+    memset(bf, 0, sizeof bf);
+    if (get_buf(oA, &bf[0], 8, 9, 0, "A") < 0 || get_buf(ob, &bf[1], 8, 3, 0, "b") < 0 || get_buf(opts, &bf[2], 8, 0, 0, "points") < 0) {
+        release(bf, 4);
+        return NULL;
+    }
+    Py_ssize_t N = bf[2].view.len / 24;
+    if (bf[2].view.len != 24 * N) { release(bf, 4); PyErr_SetString(PyExc_ValueError, "gibbs_values: points must hold (N, 3) floats"); return NULL; }
+    if (get_buf(oout, &bf[3], 8, N, 1, "out") < 0) { release(bf, 4); return NULL; }
+    const double *A = bf[0].view.buf, *b = bf[1].view.buf, *pts = bf[2].view.buf;
+    double *out = bf[3].view.buf;
+    for (Py_ssize_t i = 0; i < N; i++) out[i] = exp(-beta * (quadratic_h(A, b, pts + 3 * i) - shift) - log_z);
+    release(bf, 4);
+    Py_RETURN_NONE;
+}
+
 /* gibbs_sum(A, b, beta, h_lo, radius, D) -> Σ w exp(-β(h(p) - h_lo)) over the nodes p and weights w of
  * measures._polynomial_rule(D, radius) (Clenshaw–Curtis in z = cos ϑ, D + 1 nodes, times the trapezoid
  * rule in φ, D + 1 nodes; exact for spherical polynomials of degree <= D), h = ½ p·Ap + b·p. */
@@ -493,12 +524,8 @@ static PyObject *gibbs_sum(PyObject *self, PyObject *args) {
         wz *= ((k == 0 || k == D) ? 1.0 : 2.0) / D;
         double z = c * cos(th), st = c * sin(th), row = 0.0;
         for (Py_ssize_t i = 0; i <= D; i++) {
-            double p[3] = {st * cp[i], st * sp[i], z}, h = 0.0;
-            for (int a = 0; a < 3; a++) {
-                double Ap = A[3 * a] * p[0] + A[3 * a + 1] * p[1] + A[3 * a + 2] * p[2];
-                h += p[a] * (0.5 * Ap + b[a]);
-            }
-            row += exp(-beta * (h - h_lo));
+            double p[3] = {st * cp[i], st * sp[i], z};
+            row += exp(-beta * (quadratic_h(A, b, p) - h_lo));
         }
         total += wz * row;
     }
@@ -507,10 +534,71 @@ static PyObject *gibbs_sum(PyObject *self, PyObject *args) {
     return PyFloat_FromDouble(total * (2.0 * M_PI / (D + 1)) * c * c);
 }
 
+/* band_order(rows, cols, l, m, part, perm, inv) -> (kl, ku): the ordering of steady._factor — perm sorts
+ * the unknowns by (m, l, part) as numpy.lexsort((part, l, m)) (the labels are distinct), inv its inverse —
+ * and the lower and upper bandwidths of the entries (rows, cols) in it (labels: l, m >= 0, part 0 or 1). */
+static PyObject *band_order(PyObject *self, PyObject *args) {
+    PyObject *o[7];
+    if (!PyArg_ParseTuple(args, "OOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6])) return NULL;
+    buf_t b[7];
+    memset(b, 0, sizeof b);
+    if (get_buf(o[0], &b[0], 8, 0, 0, "rows") < 0 || get_buf(o[2], &b[2], 8, 0, 0, "l") < 0) { release(b, 7); return NULL; }
+    Py_ssize_t nnz = b[0].view.len / 8, n = b[2].view.len / 8;
+    if (get_buf(o[1], &b[1], 8, nnz, 0, "cols") < 0 || get_buf(o[3], &b[3], 8, n, 0, "m") < 0 || get_buf(o[4], &b[4], 8, n, 0, "part") < 0 ||
+        get_buf(o[5], &b[5], 8, n, 1, "perm") < 0 || get_buf(o[6], &b[6], 8, n, 1, "inv") < 0) { release(b, 7); return NULL; }
+    const int64_t *rows = b[0].view.buf, *cols = b[1].view.buf, *l = b[2].view.buf, *m = b[3].view.buf, *part = b[4].view.buf;
+    int64_t *perm = b[5].view.buf, *inv = b[6].view.buf;
+    int64_t L = 0, M = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (l[i] < 0 || m[i] < 0 || part[i] < 0 || part[i] > 1) {
+            PyErr_Format(PyExc_ValueError, "band_order: unknown %zd has labels (l, m, part) = (%lld, %lld, %lld)", i, (long long)l[i], (long long)m[i], (long long)part[i]);
+            release(b, 7);
+            return NULL;
+        }
+        if (l[i] > L) L = l[i];
+        if (m[i] > M) M = m[i];
+    }
+    for (Py_ssize_t k = 0; k < nnz; k++)
+        if (rows[k] < 0 || rows[k] >= n || cols[k] < 0 || cols[k] >= n) {
+            PyErr_Format(PyExc_ValueError, "band_order: entry %zd at (%lld, %lld) outside the %zd unknowns", k, (long long)rows[k], (long long)cols[k], n);
+            release(b, 7);
+            return NULL;
+        }
+    if ((double)(M + 1) * (double)(L + 1) > 1e9) { release(b, 7); PyErr_SetString(PyExc_ValueError, "band_order: labels too large"); return NULL; }
+    Py_ssize_t nkey = 2 * (M + 1) * (L + 1);
+    int64_t *slot = malloc(sizeof(int64_t) * nkey);
+    if (!slot) { release(b, 7); return PyErr_NoMemory(); }
+    for (Py_ssize_t k = 0; k < nkey; k++) slot[k] = -1;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        int64_t key = (m[i] * (L + 1) + l[i]) * 2 + part[i];
+        if (slot[key] >= 0) {
+            PyErr_Format(PyExc_ValueError, "band_order: unknowns %lld and %zd have the same labels", (long long)slot[key], i);
+            free(slot);
+            release(b, 7);
+            return NULL;
+        }
+        slot[key] = i;
+    }
+    Py_ssize_t at = 0;
+    for (Py_ssize_t k = 0; k < nkey; k++)
+        if (slot[k] >= 0) { perm[at] = slot[k]; inv[slot[k]] = at; at++; }
+    free(slot);
+    int64_t kl = 0, ku = 0;
+    for (Py_ssize_t k = 0; k < nnz; k++) {
+        int64_t d = inv[rows[k]] - inv[cols[k]];
+        if (d > kl) kl = d;
+        if (-d > ku) ku = -d;
+    }
+    release(b, 7);
+    return Py_BuildValue("(LL)", (long long)kl, (long long)ku);
+}
+
 static PyMethodDef methods[] = {
     {"grid_synthesis", grid_synthesis, METH_VARARGS, "grid_synthesis(x, L, cos_theta, nphi, out): see fokker_planck.basis._grid_synthesis"},
     {"generator_block", generator_block, METH_VARARGS, "generator_block(...) -> (rows, cols, vals, cuts): see fokker_planck.native.generator_blocks"},
     {"layout", layout, METH_VARARGS, "layout(L, l, m, part): see fokker_planck.basis._layout_arrays"},
+    {"band_order", band_order, METH_VARARGS, "band_order(rows, cols, l, m, part, perm, inv) -> (kl, ku): see fokker_planck.steady._factor"},
+    {"gibbs_values", gibbs_values, METH_VARARGS, "gibbs_values(A, b, beta, h_shift, log_z, points, out): see fokker_planck.measures.GibbsDensity"},
     {"gibbs_sum", gibbs_sum, METH_VARARGS, "gibbs_sum(A, b, beta, h_lo, radius, D) -> float: see fokker_planck.measures._polynomial_normaliser"},
     {"gauss_nodes", gauss_nodes, METH_VARARGS, "gauss_nodes(n, nodes): see fokker_planck.basis.gauss_legendre_nodes"},
     {NULL, NULL, 0, NULL},

@@ -40,6 +40,8 @@ def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.n
         raise InvalidTypeError(f"{name} must be an array of real numbers, got {value!r}") from exc
     if shape is not None and arr.shape != shape:
         raise InvalidTypeError(f"{name} must have shape {shape}, got shape {arr.shape}: {value!r}")
-    if not np.all(np.isfinite(arr)):
+    # (a few numbers, as for vectors and 3 × 3 matrices: plain Python, cheaper than numpy's first calls in a fresh process)
+    finite = all(map(math.isfinite, arr.ravel().tolist())) if arr.size <= 27 else bool(np.all(np.isfinite(arr)))
+    if not finite:
         raise InvalidParameterError(f"{name} must be finite, got {value!r}")
     return arr

@@ -19,10 +19,11 @@ from typing import Callable
 import numpy as np
 from scipy import special
 
+from . import native
 from .arguments import real
 from .basis import SphereBasis
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
-from .model import Hamiltonian, Model
+from .model import Hamiltonian, Model, QuadraticHamiltonian
 from .resolution import TAIL_DEGREES
 
 __all__ = [
@@ -240,11 +241,15 @@ def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float)
             break
     else:
         return None
-    pts, wts = _polynomial_rule(2 * n - 1, c)
-    z = float(np.sum(wts * np.exp(-beta * (hamiltonian.value(pts) - h_lo))))
+    D = max(2 * n - 1, 1)
+    if native.enabled():  # the same sum, compiled, with h from its quadratic form (as the exact assembly reads it)
+        z = native.gibbs_sum(qf[0], qf[1], beta, h_lo, c, D)
+    else:
+        pts, wts = _polynomial_rule(D, c)
+        z = float(np.sum(wts * np.exp(-beta * (hamiltonian.value(pts) - h_lo))))
     if not (math.isfinite(z) and z > 0):
         return None
-    return h_lo, math.log(z), int(wts.size)
+    return h_lo, math.log(z), (D + 1) ** 2
 
 
 @dataclass(frozen=True)
@@ -324,6 +329,9 @@ class GibbsDensity:
 
     def __call__(self, Pi: np.ndarray) -> np.ndarray:
         """Density values at points Π (..., 3) on the orbit."""
+        if native.enabled() and type(self.hamiltonian) is QuadraticHamiltonian:  # (compiled: the same formula)
+            A, b = self.hamiltonian.quadratic_form()
+            return native.gibbs_values(A, b, self.beta, self.h_shift, self.log_z, Pi)
         return np.exp(-self.beta * (self.hamiltonian.value(Pi) - self.h_shift) - self.log_z)
 
     @property

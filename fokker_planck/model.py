@@ -120,7 +120,7 @@ class QuadraticHamiltonian:
 def rigid_body(inertia) -> QuadraticHamiltonian:
     """The free rigid body h = ½ Π·I⁻¹Π with principal moments ``inertia`` (3,), all > 0."""
     I = _finite_array("inertia", inertia, (3,))
-    if np.any(I <= 0):
+    if min(I.tolist()) <= 0:
         raise InvalidParameterError(f"inertia must be three positive moments, got {I.tolist()}")
     return QuadraticHamiltonian(matrix=np.diag(1.0 / I))
 

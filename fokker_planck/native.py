@@ -13,8 +13,12 @@ each a few microseconds (tens on its first call in a fresh process):
 * :func:`layout` and :func:`gauss_nodes`: :func:`fokker_planck.basis._layout_arrays` and
   :func:`fokker_planck.basis.gauss_legendre_nodes` (the Newton iteration of the numpy version,
   per node and in extended precision: SHTns' nodes);
-* :func:`gibbs_sum`: the sum of :func:`fokker_planck.measures._polynomial_normaliser` over the
-  nodes of its rule, for h = ½Π·AΠ + b·Π, without building the nodes.
+* :func:`gibbs_sum` and :func:`gibbs_values`: the sum of
+  :func:`fokker_planck.measures._polynomial_normaliser` over the nodes of its rule (without building
+  them) and the density of :class:`fokker_planck.measures.GibbsDensity` at points, for
+  h = ½Π·AΠ + b·Π;
+* :func:`band_order`: the ordering of the band LU of :func:`fokker_planck.steady._factor` and its
+  bandwidths.
 
 The numpy versions are the reference: the tests compare both (``tests/test_native.py``), and
 they are the path taken when the extension is not built (``AVAILABLE`` False; pip builds it
@@ -33,7 +37,7 @@ try:
 except ImportError:  # (not built: the numpy paths)
     _native = None
 
-__all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum"]
+__all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum", "gibbs_values", "band_order"]
 
 #: whether the compiled module is importable
 AVAILABLE = _native is not None
@@ -68,6 +72,28 @@ def gibbs_sum(A, b, beta: float, h_lo: float, radius: float, degree: int) -> flo
     A = np.ascontiguousarray(A, dtype=float).reshape(9)
     b = np.ascontiguousarray(b, dtype=float).reshape(3)
     return _native.gibbs_sum(A, b, float(beta), float(h_lo), float(radius), int(degree))
+
+
+def band_order(rows: np.ndarray, cols: np.ndarray, l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """(perm, inv, kl, ku): perm (n,) sorts the n unknowns labelled (l, m, part) by (m, l, part) as
+    ``numpy.lexsort((part, l, m))``, inv its inverse, and kl, ku the lower and upper bandwidths of the
+    entries (rows, cols) in that order."""
+    n = int(np.size(l))
+    perm, inv = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    arrays = (np.ascontiguousarray(a, dtype=np.int64) for a in (rows, cols, l, m, part))
+    kl, ku = _native.band_order(*arrays, perm, inv)
+    return perm, inv, kl, ku
+
+
+def gibbs_values(A, b, beta: float, h_shift: float, log_z: float, points: np.ndarray) -> np.ndarray:
+    """exp(-β(h - h_shift) - log_z) at ``points`` (..., 3), shape (...), for h = ½Π·AΠ + b·Π."""
+    pts = np.ascontiguousarray(points, dtype=float)
+    if pts.ndim == 0 or pts.shape[-1] != 3:
+        raise ValueError(f"points must have shape (..., 3), got {pts.shape}")
+    out = np.empty(pts.shape[:-1])
+    _native.gibbs_values(np.ascontiguousarray(A, dtype=float).reshape(9), np.ascontiguousarray(b, dtype=float).reshape(3),
+                         float(beta), float(h_shift), float(log_z), pts, out)
+    return out
 
 
 def grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) -> np.ndarray:

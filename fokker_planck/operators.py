@@ -560,12 +560,17 @@ class FokkerPlanckOperator:
         return cache[extra]
 
     @cached_property
+    def parity_respected(self) -> tuple[bool, bool, bool]:
+        """Whether 𝓛 commutes with the π-rotation about e₁, e₂, e₃ (:func:`parity_symmetries`)."""
+        return parity_symmetries(self.model, self.omega_poly)
+
+    @cached_property
     def parity_block(self) -> np.ndarray | None:
         """Indices (increasing) of the basis functions with the signs of B₀ (all +1) under each
         π-rotation about a coordinate axis that commutes with 𝓛 (:func:`parity_symmetries`), or None
         when none does.  The Galerkin matrix maps this span into itself and its complement into the
         complement (read-only)."""
-        respected = parity_symmetries(self.model, self.omega_poly)
+        respected = self.parity_respected
         if not any(respected):
             return None
         keep = np.ones(self.size, dtype=bool)

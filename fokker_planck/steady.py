@@ -50,7 +50,7 @@ from . import native
 from .arguments import real
 from .basis import SpectralLayout
 from .errors import SolverError
-from .operators import FokkerPlanckOperator
+from .operators import FokkerPlanckOperator, parity_labels
 from .resolution import Resolution, check_resolution
 
 __all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity", "symmetry_block", "truncation_error"]
@@ -398,10 +398,8 @@ class _BandLU:
     """LU with partial pivoting (LAPACK gbtrf) of a sparse matrix, in an ordering ``perm`` of its
     unknowns (perm[i]: the unknown in place i) that makes it banded; ``solve`` as SuperLU's."""
 
-    def __init__(self, E: _Entries, perm: np.ndarray, kl: int, ku: int) -> None:
+    def __init__(self, E: _Entries, perm: np.ndarray, inv: np.ndarray, kl: int, ku: int) -> None:
         n = E.shape[0]
-        inv = np.empty(n, dtype=np.int64)
-        inv[perm] = np.arange(n)
         r, c = inv[E.rows], inv[E.cols]
         ab = np.zeros((2 * kl + ku + 1, n), order="F")
         ab[kl + ku + r - c, c] = E.vals
@@ -425,13 +423,16 @@ def _factor(E: _Entries, l: np.ndarray, m: np.ndarray, part: np.ndarray):
     nearby orders, so the bandwidth is about one order's worth of unknowns — when that is cheap
     (:data:`BAND_WORK_LIMIT`), else SuperLU (COLAMD)."""
     n = E.shape[0]
-    perm = np.lexsort((part, l, m))
-    inv = np.empty(n, dtype=np.int64)
-    inv[perm] = np.arange(n)
-    d = inv[E.rows] - inv[E.cols]
-    kl, ku = int(max(d.max(initial=0), 0)), int(max(-d.min(initial=0), 0))
+    if native.enabled():
+        perm, inv, kl, ku = native.band_order(E.rows, E.cols, l, m, part)
+    else:
+        perm = np.lexsort((part, l, m))
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        d = inv[E.rows] - inv[E.cols]
+        kl, ku = int(max(d.max(initial=0), 0)), int(max(-d.min(initial=0), 0))
     if n * kl * (kl + ku) <= BAND_WORK_LIMIT:
-        lu = _BandLU(E, perm, kl, ku)
+        lu = _BandLU(E, perm, inv, kl, ku)
         return None if lu.singular else lu
     try:
         lu = spla.splu(sp.csc_matrix((E.vals, (E.rows, E.cols)), shape=E.shape), permc_spec="COLAMD")
@@ -461,7 +462,9 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     l, m, part = (a[:nl] for a in lab)
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
     Gll, Glh, Ghl, Ghh = _generator_blocks(ext, order, lab, nl)
-    sub = _block_of(_symmetry_labels(l, m, part), Gll.rows, Gll.cols)
+    # the labels of _symmetry_labels that can still cut the block: the parities it does not fix (those it fixes are constant on it), and m
+    free = [label for label, fixed in zip(parity_labels(l, m, part), ext.parity_respected) if not fixed]
+    sub = _block_of([*free, m], Gll.rows, Gll.cols)
     if sub is None:
         sub = np.arange(nl)
         r, c, v = Gll.rows, Gll.cols, Gll.vals

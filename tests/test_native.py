@@ -175,3 +175,68 @@ def test_the_general_drift_pattern_does_not_hang_on_an_ulp_of_the_fitting_grid(m
     assert np.array_equal(with_native.indptr, without.indptr) and np.array_equal(with_native.indices, without.indices)
     assert np.max(np.abs(with_native.data - without.data)) <= 1e-12 * np.max(np.abs(without.data))
 
+
+
+@pytest.mark.parametrize("D", [1, 2, 7, 31, 64])
+def test_gibbs_sum_equals_the_numpy_rule(D, rng):
+    from fokker_planck.measures import _polynomial_rule
+
+    for _ in range(3):
+        A = rng.standard_normal((3, 3))
+        A = A + A.T
+        b = rng.standard_normal(3)
+        beta, c = float(rng.uniform(0.1, 3.0)), float(rng.uniform(0.5, 2.0))
+        h = fp.QuadraticHamiltonian(matrix=A, field=b)
+        pts, wts = _polynomial_rule(D, c)
+        u = np.exp(-beta * (h.value(pts) + 1.0))
+        want = float(np.sum(wts * u))
+        got = native.gibbs_sum(A, b, beta, -1.0, c, D)
+        # sums of (D + 1)² positive terms in another order, and h and the nodes to round-off (β|h| ≲ 20)
+        assert abs(got - want) <= 64 * EPS * (1 + beta * float(np.max(np.abs(h.value(pts))))) * float(np.sum(wts * u))
+
+
+def test_the_gibbs_normaliser_with_and_without_the_kernels(monkeypatch):
+    from fokker_planck.measures import GibbsDensity
+
+    h = fp.QuadraticHamiltonian(matrix=np.diag([1.0, 0.5, 1 / 3]), field=[0.1, 0.0, -0.2])
+    with_native = GibbsDensity(hamiltonian=h, beta=4.0, radius=1.3)
+    monkeypatch.setattr(native, "USE", False)
+    without = GibbsDensity(hamiltonian=h, beta=4.0, radius=1.3)
+    assert with_native.describe()["normaliser"] == without.describe()["normaliser"]
+    assert with_native.log_z == pytest.approx(without.log_z, abs=16 * EPS)
+
+
+def test_gibbs_values_equal_the_numpy_formula(monkeypatch, rng):
+    from fokker_planck.measures import GibbsDensity
+
+    h = fp.QuadraticHamiltonian(matrix=[[1.0, 0.2, 0.0], [0.2, 0.5, -0.1], [0.0, -0.1, 1 / 3]], field=[0.1, 0.0, -0.2])
+    law = GibbsDensity(hamiltonian=h, beta=6.0, radius=1.3)
+    P = rng.standard_normal((4, 5, 3))
+    P *= 1.3 / np.linalg.norm(P, axis=-1, keepdims=True)
+    got = law(P)
+    monkeypatch.setattr(native, "USE", False)
+    want = law(P)
+    assert got.shape == want.shape == (4, 5)
+    # exp of β·h to round-off: β|h| ulps
+    assert np.max(np.abs(got - want) / want) <= 16 * EPS * (1 + 6.0 * float(np.max(np.abs(h.value(P)))))
+    with pytest.raises(ValueError, match="shape"):
+        native.gibbs_values(h.matrix, h.field, 1.0, 0.0, 0.0, np.zeros((4, 2)))
+
+
+def test_band_order_equals_lexsort_and_the_bandwidths(rng):
+    lab = basis.SpectralLayout(12).arrays
+    for _ in range(3):
+        pick = np.sort(rng.permutation(lab[0].size)[:100])
+        l, m, part = (np.asarray(a)[pick] for a in lab)
+        rows, cols = rng.integers(0, 100, 700), rng.integers(0, 100, 700)
+        perm, inv, kl, ku = native.band_order(rows, cols, l, m, part)
+        want = np.lexsort((part, l, m))
+        assert np.array_equal(perm, want) and np.array_equal(inv[perm], np.arange(100))
+        d = inv[rows] - inv[cols]
+        assert (kl, ku) == (max(int(d.max()), 0), max(int(-d.min()), 0))
+    with pytest.raises(ValueError, match="outside"):
+        native.band_order(np.array([0, 5]), np.array([0, 1]), l[:3], m[:3], part[:3])
+    with pytest.raises(ValueError, match="same labels"):
+        native.band_order(np.array([0]), np.array([0]), np.array([2, 2]), np.array([1, 1]), np.array([0, 0]))
+    with pytest.raises(ValueError, match="labels"):
+        native.band_order(np.array([0]), np.array([0]), np.array([2, 2]), np.array([-1, 1]), np.array([0, 0]))
