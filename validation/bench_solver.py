@@ -198,8 +198,8 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 3 and sys.argv[1] == "--compare":  # only the fresh-process steady state, against another checkout
-        c = cold_side_by_side(sys.argv[2])
+    if len(sys.argv) in (3, 4) and sys.argv[1] == "--compare":  # only the fresh-process steady state, against another checkout [repeats]
+        c = cold_side_by_side(sys.argv[2], repeats=int(sys.argv[3]) if len(sys.argv) == 4 else 21)
         for root, v in c["stats"].items():
             print(f"{root}: fresh steady state {v['wall_s'] * 1e3:.2f} ms wall, {v['cpu_s'] * 1e3:.2f} ms CPU (medians of {c['repeats']}), "
                   f"25th percentile {v['p25_wall_s'] * 1e3:.2f} ms, least {v['min_wall_s'] * 1e3:.2f} ms")
