@@ -32,14 +32,37 @@ typedef struct {
     int held;
 } buf_t;
 
-static int get_buf(PyObject *obj, buf_t *b, Py_ssize_t itemsize, Py_ssize_t count, int writable, const char *name) {
+/* The buffer of obj, C-contiguous, of the kind 'f' (float64), 'i' (int64) or 'c' (complex128), with at
+ * least count items; else a ValueError naming the argument (and -1). */
+static int get_buf(PyObject *obj, buf_t *b, char kind, Py_ssize_t count, int writable, const char *name) {
     b->held = 0;
-    if (PyObject_GetBuffer(obj, &b->view, PyBUF_C_CONTIGUOUS | (writable ? PyBUF_WRITABLE : 0)) < 0)
+    if (PyObject_GetBuffer(obj, &b->view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0)
         return -1;
     b->held = 1;
-    if (b->view.itemsize != itemsize || b->view.len < count * itemsize) {
-        PyErr_Format(PyExc_ValueError, "%s: expected at least %zd items of %zd bytes, got %zd bytes of items of %zd",
-                     name, count, itemsize, b->view.len, b->view.itemsize);
+    const char *f = b->view.format ? b->view.format : "B";
+    if (*f == '@' || *f == '=' || (*f == '<' && *(const unsigned char *)&(uint16_t){1})) f++; /* native (little-endian) order */
+    int ok;
+    Py_ssize_t itemsize = kind == 'c' ? 16 : 8;
+    if (kind == 'f') ok = strcmp(f, "d") == 0;
+    else if (kind == 'i') ok = (strcmp(f, "l") == 0 || strcmp(f, "q") == 0) && b->view.itemsize == 8;
+    else ok = strcmp(f, "Zd") == 0;
+    if (!ok || b->view.itemsize != itemsize) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %s items, got format '%s' of %zd bytes", name,
+                     kind == 'f' ? "float64" : (kind == 'i' ? "int64" : "complex128"), b->view.format ? b->view.format : "B", b->view.itemsize);
+        return -1;
+    }
+    if (count < 0 || count > PY_SSIZE_T_MAX / itemsize || b->view.len < count * itemsize) {
+        PyErr_Format(PyExc_ValueError, "%s: expected at least %zd items, got %zd", name, count, b->view.len / itemsize);
+        return -1;
+    }
+    return 0;
+}
+
+/* 0 <= L <= MAX_DEGREE, else a ValueError naming what (and -1): (L + 1)² and the tables stay far from overflow */
+#define MAX_DEGREE (1 << 20)
+static int check_degree(Py_ssize_t L, const char *what) {
+    if (L < 0 || L > MAX_DEGREE) {
+        PyErr_Format(PyExc_ValueError, "%s: degree %zd outside 0..%d", what, L, MAX_DEGREE);
         return -1;
     }
     return 0;
@@ -63,15 +86,18 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
     PyObject *ox, *oct, *oout;
     Py_ssize_t L, nphi;
     if (!PyArg_ParseTuple(args, "OnOnO", &ox, &L, &oct, &nphi, &oout)) return NULL;
+    if (check_degree(L, "grid_synthesis") < 0) return NULL;
+    if (nphi < 1 || nphi > MAX_DEGREE * 8) { PyErr_Format(PyExc_ValueError, "grid_synthesis: nphi = %zd outside 1..%d", nphi, MAX_DEGREE * 8); return NULL; }
     buf_t b[3];
     memset(b, 0, sizeof b);
     Py_ssize_t size = (L + 1) * (L + 1);
-    if (get_buf(ox, &b[0], 8, size, 0, "x") < 0 || get_buf(oct, &b[1], 8, 1, 0, "cos_theta") < 0) {
+    if (get_buf(ox, &b[0], 'f', size, 0, "x") < 0 || get_buf(oct, &b[1], 'f', 1, 0, "cos_theta") < 0) {
         release(b, 3);
         return NULL;
     }
     Py_ssize_t nlat = b[1].view.len / 8;
-    if (get_buf(oout, &b[2], 8, nlat * nphi, 1, "out") < 0) {
+    if (nlat > PY_SSIZE_T_MAX / 8 / nphi) { release(b, 3); PyErr_SetString(PyExc_ValueError, "grid_synthesis: grid too large"); return NULL; }
+    if (get_buf(oout, &b[2], 'f', nlat * nphi, 1, "out") < 0) {
         release(b, 3);
         return NULL;
     }
@@ -79,9 +105,9 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
     double *out = b[2].view.buf;
     double *F = malloc(sizeof(double) * nlat * 3), *st = F + nlat, *pmm = F + 2 * nlat;
     double *cl = malloc(sizeof(double) * (3 * L + 7)), *al = cl + L + 1, *bl = al + L + 3;
-    double *cp = malloc(sizeof(double) * nphi), *sp = malloc(sizeof(double) * nphi);
-    if (!F || !cl || !cp || !sp) {
-        free(F); free(cl); free(cp); free(sp);
+    double *cp = malloc(sizeof(double) * nphi);
+    if (!F || !cl || !cp) {
+        free(F); free(cl); free(cp);
         release(b, 3);
         return PyErr_NoMemory();
     }
@@ -136,7 +162,7 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
         }
     }
     Py_END_ALLOW_THREADS
-    free(F); free(cl); free(cp); free(sp);
+    free(F); free(cl); free(cp);
     release(b, 3);
     Py_RETURN_NONE;
 }
@@ -279,13 +305,14 @@ static PyObject *generator_block(PyObject *self, PyObject *args) {
     double sigma;
     PyObject *ocoef, *ol, *om, *op, *opos;
     if (!PyArg_ParseTuple(args, "nOidOOOOn", &L, &ocoef, &mode, &sigma, &ol, &om, &op, &opos, &nl)) return NULL;
+    if (check_degree(L, "generator_block") < 0) return NULL;
     buf_t b[5];
     memset(b, 0, sizeof b);
     Py_ssize_t size = (L + 1) * (L + 1);
-    if (get_buf(ocoef, &b[0], 16, 48, 0, "coef") < 0 || get_buf(ol, &b[1], 8, 0, 0, "col_l") < 0) { release(b, 5); return NULL; }
+    if (get_buf(ocoef, &b[0], 'c', 48, 0, "coef") < 0 || get_buf(ol, &b[1], 'i', 0, 0, "col_l") < 0) { release(b, 5); return NULL; }
     Py_ssize_t nb = b[1].view.len / 8;
-    if (get_buf(om, &b[2], 8, nb, 0, "col_m") < 0 || get_buf(op, &b[3], 8, nb, 0, "col_part") < 0 ||
-        get_buf(opos, &b[4], 8, size, 0, "position") < 0) { release(b, 5); return NULL; }
+    if (get_buf(om, &b[2], 'i', nb, 0, "col_m") < 0 || get_buf(op, &b[3], 'i', nb, 0, "col_part") < 0 ||
+        get_buf(opos, &b[4], 'i', size, 0, "position") < 0) { release(b, 5); return NULL; }
     if (nl < 0 || nl > nb) { release(b, 5); PyErr_Format(PyExc_ValueError, "generator_block: nl = %zd outside 0..%zd", nl, nb); return NULL; }
     { /* labels and positions inside their ranges: nothing below reads or writes out of bounds */
         const int64_t *l = b[1].view.buf, *m = b[2].view.buf, *part = b[3].view.buf, *pos = b[4].view.buf;
@@ -409,10 +436,11 @@ static PyObject *layout(PyObject *self, PyObject *args) {
     Py_ssize_t L;
     PyObject *o[3];
     if (!PyArg_ParseTuple(args, "nOOO", &L, &o[0], &o[1], &o[2])) return NULL;
+    if (check_degree(L, "layout") < 0) return NULL;
     buf_t b[3];
     memset(b, 0, sizeof b);
     for (int i = 0; i < 3; i++)
-        if (get_buf(o[i], &b[i], 8, (L + 1) * (L + 1), 1, "layout output") < 0) { release(b, 3); return NULL; }
+        if (get_buf(o[i], &b[i], 'i', (L + 1) * (L + 1), 1, "layout output") < 0) { release(b, 3); return NULL; }
     int64_t *l = b[0].view.buf, *m = b[1].view.buf, *part = b[2].view.buf;
     Py_ssize_t k = 0;
     for (int p = 0; p < 2; p++)
@@ -438,15 +466,16 @@ static void legendre_pair(long double x, Py_ssize_t n, long double *pn, long dou
  * Newton's iteration on P_n(cos ϑ) in ϑ from Tricomi's guess on the northern half, P_n and P_{n-1} by
  * the three-term recurrence, in extended precision (long double) until a step is below 1e-18 ϑ
  * (quadratic convergence: the next one is below its round-off) or stops shrinking, then rounded
- * (SHTns' nodes, checked to n = 2048: within a quarter ulp).  The southern half by symmetry. */
+ * (within an ulp of SHTns' nodes: long double cannot settle a near tie, as at n = 54).  The southern half
+ * by symmetry. */
 static PyObject *gauss_nodes(PyObject *self, PyObject *args) {
     Py_ssize_t n;
     PyObject *onodes;
     if (!PyArg_ParseTuple(args, "nO", &n, &onodes)) return NULL;
     buf_t b[1];
     memset(b, 0, sizeof b);
-    if (n < 2 || n % 2) { PyErr_Format(PyExc_ValueError, "gauss_nodes: n must be even and >= 2, got %zd", n); return NULL; }
-    if (get_buf(onodes, &b[0], 8, n, 1, "nodes") < 0) { release(b, 1); return NULL; }
+    if (n < 2 || n % 2 || n > MAX_DEGREE) { PyErr_Format(PyExc_ValueError, "gauss_nodes: n must be even, 2..%d, got %zd", MAX_DEGREE, n); return NULL; }
+    if (get_buf(onodes, &b[0], 'f', n, 1, "nodes") < 0) { release(b, 1); return NULL; }
     double *x_out = b[0].view.buf;
     const long double pi = 3.141592653589793238462643383279502884L;
     for (Py_ssize_t k = 1; k <= n / 2; k++) {
@@ -483,13 +512,13 @@ static PyObject *gibbs_values(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOdddOO", &oA, &ob, &beta, &shift, &log_z, &opts, &oout)) return NULL;
     buf_t bf[4];
     memset(bf, 0, sizeof bf);
-    if (get_buf(oA, &bf[0], 8, 9, 0, "A") < 0 || get_buf(ob, &bf[1], 8, 3, 0, "b") < 0 || get_buf(opts, &bf[2], 8, 0, 0, "points") < 0) {
+    if (get_buf(oA, &bf[0], 'f', 9, 0, "A") < 0 || get_buf(ob, &bf[1], 'f', 3, 0, "b") < 0 || get_buf(opts, &bf[2], 'f', 0, 0, "points") < 0) {
         release(bf, 4);
         return NULL;
     }
     Py_ssize_t N = bf[2].view.len / 24;
     if (bf[2].view.len != 24 * N) { release(bf, 4); PyErr_SetString(PyExc_ValueError, "gibbs_values: points must hold (N, 3) floats"); return NULL; }
-    if (get_buf(oout, &bf[3], 8, N, 1, "out") < 0) { release(bf, 4); return NULL; }
+    if (get_buf(oout, &bf[3], 'f', N, 1, "out") < 0) { release(bf, 4); return NULL; }
     const double *A = bf[0].view.buf, *b = bf[1].view.buf, *pts = bf[2].view.buf;
     double *out = bf[3].view.buf;
     for (Py_ssize_t i = 0; i < N; i++) out[i] = exp(-beta * (quadratic_h(A, b, pts + 3 * i) - shift) - log_z);
@@ -507,8 +536,8 @@ static PyObject *gibbs_sum(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOdddn", &oA, &ob, &beta, &h_lo, &c, &D)) return NULL;
     buf_t bf[2];
     memset(bf, 0, sizeof bf);
-    if (D < 1) { PyErr_Format(PyExc_ValueError, "gibbs_sum: D must be >= 1, got %zd", D); return NULL; }
-    if (get_buf(oA, &bf[0], 8, 9, 0, "A") < 0 || get_buf(ob, &bf[1], 8, 3, 0, "b") < 0) { release(bf, 2); return NULL; }
+    if (D < 1 || D > 4096) { PyErr_Format(PyExc_ValueError, "gibbs_sum: D must be 1..4096 (the normaliser needs <= 127), got %zd", D); return NULL; }
+    if (get_buf(oA, &bf[0], 'f', 9, 0, "A") < 0 || get_buf(ob, &bf[1], 'f', 3, 0, "b") < 0) { release(bf, 2); return NULL; }
     const double *A = bf[0].view.buf, *b = bf[1].view.buf;
     double *cp = malloc(sizeof(double) * 2 * (D + 1)), *sp = cp + D + 1;
     if (!cp) { release(bf, 2); return PyErr_NoMemory(); }
@@ -542,10 +571,10 @@ static PyObject *band_order(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6])) return NULL;
     buf_t b[7];
     memset(b, 0, sizeof b);
-    if (get_buf(o[0], &b[0], 8, 0, 0, "rows") < 0 || get_buf(o[2], &b[2], 8, 0, 0, "l") < 0) { release(b, 7); return NULL; }
+    if (get_buf(o[0], &b[0], 'i', 0, 0, "rows") < 0 || get_buf(o[2], &b[2], 'i', 0, 0, "l") < 0) { release(b, 7); return NULL; }
     Py_ssize_t nnz = b[0].view.len / 8, n = b[2].view.len / 8;
-    if (get_buf(o[1], &b[1], 8, nnz, 0, "cols") < 0 || get_buf(o[3], &b[3], 8, n, 0, "m") < 0 || get_buf(o[4], &b[4], 8, n, 0, "part") < 0 ||
-        get_buf(o[5], &b[5], 8, n, 1, "perm") < 0 || get_buf(o[6], &b[6], 8, n, 1, "inv") < 0) { release(b, 7); return NULL; }
+    if (get_buf(o[1], &b[1], 'i', nnz, 0, "cols") < 0 || get_buf(o[3], &b[3], 'i', n, 0, "m") < 0 || get_buf(o[4], &b[4], 'i', n, 0, "part") < 0 ||
+        get_buf(o[5], &b[5], 'i', n, 1, "perm") < 0 || get_buf(o[6], &b[6], 'i', n, 1, "inv") < 0) { release(b, 7); return NULL; }
     const int64_t *rows = b[0].view.buf, *cols = b[1].view.buf, *l = b[2].view.buf, *m = b[3].view.buf, *part = b[4].view.buf;
     int64_t *perm = b[5].view.buf, *inv = b[6].view.buf;
     int64_t L = 0, M = 0;
@@ -606,4 +635,11 @@ static PyMethodDef methods[] = {
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_native", "Compiled kernels of fokker_planck (see fokker_planck/native.py).", -1, methods};
 
-PyMODINIT_FUNC PyInit__native(void) { return PyModule_Create(&module); }
+/* the interface version fokker_planck/native.py expects (raised with every change of a signature or meaning) */
+#define NATIVE_API 2
+
+PyMODINIT_FUNC PyInit__native(void) {
+    PyObject *mod = PyModule_Create(&module);
+    if (mod && PyModule_AddIntConstant(mod, "API", NATIVE_API) < 0) { Py_DECREF(mod); return NULL; }
+    return mod;
+}

@@ -242,7 +242,8 @@ def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float)
     else:
         return None
     D = max(2 * n - 1, 1)
-    if native.enabled():  # the same sum, compiled, with h from its quadratic form (as the exact assembly reads it)
+    if native.enabled() and type(hamiltonian) is QuadraticHamiltonian:  # the same sum, compiled (as for the density:
+        # for any other Hamiltonian its own value() is authoritative)
         z = native.gibbs_sum(qf[0], qf[1], beta, h_lo, c, D)
     else:
         pts, wts = _polynomial_rule(D, c)

@@ -12,7 +12,8 @@ each a few microseconds (tens on its first call in a fresh process):
   one basis function at a time instead of band by band);
 * :func:`layout` and :func:`gauss_nodes`: :func:`fokker_planck.basis._layout_arrays` and
   :func:`fokker_planck.basis.gauss_legendre_nodes` (the Newton iteration of the numpy version,
-  per node and in extended precision: SHTns' nodes);
+  per node and in extended precision, rounded: within an ulp of SHTns' nodes, which a near tie
+  can split; on platforms where long double is double it is a double-precision Newton);
 * :func:`gibbs_sum` and :func:`gibbs_values`: the sum of
   :func:`fokker_planck.measures._polynomial_normaliser` over the nodes of its rule (without building
   them) and the density of :class:`fokker_planck.measures.GibbsDensity` at points, for
@@ -29,17 +30,25 @@ agree to round-off (sums in another order), not bit for bit.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
+
+#: the interface version of ``_native.c`` this module speaks (``NATIVE_API`` there)
+API = 2
 
 try:
     from . import _native
 except ImportError:  # (not built: the numpy paths)
     _native = None
+# only this checkout's build of this interface: an editable install's finder can resolve ``_native`` to another
+# checkout's build when this one has none, and a stale build of an older interface must not be called
+if _native is not None and (Path(_native.__file__).resolve().parent != Path(__file__).resolve().parent or getattr(_native, "API", None) != API):
+    _native = None
 
 __all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum", "gibbs_values", "band_order"]
 
-#: whether the compiled module is importable
+#: whether the compiled module is importable (built in this checkout, of interface :data:`API`)
 AVAILABLE = _native is not None
 #: whether to use it when it is (``FOKKER_PLANCK_NATIVE=0`` at import: the numpy paths)
 USE = os.environ.get("FOKKER_PLANCK_NATIVE", "1") != "0"
@@ -60,7 +69,7 @@ def layout(lmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def gauss_nodes(n: int) -> np.ndarray:
     """The n Gauss–Legendre nodes cos ϑ_j, descending (n even): Newton's iteration in extended
-    precision, rounded (SHTns' nodes)."""
+    precision, rounded (within an ulp of SHTns' nodes)."""
     nodes = np.empty(int(n))
     _native.gauss_nodes(int(n), nodes)
     return nodes
@@ -69,6 +78,8 @@ def gauss_nodes(n: int) -> np.ndarray:
 def gibbs_sum(A, b, beta: float, h_lo: float, radius: float, degree: int) -> float:
     """Σ w exp(-β(h - h_lo)) over the rule :func:`fokker_planck.measures._polynomial_rule` (degree, radius)
     for h = ½Π·AΠ + b·Π (A (3, 3), b (3,))."""
+    if not 1 <= int(degree) <= 4096:
+        raise ValueError(f"gibbs_sum: degree must be 1..4096, got {degree}")
     A = np.ascontiguousarray(A, dtype=float).reshape(9)
     b = np.ascontiguousarray(b, dtype=float).reshape(3)
     return _native.gibbs_sum(A, b, float(beta), float(h_lo), float(radius), int(degree))
@@ -93,7 +104,7 @@ def gibbs_values(A, b, beta: float, h_shift: float, log_z: float, points: np.nda
     out = np.empty(pts.shape[:-1])
     _native.gibbs_values(np.ascontiguousarray(A, dtype=float).reshape(9), np.ascontiguousarray(b, dtype=float).reshape(3),
                          float(beta), float(h_shift), float(log_z), pts, out)
-    return out
+    return out[()] if out.ndim == 0 else out  # (one point: a numpy float, as numpy's exp gives)
 
 
 def grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) -> np.ndarray:

@@ -440,8 +440,16 @@ def _factor(E: _Entries, l: np.ndarray, m: np.ndarray, part: np.ndarray):
         if "singular" in str(exc).lower():
             return None
         raise
-    lu.nnz_factors = int(lu.L.nnz + lu.U.nnz)
-    return lu
+    return _SuperLUFactor(lu)
+
+
+class _SuperLUFactor:
+    """A SuperLU factor with the count of its stored entries (``nnz``, as :class:`_BandLU`'s): scipy's
+    SuperLU objects take no new attributes."""
+
+    def __init__(self, lu) -> None:
+        self.solve = lu.solve
+        self.nnz = int(lu.L.nnz + lu.U.nnz)
 
 
 def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, block_K: np.ndarray) -> _System:
@@ -487,7 +495,7 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
         return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve)
 
     return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: float(np.linalg.norm(Gll @ x)),
-                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz if isinstance(lu, _BandLU) else lu.nnz_factors)
+                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz)
 
 
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:

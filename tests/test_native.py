@@ -13,6 +13,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -24,9 +27,31 @@ from .test_fast_steady import MODELS
 EPS = np.finfo(float).eps
 
 
+def _clear_caches():
+    basis._layout_arrays.cache_clear()
+    basis.gauss_legendre_nodes.cache_clear()
+
+
+@pytest.fixture
+def to_numpy(monkeypatch):
+    """The kernels first (also under FOKKER_PLANCK_NATIVE=0), then a switch to the numpy references for the rest
+    of the test; the caches filled on either side are emptied at the start, at the switch and at the end."""
+    monkeypatch.setattr(native, "USE", True)
+    _clear_caches()
+
+    def switch():
+        _clear_caches()
+        monkeypatch.setattr(native, "USE", False)
+
+    yield switch
+    _clear_caches()
+
+
 def test_the_extension_is_built_and_used():
-    assert native.AVAILABLE, "fokker_planck._native is not built: pip install -e . compiles it (a C compiler is needed, as for shtns)"
-    assert native.enabled()
+    assert native.AVAILABLE, "fokker_planck._native is not built here: pip install -e . compiles it (a C compiler is needed, as for shtns)"
+    assert Path(native._native.__file__).resolve().parent == Path(native.__file__).resolve().parent  # this checkout's build
+    assert native._native.API == native.API
+    assert native.enabled() == (os.environ.get("FOKKER_PLANCK_NATIVE", "1") != "0")
 
 
 @pytest.mark.parametrize("L", [2, 5, 16, 33, 64])
@@ -45,13 +70,17 @@ def test_layout_equals_the_numpy_layout(L):
         assert got.dtype == want.dtype and np.array_equal(got, want)
 
 
-@pytest.mark.parametrize("n", [32, 34, 66, 258, 1024])
-def test_gauss_nodes_are_shtns_nodes(n):
+@pytest.mark.parametrize("n", [32, 34, 54, 66, 112, 148, 258, 400, 1024])
+def test_gauss_nodes_are_within_an_ulp_of_shtns(n):
+    """Rounded from extended precision: within an ulp of SHTns' (correctly rounded) nodes; a near tie can split
+    them (at n = 54 one node is 0.4988 ulp from SHTns' and 0.5012 from this one)."""
     nodes = native.gauss_nodes(n)
     assert np.max(np.abs(nodes - basis._gauss_legendre_nodes_numpy(n))) <= 2 * EPS
     b = basis.SphereBasis(lmax=n - 2, extra_degree=0)
     assert b.nlat == n
-    assert np.array_equal(nodes, np.asarray(b._sh.cos_theta))  # (extended precision, rounded)
+    ref = np.asarray(b._sh.cos_theta)
+    assert np.all(np.abs(nodes - ref) <= np.spacing(np.abs(ref)))
+    assert np.array_equal(nodes, -nodes[::-1])
 
 
 def _block_inputs(op, order, nl):
@@ -94,12 +123,10 @@ def test_parity_blocks_equal_the_numpy_summed_blocks(paper_model):
 
 
 @pytest.mark.parametrize("name", ["paper", "field along e1", "diagonal noise, noise-matched", "uniaxial magnet"])
-def test_steady_state_with_and_without_the_kernels(name, monkeypatch):
+def test_steady_state_with_and_without_the_kernels(name, to_numpy):
     model, _ = MODELS[name]
     with_native = fp.FokkerPlanckProblem(model, lmax=24).steady_state()
-    monkeypatch.setattr(native, "USE", False)
-    basis._layout_arrays.cache_clear()
-    basis.gauss_legendre_nodes.cache_clear()
+    to_numpy()
     without = fp.FokkerPlanckProblem(model, lmax=24).steady_state()
     assert with_native.converged == without.converged
     x, y = with_native.coefficients, without.coefficients
@@ -110,10 +137,9 @@ def test_steady_state_with_and_without_the_kernels(name, monkeypatch):
         assert a == pytest.approx(b, rel=0.5, abs=1e-15)  # (estimates from random perturbations of round-off size)
     for key in ("factored_unknowns", "matrix_nnz", "lu_nnz"):
         assert with_native.counters[key] == without.counters[key]
-    basis._layout_arrays.cache_clear()
-    basis.gauss_legendre_nodes.cache_clear()
 
 
+@pytest.mark.skipif(not native.enabled(), reason="FOKKER_PLANCK_NATIVE=0: the numpy paths")
 def test_the_fresh_steady_state_takes_the_compiled_paths(paper_model, monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("numpy path taken")
@@ -150,14 +176,13 @@ def test_bad_buffers_are_refused():
         native.generator_blocks(4, np.zeros(47, complex), 0.5, [np.zeros(2, np.int64)] * 3, np.zeros(25, np.int64), 1)
 
 
-def test_the_general_drift_pattern_does_not_hang_on_an_ulp_of_the_fitting_grid(monkeypatch):
+def test_the_general_drift_pattern_does_not_hang_on_an_ulp_of_the_fitting_grid(to_numpy):
     """The compiled Gauss nodes are SHTns' (the numpy ones differ by an ulp at some nodes); the least-squares
     fit of ω (cubic anisotropy, a degree-4 h) must give the same coupling pattern on both grids, or the
     symmetry sectors read off it (magnets' periodic states) depend on round-off."""
     from fokker_planck import magnets as mg
 
     def pattern():
-        basis.gauss_legendre_nodes.cache_clear()
         kT = mg.BOLTZMANN * 300.0
         V = 3.0 * kT / 1e4  # a 3 kT barrier, B₀ of 1 kT along e₃ (the case of test_review_findings' periodic states)
         magnet = mg.Magnet(anisotropy=mg.CubicAnisotropy(k1=1e4), volume=V, saturation_magnetisation=4.8e5, temperature=300.0,
@@ -168,9 +193,8 @@ def test_the_general_drift_pattern_does_not_hang_on_an_ulp_of_the_fitting_grid(m
         return M
 
     with_native = pattern()
-    monkeypatch.setattr(native, "USE", False)
+    to_numpy()
     without = pattern()
-    basis.gauss_legendre_nodes.cache_clear()
     assert with_native.nnz == without.nnz
     assert np.array_equal(with_native.indptr, without.indptr) and np.array_equal(with_native.indices, without.indices)
     assert np.max(np.abs(with_native.data - without.data)) <= 1e-12 * np.max(np.abs(without.data))
@@ -195,27 +219,33 @@ def test_gibbs_sum_equals_the_numpy_rule(D, rng):
         assert abs(got - want) <= 64 * EPS * (1 + beta * float(np.max(np.abs(h.value(pts))))) * float(np.sum(wts * u))
 
 
-def test_the_gibbs_normaliser_with_and_without_the_kernels(monkeypatch):
+def test_the_gibbs_normaliser_with_and_without_the_kernels(to_numpy, monkeypatch):
     from fokker_planck.measures import GibbsDensity
 
     h = fp.QuadraticHamiltonian(matrix=np.diag([1.0, 0.5, 1 / 3]), field=[0.1, 0.0, -0.2])
+    calls = []
+    kernel = native.gibbs_sum
+    monkeypatch.setattr(native, "gibbs_sum", lambda *a: calls.append(a) or kernel(*a))
     with_native = GibbsDensity(hamiltonian=h, beta=4.0, radius=1.3)
-    monkeypatch.setattr(native, "USE", False)
+    log_z, how = with_native.log_z, with_native.describe()["normaliser"]  # (computed here, with the kernel: a cached property)
+    assert len(calls) == 1
+    to_numpy()
     without = GibbsDensity(hamiltonian=h, beta=4.0, radius=1.3)
-    assert with_native.describe()["normaliser"] == without.describe()["normaliser"]
-    assert with_native.log_z == pytest.approx(without.log_z, abs=16 * EPS)
+    assert without.describe()["normaliser"] == how and len(calls) == 1
+    assert log_z == pytest.approx(without.log_z, abs=16 * EPS)
 
 
-def test_gibbs_values_equal_the_numpy_formula(monkeypatch, rng):
+def test_gibbs_values_equal_the_numpy_formula(to_numpy, rng):
     from fokker_planck.measures import GibbsDensity
 
     h = fp.QuadraticHamiltonian(matrix=[[1.0, 0.2, 0.0], [0.2, 0.5, -0.1], [0.0, -0.1, 1 / 3]], field=[0.1, 0.0, -0.2])
     law = GibbsDensity(hamiltonian=h, beta=6.0, radius=1.3)
     P = rng.standard_normal((4, 5, 3))
     P *= 1.3 / np.linalg.norm(P, axis=-1, keepdims=True)
-    got = law(P)
-    monkeypatch.setattr(native, "USE", False)
-    want = law(P)
+    got, one = law(P), law(P[0, 0])
+    to_numpy()
+    want, want_one = law(P), law(P[0, 0])
+    assert type(one) is type(want_one) and one == pytest.approx(want_one, rel=1e-14)
     assert got.shape == want.shape == (4, 5)
     # exp of β·h to round-off: β|h| ulps
     assert np.max(np.abs(got - want) / want) <= 16 * EPS * (1 + 6.0 * float(np.max(np.abs(h.value(P)))))
@@ -240,3 +270,43 @@ def test_band_order_equals_lexsort_and_the_bandwidths(rng):
         native.band_order(np.array([0]), np.array([0]), np.array([2, 2]), np.array([1, 1]), np.array([0, 0]))
     with pytest.raises(ValueError, match="labels"):
         native.band_order(np.array([0]), np.array([0]), np.array([2, 2]), np.array([-1, 1]), np.array([0, 0]))
+
+
+def test_bad_input_of_the_kernels_is_refused_before_any_memory_is_touched():
+    """Sizes that would overflow (L = 2³¹ - 1: (L + 1)² wraps), a huge degree, negative degrees, items of another
+    kind (float64 where int64 is expected and back): ValueError naming the argument, no crash."""
+    ints, floats = np.zeros(4, np.int64), np.zeros(4)
+    with pytest.raises(ValueError, match="degree"):
+        native._native.layout(2**31 - 1, ints, ints, ints)
+    with pytest.raises(ValueError, match="degree"):
+        native._native.layout(-3, ints, ints, ints)
+    with pytest.raises(ValueError, match="degree"):
+        native._native.grid_synthesis(np.zeros(1 << 16), 2**61 - 1, np.array([0.5]), 4, np.empty((1, 4)))
+    with pytest.raises(ValueError, match="nphi"):
+        native._native.grid_synthesis(np.zeros(25), 4, np.zeros(6), 0, np.empty((6, 1)))
+    with pytest.raises(ValueError, match="degree"):
+        native._native.generator_block(2**31 - 1, np.zeros(48, complex), 0, 0.5, ints[:2], ints[:2], ints[:2], np.full(1000, -1), 0)
+    with pytest.raises(ValueError, match="D must be"):
+        native._native.gibbs_sum(np.eye(3).ravel(), np.zeros(3), 1.0, 0.0, 1.0, 2**62)
+    with pytest.raises(ValueError, match="degree"):
+        native.gibbs_sum(np.eye(3), np.zeros(3), 1.0, 0.0, 1.0, 10**6)
+    with pytest.raises(ValueError, match="gauss_nodes"):
+        native._native.gauss_nodes(2**40, np.empty(2))
+    with pytest.raises(ValueError, match="int64"):
+        native._native.layout(1, floats, ints, ints)
+    with pytest.raises(ValueError, match="float64"):
+        native._native.gauss_nodes(4, ints)
+    with pytest.raises(ValueError, match="complex128"):
+        native._native.generator_block(1, np.zeros(48, np.longdouble), 0, 0.5, ints[:1], ints[:1], ints[:1], np.full(4, -1), 0)
+
+
+def test_the_superlu_path_of_the_parity_block(monkeypatch):
+    """Above BAND_WORK_LIMIT the parity block is factored by SuperLU (before the fix: AttributeError, scipy's
+    SuperLU takes no new attribute); the same steady state as the band LU's."""
+    model, _ = MODELS["field along e1"]
+    band = fp.FokkerPlanckProblem(model, lmax=28).steady_state()
+    monkeypatch.setattr(steady, "BAND_WORK_LIMIT", 0)
+    superlu = fp.FokkerPlanckProblem(model, lmax=28).steady_state()
+    assert band.converged and superlu.converged
+    assert superlu.counters["lu_nnz"] > 0 and superlu.counters["factored_unknowns"] == band.counters["factored_unknowns"]
+    assert np.max(np.abs(superlu.coefficients - band.coefficients)) <= 1e3 * EPS * np.max(np.abs(band.coefficients))
