@@ -78,9 +78,8 @@ def gauss_legendre_nodes(n: int) -> np.ndarray:
     Newton's iteration on P_n(cos ϑ) in the angle ϑ, from Tricomi's asymptotic guess, on the
     northern half (the rule is symmetric); P_n and P_{n-1} by :func:`scipy.special.eval_legendre`
     (the three-term recurrence, compiled).  They agree with SHTns' nodes to 2·eps (a few ulps near
-    the equator), and cost no
-    SHTns planning.  Compiled when built (:func:`fokker_planck.native.gauss_nodes`: the same
-    iteration per node, in extended precision, rounded: within an ulp of SHTns' nodes).
+    the equator), and cost no SHTns planning.  Compiled when built (:func:`fokker_planck.native.gauss_nodes`:
+    the same iteration per node, in extended precision, rounded: within an ulp of SHTns' nodes).
     """
     if native.enabled():
         nodes = native.gauss_nodes(n)

@@ -19,7 +19,8 @@ has the block form
 * The parity path: when the π-rotations that commute with 𝓛 can be read off the model
   (:func:`fokker_planck.operators.parity_symmetries`, a proof from the operator, exact tests on
   ω's coefficients and S), the generator at degree L + 2 is assembled for the parity block of
-  B₀ alone (:meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
+  B₀ alone (compiled, :func:`fokker_planck.native.generator_blocks`; by numpy,
+  :meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
   the full path's quantity, because the block's span V and its complement are both invariant
   (𝓛 commutes with the rotations, and so does the truncation to any degree):
   the solution lies in V (the right-hand side does, A maps V to V and the complement to
