@@ -75,14 +75,17 @@ def gauss_nodes(n: int) -> np.ndarray:
     return nodes
 
 
+def _form(A, b) -> tuple[np.ndarray, np.ndarray]:
+    """A (3, 3) and b (3,) of h = ½Π·AΠ + b·Π as the kernels read them: contiguous float64, (9,) and (3,)."""
+    return np.ascontiguousarray(A, dtype=float).reshape(9), np.ascontiguousarray(b, dtype=float).reshape(3)
+
+
 def gibbs_sum(A, b, beta: float, h_lo: float, radius: float, degree: int) -> float:
     """Σ w exp(-β(h - h_lo)) over the rule :func:`fokker_planck.measures._polynomial_rule` (degree, radius)
     for h = ½Π·AΠ + b·Π (A (3, 3), b (3,))."""
     if not 1 <= int(degree) <= 4096:
         raise ValueError(f"gibbs_sum: degree must be 1..4096, got {degree}")
-    A = np.ascontiguousarray(A, dtype=float).reshape(9)
-    b = np.ascontiguousarray(b, dtype=float).reshape(3)
-    return _native.gibbs_sum(A, b, float(beta), float(h_lo), float(radius), int(degree))
+    return _native.gibbs_sum(*_form(A, b), float(beta), float(h_lo), float(radius), int(degree))
 
 
 def band_order(rows: np.ndarray, cols: np.ndarray, l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
@@ -102,8 +105,7 @@ def gibbs_values(A, b, beta: float, h_shift: float, log_z: float, points: np.nda
     if pts.ndim == 0 or pts.shape[-1] != 3:
         raise ValueError(f"points must have shape (..., 3), got {pts.shape}")
     out = np.empty(pts.shape[:-1])
-    _native.gibbs_values(np.ascontiguousarray(A, dtype=float).reshape(9), np.ascontiguousarray(b, dtype=float).reshape(3),
-                         float(beta), float(h_shift), float(log_z), pts, out)
+    _native.gibbs_values(*_form(A, b), float(beta), float(h_shift), float(log_z), pts, out)
     return out[()] if out.ndim == 0 else out  # (one point: a numpy float, as numpy's exp gives)
 
 
