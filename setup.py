@@ -7,4 +7,4 @@ from setuptools import Extension, setup
 
 # optional: should the compiler fail, pip says so and the package keeps its numpy paths (tests/test_native.py
 # then fails on purpose: CI must run the compiled kernels)
-setup(ext_modules=[Extension("fokker_planck._native", ["fokker_planck/_native.c"], extra_compile_args=["-O3", "-std=c99"], optional=True)])
+setup(ext_modules=[Extension("fokker_planck._native", ["fokker_planck/_native.c"], extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off"], optional=True)])

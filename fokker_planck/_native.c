@@ -2,6 +2,7 @@
  * operations (each a few microseconds, more on its first call in a fresh process).
  *
  *   grid_synthesis   Σ_k x_k B_k on a Gauss grid (fokker_planck.basis._grid_synthesis)
+ *   ladder           the coefficients of the generator's ladder form (fokker_planck.operators.FokkerPlanckOperator.ladder_coefficients)
  *   generator_block  the Galerkin entries of the generator on a set of basis functions, for a
  *                    quadratic ω (fokker_planck.operators.block_entries + steady._summed_blocks)
  *   layout           (l, m, part) of the real layout (fokker_planck.basis._layout_arrays)
@@ -81,6 +82,47 @@ static inline int64_t sin_index(int64_t L, int64_t l, int64_t m) {
 }
 
 /* ---------------------------------------------------------------- grid synthesis */
+#define SYNTH_CHUNK 16
+
+/* out[j, p] += Σ_{k < kc} FK[k, j] CK[k, p], adding the terms one after another in k: the same
+ * operations in the same order as a running sum over the terms (m, part), with out read and
+ * written once per chunk of terms rather than once per term. */
+static void synth_accumulate(double *out, Py_ssize_t nlat, Py_ssize_t nphi, const double *FK, const double *CK, int kc) {
+    if (!kc) return;
+    Py_ssize_t j = 0;
+    for (; j + 2 <= nlat; j += 2) { /* two rows at a time: independent sums, each longitude factor read once */
+        double *r0 = out + j * nphi, *r1 = r0 + nphi;
+        Py_ssize_t p = 0;
+        for (; p + 8 <= nphi; p += 8) {
+            double a0[8], a1[8];
+            for (int q = 0; q < 8; q++) { a0[q] = r0[p + q]; a1[q] = r1[p + q]; }
+            for (int k = 0; k < kc; k++) {
+                double f0 = FK[k * nlat + j], f1 = FK[k * nlat + j + 1];
+                const double *c = CK + k * nphi + p;
+                for (int q = 0; q < 8; q++) { a0[q] += f0 * c[q]; a1[q] += f1 * c[q]; }
+            }
+            for (int q = 0; q < 8; q++) { r0[p + q] = a0[q]; r1[p + q] = a1[q]; }
+        }
+        for (; p < nphi; p++) {
+            double a0 = r0[p], a1 = r1[p];
+            for (int k = 0; k < kc; k++) {
+                a0 += FK[k * nlat + j] * CK[k * nphi + p];
+                a1 += FK[k * nlat + j + 1] * CK[k * nphi + p];
+            }
+            r0[p] = a0;
+            r1[p] = a1;
+        }
+    }
+    for (; j < nlat; j++) {
+        double *row = out + j * nphi;
+        for (Py_ssize_t p = 0; p < nphi; p++) {
+            double a = row[p];
+            for (int k = 0; k < kc; k++) a += FK[k * nlat + j] * CK[k * nphi + p];
+            row[p] = a;
+        }
+    }
+}
+
 /* grid_synthesis(x, L, cos_theta, nphi, out): out (nlat, nphi) = Σ_k x_k B_k (basis._grid_synthesis). */
 static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
     PyObject *ox, *oct, *oout;
@@ -103,11 +145,14 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
     }
     const double *x = b[0].view.buf, *ct = b[1].view.buf;
     double *out = b[2].view.buf;
-    double *F = malloc(sizeof(double) * nlat * 3), *st = F + nlat, *pmm = F + 2 * nlat;
+    /* FK, CK: the latitude and longitude factors of up to SYNTH_CHUNK terms (m, part), added to out together */
+    double *st = malloc(sizeof(double) * nlat * (3 + SYNTH_CHUNK)), *pmm = st + nlat, *y2 = st + 2 * nlat, *FK = st + 3 * nlat;
     double *cl = malloc(sizeof(double) * (3 * L + 7)), *al = cl + L + 1, *bl = al + L + 3;
-    double *cp = malloc(sizeof(double) * nphi);
-    if (!F || !cl || !cp) {
-        free(F); free(cl); free(cp);
+    double *ctab = malloc(sizeof(double) * nphi * (2 + SYNTH_CHUNK)), *stab = ctab + nphi, *CK = ctab + 2 * nphi;
+    int kc = 0;
+    Py_ssize_t tables_m = -1; /* the m of the Clenshaw tables al, bl */
+    if (!st || !cl || !ctab) {
+        free(st); free(cl); free(ctab);
         release(b, 3);
         return PyErr_NoMemory();
     }
@@ -116,6 +161,11 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
         double s = 1.0 - ct[j] * ct[j];
         st[j] = sqrt(s > 0.0 ? s : 0.0);
         pmm[j] = 1.0 / sqrt(4.0 * M_PI); /* P̄_0^0 */
+    }
+    for (Py_ssize_t k = 0; k < nphi; k++) { /* cos and sin of the exact angles 2πk/nphi */
+        double ang = (2.0 * M_PI / nphi) * (double)k;
+        ctab[k] = cos(ang);
+        stab[k] = sin(ang);
     }
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t m = 0; m <= L; m++) {
@@ -134,7 +184,7 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
             /* Clenshaw from l = L down: y_l = c_l + α_{l+1} y_{l+1} + β_{l+2} y_{l+2}, with
              * α_l = a_lm cos ϑ, β_l = -a_lm b_lm (l >= m + 2), α_{m+1} = √(2m+3) cos ϑ, zero beyond L
              * (basis._clenshaw_tables) */
-            for (Py_ssize_t k = m + 1; k <= L + 2; k++) {
+            for (Py_ssize_t k = m + 1; k <= L + 2 && tables_m != m; k++) { /* (once per m) */
                 if (k > L) { al[k] = bl[k] = 0.0; continue; }
                 if (k == m + 1) { al[k] = sqrt(2.0 * m + 3.0); bl[k] = 0.0; continue; }
                 double a = sqrt((4.0 * k * k - 1.0) / ((double)(k * k - m * m)));
@@ -142,27 +192,34 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
                 al[k] = a;
                 bl[k] = -a * sqrt((q > 0.0 ? q : 0.0) / (4.0 * (k - 1) * (k - 1) - 1.0));
             }
-            for (Py_ssize_t j = 0; j < nlat; j++) {
-                double y1 = 0.0, y2 = 0.0, c = ct[j]; /* y_{l+1}, y_{l+2} */
-                for (Py_ssize_t l = L; l >= m; l--) {
-                    double y = cl[l] + al[l + 1] * c * y1 + bl[l + 2] * y2;
-                    y2 = y1;
-                    y1 = y;
+            tables_m = m;
+            /* all latitudes at once (F: y_{l+1}, y2: y_{l+2}), each by the same operations in the same order */
+            double *F = FK + kc * nlat, *cp = CK + kc * nphi;
+            for (Py_ssize_t j = 0; j < nlat; j++) F[j] = y2[j] = 0.0;
+            for (Py_ssize_t l = L; l >= m; l--) {
+                double c0 = cl[l], a1 = al[l + 1], b2 = bl[l + 2];
+                for (Py_ssize_t j = 0; j < nlat; j++) {
+                    double y = c0 + a1 * ct[j] * F[j] + b2 * y2[j];
+                    y2[j] = F[j];
+                    F[j] = y;
                 }
-                F[j] = y1 * pmm[j];
             }
-            for (Py_ssize_t p = 0; p < nphi; p++) { /* the exact angles 2π((m p) mod nphi)/nphi */
-                double ang = (2.0 * M_PI / nphi) * (double)((m * p) % nphi);
-                cp[p] = part ? sin(ang) : cos(ang);
+            for (Py_ssize_t j = 0; j < nlat; j++) F[j] *= pmm[j];
+            const double *trig = part ? stab : ctab; /* the angles 2π((m p) mod nphi)/nphi */
+            for (Py_ssize_t p = 0, i = 0, step = m % nphi; p < nphi; p++) { /* i = (m p) mod nphi */
+                cp[p] = trig[i];
+                i += step;
+                if (i >= nphi) i -= nphi;
             }
-            for (Py_ssize_t j = 0; j < nlat; j++) {
-                double fj = F[j], *row = out + j * nphi;
-                for (Py_ssize_t p = 0; p < nphi; p++) row[p] += fj * cp[p];
+            if (++kc == SYNTH_CHUNK) {
+                synth_accumulate(out, nlat, nphi, FK, CK, kc);
+                kc = 0;
             }
         }
     }
+    synth_accumulate(out, nlat, nphi, FK, CK, kc);
     Py_END_ALLOW_THREADS
-    free(F); free(cl); free(cp);
+    free(st); free(cl); free(ctab);
     release(b, 3);
     Py_RETURN_NONE;
 }
@@ -287,6 +344,75 @@ static void image(const tables_t *t, int64_t l, int64_t m, const double complex 
                 if (c != 0.0) AT(out, 0, NU_DM[q] + NU_DM[p]) += c * gq * G(t, p, l, m + NU_DM[q]);
             }
         }
+}
+
+/* ladder(c, w0, W1, W2, S, out): generator_block's 48 coefficients (b0, b1, b2, D) from ω_j = w0_j +
+ * c W1_ja n_a + c² W2_jab n_a n_b (w0 (3), W1 (3, 3), W2 (3, 3, 3) float64) and the noise covariance
+ * S (3, 3), into out (48 complex128): operators._omega_ladder_coefficients and
+ * FokkerPlanckOperator.ladder_coefficients, the same sums in the same order over the same nonzero terms. */
+static inline double complex cx(double re, double im) {
+    double complex z;
+    ((double *)&z)[0] = re;
+    ((double *)&z)[1] = im;
+    return z;
+}
+
+static PyObject *ladder(PyObject *self, PyObject *args) {
+    double c;
+    PyObject *o[5];
+    if (!PyArg_ParseTuple(args, "dOOOOO", &c, &o[0], &o[1], &o[2], &o[3], &o[4])) return NULL;
+    buf_t b[5];
+    memset(b, 0, sizeof b);
+    static const Py_ssize_t counts[4] = {3, 9, 27, 9};
+    static const char *names[4] = {"w0", "W1", "W2", "S"};
+    for (int i = 0; i < 4; i++)
+        if (get_buf(o[i], &b[i], 'f', counts[i], 0, names[i]) < 0) { release(b, 5); return NULL; }
+    if (get_buf(o[4], &b[4], 'c', 48, 1, "out") < 0) { release(b, 5); return NULL; }
+    const double *w0 = b[0].view.buf, *W1 = b[1].view.buf, *W2 = b[2].view.buf, *S = b[3].view.buf;
+    double complex *out = b[4].view.buf, *b0 = out, *b1 = out + 3, *b2 = out + 12, *D = out + 39;
+    /* L_j = Σ_p V_jp G_p (operators._GENERATORS_OF_LADDER), U = -Vᵀ; n_a = Σ_p T_ap ν_p (_NU_OF_N) */
+    double complex V[3][3] = {{cx(0, 0.5), cx(0, 0.5), 0}, {0.5, -0.5, 0}, {0, 0, cx(0, 1)}}, U[3][3];
+    const double complex T[3][3] = {{0.5, 0.5, 0}, {cx(0, -0.5), cx(0, 0.5), 0}, {0, 0, 1}};
+    for (int k = 0; k < 3; k++)
+        for (int j = 0; j < 3; j++) U[k][j] = -V[j][k];
+    for (int i = 0; i < 48; i++) out[i] = 0;
+    for (int k = 0; k < 3; k++) {
+        for (int j = 0; j < 3; j++)
+            if (U[k][j] != 0 && w0[j] != 0) b0[k] += U[k][j] * w0[j];
+        for (int a = 0; a < 3; a++) {
+            double complex uw = 0; /* (U W1)_ka */
+            for (int j = 0; j < 3; j++)
+                if (U[k][j] != 0 && W1[3 * j + a] != 0) uw += U[k][j] * W1[3 * j + a];
+            for (int p = 0; p < 3; p++)
+                if (T[a][p] != 0) b1[3 * k + p] += uw * T[a][p];
+        }
+        for (int p = 0; p < 3; p++) b1[3 * k + p] = c * b1[3 * k + p];
+    }
+    for (int j = 0; j < 3; j++)
+        for (int a = 0; a < 3; a++)
+            for (int bb = 0; bb < 3; bb++) {
+                double w = W2[9 * j + 3 * a + bb];
+                if (w == 0) continue;
+                for (int k = 0; k < 3; k++) {
+                    if (U[k][j] == 0) continue;
+                    double complex u = c * c * U[k][j] * w;
+                    for (int p = 0; p < 3; p++) {
+                        if (T[a][p] == 0) continue;
+                        for (int q = 0; q < 3; q++)
+                            if (T[bb][q] != 0) b2[9 * k + 3 * p + q] += u * T[a][p] * T[bb][q];
+                    }
+                }
+            }
+    for (int k = 0; k < 3; k++) /* ν_p ν_q = ν_q ν_p: the terms p > q onto p < q */
+        for (int p = 0; p < 3; p++)
+            for (int q = p + 1; q < 3; q++) b2[9 * k + 3 * p + q] += b2[9 * k + 3 * q + p];
+    double complex SV[3][3]; /* the diffusion ½ VᵀSV */
+    for (int j = 0; j < 3; j++)
+        for (int q = 0; q < 3; q++) SV[j][q] = S[3 * j] * V[0][q] + S[3 * j + 1] * V[1][q] + S[3 * j + 2] * V[2][q];
+    for (int p = 0; p < 3; p++)
+        for (int q = 0; q < 3; q++) D[3 * p + q] = 0.5 * (V[0][p] * SV[0][q] + V[1][p] * SV[1][q] + V[2][p] * SV[2][q]);
+    release(b, 5);
+    Py_RETURN_NONE;
 }
 
 /* generator_block(L, coef, mode, sigma, col_l, col_m, col_part, position, nl) -> (rows, cols, vals, cuts)
@@ -625,6 +751,7 @@ static PyObject *band_order(PyObject *self, PyObject *args) {
 static PyMethodDef methods[] = {
     {"grid_synthesis", grid_synthesis, METH_VARARGS, "grid_synthesis(x, L, cos_theta, nphi, out): see fokker_planck.basis._grid_synthesis"},
     {"generator_block", generator_block, METH_VARARGS, "generator_block(...) -> (rows, cols, vals, cuts): see fokker_planck.native.generator_blocks"},
+    {"ladder", ladder, METH_VARARGS, "ladder(c, w0, W1, W2, S, out): see fokker_planck.native.ladder_coefficients"},
     {"layout", layout, METH_VARARGS, "layout(L, l, m, part): see fokker_planck.basis._layout_arrays"},
     {"band_order", band_order, METH_VARARGS, "band_order(rows, cols, l, m, part, perm, inv) -> (kl, ku): see fokker_planck.steady._factor"},
     {"gibbs_values", gibbs_values, METH_VARARGS, "gibbs_values(A, b, beta, h_shift, log_z, points, out): see fokker_planck.measures.GibbsDensity"},
@@ -636,7 +763,7 @@ static PyMethodDef methods[] = {
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_native", "Compiled kernels of fokker_planck (see fokker_planck/native.py).", -1, methods};
 
 /* the interface version fokker_planck/native.py expects (raised with every change of a signature or meaning) */
-#define NATIVE_API 2
+#define NATIVE_API 3
 
 PyMODINIT_FUNC PyInit__native(void) {
     PyObject *mod = PyModule_Create(&module);
