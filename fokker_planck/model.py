@@ -53,6 +53,9 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     LEVI_CIVITA[_i, _j, _k] = 1.0
     LEVI_CIVITA[_i, _k, _j] = -1.0
 
+#: the nonzero ε_jae with j ≠ a as (j, a, e, ε_jae), e = 3 - j - a
+_EPSILON_TERMS = tuple((j, a, 3 - j - a, float(LEVI_CIVITA[j, a, 3 - j - a])) for j in range(3) for a in range(3) if j != a)
+
 #: admissible radii c = |Π| of the orbit: c⁴ and c⁻⁴ stay finite normal floats
 RADIUS_RANGE = (1e-75, 1e75)
 
@@ -89,18 +92,20 @@ class QuadraticHamiltonian:
     degree: int = 2
 
     def __post_init__(self) -> None:
-        A = _finite_array("matrix", self.matrix, (3, 3))
-        # |A - Aᵀ| ≤ atol entrywise (np.allclose with rtol = 0 on finite values, without its first-call cost)
-        if not float(np.abs(A - A.T).max()) <= 1e-14 * max(1.0, float(np.abs(A).max())):
-            raise InvalidParameterError(f"matrix must be symmetric, got {A.tolist()}")
-        b = _finite_array("field", self.field, (3,))
-        A = 0.5 * (A + A.T)
-        A.setflags(write=False)
-        b = b.copy()
-        b.setflags(write=False)
-        object.__setattr__(self, "matrix", A)
-        object.__setattr__(self, "field", b)
-        object.__setattr__(self, "degree", 2 if A.any() else (1 if b.any() else 0))
+        # (9 + 3 numbers: plain Python, which costs less than numpy's first calls on such small arrays)
+        A = _finite_array("matrix", self.matrix, (3, 3)).tolist()
+        R = range(3)
+        # |A - Aᵀ| ≤ atol entrywise (np.allclose with rtol = 0 on finite values)
+        if not max(abs(A[i][j] - A[j][i]) for i in R for j in R) <= 1e-14 * max(1.0, *(abs(x) for row in A for x in row)):
+            raise InvalidParameterError(f"matrix must be symmetric, got {A}")
+        b = _finite_array("field", self.field, (3,)).tolist()
+        sym = np.array([[0.5 * (A[i][j] + A[j][i]) for j in R] for i in R])
+        sym.setflags(write=False)
+        field = np.array(b)
+        field.setflags(write=False)
+        object.__setattr__(self, "matrix", sym)
+        object.__setattr__(self, "field", field)
+        object.__setattr__(self, "degree", 2 if any(x != 0 for row in A for x in row) else (1 if any(x != 0 for x in b) else 0))
 
     def value(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)
@@ -119,10 +124,10 @@ class QuadraticHamiltonian:
 
 def rigid_body(inertia) -> QuadraticHamiltonian:
     """The free rigid body h = ½ Π·I⁻¹Π with principal moments ``inertia`` (3,), all > 0."""
-    I = _finite_array("inertia", inertia, (3,))
-    if min(I.tolist()) <= 0:
-        raise InvalidParameterError(f"inertia must be three positive moments, got {I.tolist()}")
-    return QuadraticHamiltonian(matrix=np.diag(1.0 / I))
+    I = _finite_array("inertia", inertia, (3,)).tolist()
+    if min(I) <= 0:
+        raise InvalidParameterError(f"inertia must be three positive moments, got {I}")
+    return QuadraticHamiltonian(matrix=[[1.0 / I[i] if i == j else 0.0 for j in range(3)] for i in range(3)])
 
 
 @dataclass(frozen=True)
@@ -175,7 +180,7 @@ class Noise:
             raise InvalidTypeError(f"noise vectors must have shape (k, 3), got shape {v.shape}")
         if v.shape[0] == 0:
             raise InvalidParameterError("noise needs at least one vector sigma_i, got none")
-        if not np.any(v != 0):
+        if not (any(x != 0 for x in v.ravel().tolist()) if v.size <= 27 else v.any()):
             raise InvalidParameterError(f"noise vectors are all zero: {v.tolist()}; expected at least one non-zero")
         v = v.copy()
         v.setflags(write=False)
@@ -184,7 +189,8 @@ class Noise:
     @classmethod
     def isotropic(cls, sigma: float) -> "Noise":
         """σ_i = σ e_i, i = 1, 2, 3 (σ > 0)."""
-        return cls(vectors=real("sigma", sigma, minimum=0.0, strict=True) * np.eye(3))
+        s = real("sigma", sigma, minimum=0.0, strict=True)
+        return cls(vectors=[[s if i == j else 0.0 for j in range(3)] for i in range(3)])
 
     @cached_property
     def covariance(self) -> np.ndarray:
@@ -350,26 +356,24 @@ class Model:
         if qf is None:
             return None
         A, b = (np.asarray(q, dtype=float) for q in qf)
-        eps = LEVI_CIVITA
-        w0 = -b.copy()
-        W1 = -A.copy()
-        W2 = np.zeros((3, 3, 3))
         theta = self.dissipation.theta
+        if theta > 0 and self.dissipation.form != "casimir":
+            # θ Σ_i σ_ij ε_eab Π_a σ_ib (AΠ + b)_e = T_jae Π_a (AΠ + b)_e,  T = θ S_jb ε_eab
+            T = theta * np.einsum("jb,eab->jae", self.noise.covariance, LEVI_CIVITA)
+            return -b, -A + np.einsum("jae,e->ja", T, b), np.einsum("jae,ed->jad", T, A)
+        # no dissipation, or the Casimir form: -θ (Π × (AΠ + b))_j = -θ ε_jae Π_a (A_ed Π_d + b_e), and for
+        # j ≠ a the one e = 3 - j - a with ε_jae ≠ 0 makes the sums over e single terms (plain Python on
+        # these 3 + 9 + 27 numbers, which costs less than numpy's first calls on such small arrays)
+        Al, bl = A.tolist(), b.tolist()
+        R = range(3)
+        W1 = [[-x for x in row] for row in Al]
+        W2 = [[[0.0] * 3 for _ in R] for _ in R]
         if theta > 0:
-            if self.dissipation.form == "casimir":
-                # -θ (Π × (AΠ + b))_j = -θ ε_jae Π_a (A_ed Π_d + b_e); for j ≠ a one e = 3 - j - a has ε_jae ≠ 0,
-                # so the sums over e are single terms (built in plain Python: no einsum first call)
-                Al, bl = A.tolist(), b.tolist()
-                sign = [[float(eps[j, a, 3 - j - a]) if j != a else 0.0 for a in range(3)] for j in range(3)]
-                W1 += -theta * np.array([[sign[j][a] * bl[3 - j - a] if j != a else 0.0 for a in range(3)] for j in range(3)])
-                W2 += -theta * np.array([[[sign[j][a] * Al[3 - j - a][d] if j != a else 0.0 for d in range(3)] for a in range(3)]
-                                         for j in range(3)])
-            else:
-                # θ Σ_i σ_ij ε_eab Π_a σ_ib (AΠ + b)_e = T_jae Π_a (AΠ + b)_e,  T = θ S_jb ε_eab
-                T = theta * np.einsum("jb,eab->jae", self.noise.covariance, eps)
-                W1 += np.einsum("jae,e->ja", T, b)
-                W2 += np.einsum("jae,ed->jad", T, A)
-        return w0, W1, W2
+            for j, a, e, sign in _EPSILON_TERMS:
+                W1[j][a] += -theta * (sign * bl[e])
+                for d in R:
+                    W2[j][a][d] += -theta * (sign * Al[e][d])
+        return np.array([-x for x in bl]), np.array(W1), np.array(W2)
 
     def omega_coefficients(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """(A, b, K) with ω = -g + K (g × Π), g = ∇h = AΠ + b, or None if h is not quadratic.

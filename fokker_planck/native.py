@@ -5,6 +5,9 @@ each a few microseconds (tens on its first call in a fresh process):
 
 * :func:`grid_synthesis`: Σ_k x_k B_k on the Gauss grid, the same sums as
   :func:`fokker_planck.basis._grid_synthesis` (Clenshaw in l, then the Fourier sum in φ);
+* :func:`ladder_coefficients`: the 48 coefficients of the generator's ladder form of
+  :meth:`fokker_planck.operators.FokkerPlanckOperator.ladder_coefficients` (the same sums over the
+  same nonzero terms; a few dozen small Python loops otherwise);
 * :func:`generator_blocks`: the Galerkin entries of the generator between a set of basis
   functions for a quadratic ω, summed and split in blocks, as
   :meth:`fokker_planck.operators.FokkerPlanckOperator.block_entries` followed by
@@ -35,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 #: the interface version of ``_native.c`` this module speaks (``NATIVE_API`` there)
-API = 2
+API = 3
 
 try:
     from . import _native
@@ -46,7 +49,7 @@ except ImportError:  # (not built: the numpy paths)
 if _native is not None and (Path(_native.__file__).resolve().parent != Path(__file__).resolve().parent or getattr(_native, "API", None) != API):
     _native = None
 
-__all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum", "gibbs_values", "band_order"]
+__all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "ladder_coefficients", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum", "gibbs_values", "band_order"]
 
 #: whether the compiled module is importable (built in this checkout, of interface :data:`API`)
 AVAILABLE = _native is not None
@@ -117,6 +120,18 @@ def grid_synthesis(x: np.ndarray, lmax: int, cos_theta: np.ndarray, nphi: int) -
         raise ValueError(f"expected coefficients of shape ({(lmax + 1) ** 2},) and 1-d cos_theta, got {x.shape} and {ct.shape}")
     out = np.empty((ct.size, int(nphi)))
     _native.grid_synthesis(x, int(lmax), ct, int(nphi), out)
+    return out
+
+
+def ladder_coefficients(radius: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """The 48 complex coefficients (48,) of :func:`generator_blocks` from ω's polynomial (w0 (3,),
+    W1 (3, 3), W2 (3, 3, 3)), the radius and the noise covariance S (3, 3), as
+    :meth:`fokker_planck.operators.FokkerPlanckOperator.ladder_coefficients` computes them."""
+    w0, W1, W2, S = (np.ascontiguousarray(a, dtype=float) for a in (w0, W1, W2, covariance))
+    if w0.shape != (3,) or W1.shape != (3, 3) or W2.shape != (3, 3, 3) or S.shape != (3, 3):
+        raise ValueError("ladder_coefficients: inconsistent shapes")
+    out = np.empty(48, dtype=complex)
+    _native.ladder(float(radius), w0, W1, W2, S, out)
     return out
 
 

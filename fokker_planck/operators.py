@@ -25,12 +25,14 @@ space of degree lmax + d and truncated once, which makes the Galerkin matrix exa
 
 from __future__ import annotations
 
+import itertools
 import math
 from functools import cached_property, lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 
+from . import native
 from .arguments import integer
 from .basis import SpectralLayout, SphereBasis
 from .errors import InvalidParameterError, InvalidTypeError
@@ -296,6 +298,14 @@ def _bands_to_real(bands: dict, K: int, lmax: int) -> sp.csr_matrix:
 _NU_OF_N = np.array([[0.5, 0.5, 0.0], [-0.5j, 0.5j, 0.0], [0.0, 0.0, 1.0]])
 #: L_j = Σ_p V_jp G_p with G = (J₊, J₋, m):  L₁ = i(J₊ + J₋)/2,  L₂ = (J₊ - J₋)/2,  L₃ = i m
 _GENERATORS_OF_LADDER = np.array([[0.5j, 0.5j, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0j]])
+#: the same as nested lists (plain Python for the 3 × 3 sums below): V, U = -Vᵀ, T, and the nonzero
+#: U_kj of each j as (k, U_kj) and T_ap of each a as (p, T_ap)
+_V_OF_LADDER = _GENERATORS_OF_LADDER.tolist()
+_U_OF_LADDER = [[-_V_OF_LADDER[j][k] for j in range(3)] for k in range(3)]
+_T_OF_NU = _NU_OF_N.tolist()
+_U_NONZERO = tuple(tuple((k, _U_OF_LADDER[k][j]) for k in range(3) if _U_OF_LADDER[k][j] != 0) for j in range(3))
+_U_ROW_NONZERO = tuple(tuple((j, _U_OF_LADDER[k][j]) for j in range(3) if _U_OF_LADDER[k][j] != 0) for k in range(3))
+_T_NONZERO = tuple(tuple((p, _T_OF_NU[a][p]) for p in range(3) if _T_OF_NU[a][p] != 0) for a in range(3))
 
 
 def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
@@ -304,30 +314,34 @@ def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
     with U = -Vᵀ, b0 = U w0, b1 = c U W1 T, b2_kpq = c² Σ U_kj W2_jab T_ap T_bq, symmetrised onto
     p ≤ q (b2_kpq + b2_kqp for p < q).  Plain Python on these 3 × 3 (× 3) arrays, skipping the zeros
     (cheaper than numpy's first calls in a fresh process)."""
-    U = (-_GENERATORS_OF_LADDER.T).tolist()
-    T = _NU_OF_N.tolist()
+    U, T = _U_OF_LADDER, _T_OF_NU
     w0, W1, W2 = (np.asarray(a, dtype=float).tolist() for a in (w0, W1, W2))
     R = range(3)
-    b0 = [sum(U[k][j] * w0[j] for j in R if U[k][j] != 0 and w0[j] != 0) + 0j for k in R]
-    UW1 = [[sum(U[k][j] * W1[j][a] for j in R if U[k][j] != 0 and W1[j][a] != 0) + 0j for a in R] for k in R]
-    b1 = [[c * sum(UW1[k][a] * T[a][p] for a in R if T[a][p] != 0) for p in R] for k in R]
+    b0, b1 = [0j] * 3, [[0j] * 3 for _ in R]
+    for k in R:  # (loops, not generator expressions: a fresh generator costs more than these sums)
+        for j, ukj in _U_ROW_NONZERO[k]:
+            if w0[j] != 0:
+                b0[k] += ukj * w0[j]
+        for a in R:
+            uw = 0j  # (U W1)_ka
+            for j, ukj in _U_ROW_NONZERO[k]:
+                if W1[j][a] != 0:
+                    uw += ukj * W1[j][a]
+            for p, tap in _T_NONZERO[a]:
+                b1[k][p] += uw * tap
+        b1[k] = [c * z for z in b1[k]]
     b2 = [[[0j] * 3 for _ in R] for _ in R]
-    for j in R:
+    for j in R:  # (over the nonzero U_kj, T_ap, T_bq only)
         for a in R:
             for b in R:
                 w = W2[j][a][b]
                 if w == 0:
                     continue
-                for k in R:
-                    if U[k][j] == 0:
-                        continue
-                    u = c * c * U[k][j] * w
-                    for p in R:
-                        if T[a][p] == 0:
-                            continue
-                        for q in R:
-                            if T[b][q] != 0:
-                                b2[k][p][q] += u * T[a][p] * T[b][q]
+                for k, ukj in _U_NONZERO[j]:
+                    u = c * c * ukj * w
+                    for p, tap in _T_NONZERO[a]:
+                        for q, tbq in _T_NONZERO[b]:
+                            b2[k][p][q] += u * tap * tbq
     for k in R:  # ν_p ν_q = ν_q ν_p: the terms p > q onto p < q
         for p in R:
             for q in range(p + 1, 3):
@@ -405,7 +419,13 @@ def _diffusion_bands_matrix(lmax: int, S: np.ndarray) -> sp.csr_matrix:
 
 
 #: the π-rotations about e₁, e₂, e₃ as diagonal matrices R = diag(s), rows s
-_AXIS_SIGNS = np.array([[1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
+_AXIS_SIGNS = ((1, -1, -1), (-1, 1, -1), (-1, -1, 1))
+#: for the coefficients w0_j, W1_ja, S_ja, W2_jab (in this order, each in C order) the bit mask of the
+#: rotations R = diag(s) under which the coefficient's sign product s_j (s_a (s_b)) is -1
+_BROKEN_ROTATIONS = tuple(
+    sum(1 << r for r, s in enumerate(_AXIS_SIGNS) if math.prod(s[i] for i in idx) < 0)
+    for idx in [*itertools.product(range(3), repeat=1), *itertools.product(range(3), repeat=2),
+                *itertools.product(range(3), repeat=2), *itertools.product(range(3), repeat=3)])
 
 
 def parity_labels(l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -438,16 +458,14 @@ def parity_symmetries(model: Model, poly=None) -> tuple[bool, bool, bool]:
     poly = model.omega_polynomial() if poly is None else poly
     if poly is None:
         return (False, False, False)
-    # (27 + 9 + 3 numbers: plain Python, which costs less than numpy's first calls on such small arrays)
-    w0, W1, W2 = (np.asarray(a).tolist() for a in poly)
-    S = model.noise.covariance.tolist()
-    out = []
-    for s in _AXIS_SIGNS.tolist():  # s_j of the rotation about one axis
-        odd = any(s[j] < 0 and w0[j] != 0 for j in range(3))  # a coefficient of sign product -1 that does not vanish
-        odd = odd or any(s[j] * s[a] < 0 and (W1[j][a] != 0 or S[j][a] != 0) for j in range(3) for a in range(3))
-        odd = odd or any(s[j] * s[a] * s[b] < 0 and W2[j][a][b] != 0 for j in range(3) for a in range(3) for b in range(3))
-        out.append(not odd)
-    return tuple(out)  # type: ignore[return-value]
+    # (3 + 9 + 9 + 27 numbers: plain Python, which costs less than numpy's first calls on such small arrays)
+    w0, W1, W2 = poly
+    values = [*np.ravel(w0).tolist(), *np.ravel(W1).tolist(), *model.noise.covariance.ravel().tolist(), *np.ravel(W2).tolist()]
+    broken = 0  # bit a: a coefficient of sign product -1 under the rotation about e_a does not vanish
+    for v, mask in zip(values, _BROKEN_ROTATIONS):
+        if v != 0:
+            broken |= mask
+    return tuple(not broken >> a & 1 for a in range(3))  # type: ignore[return-value]
 
 
 #: spectral content of ω above its declared degree (relative) that counts as aliasing
@@ -619,12 +637,14 @@ class FokkerPlanckOperator:
         :func:`_omega_ladder_coefficients`, then the diffusion ½ VᵀSV (3 × 3) as in :func:`_diffusion_bands`."""
         if self.omega_poly is None:
             raise AssertionError("ladder_coefficients needs a quadratic h (omega_poly)")
+        if native.enabled():  # (the same sums, compiled: fokker_planck.native.ladder_coefficients)
+            return native.ladder_coefficients(self.model.radius, *self.omega_poly, self.model.noise.covariance)
         b0, b1, b2 = _omega_ladder_coefficients(self.model.radius, *self.omega_poly)
-        V = _GENERATORS_OF_LADDER.tolist()  # (plain Python on 3 × 3: cheaper than numpy's first calls)
+        V = _V_OF_LADDER  # (plain Python on 3 × 3: cheaper than numpy's first calls)
         S = self.model.noise.covariance.tolist()
         R = range(3)
-        SV = [[sum(S[j][k] * V[k][q] for k in R) for q in R] for j in R]
-        D = [0.5 * sum(V[j][p] * SV[j][q] for j in R) for p in R for q in R]
+        SV = [[S[j][0] * V[0][q] + S[j][1] * V[1][q] + S[j][2] * V[2][q] for q in R] for j in R]
+        D = [0.5 * (V[0][p] * SV[0][q] + V[1][p] * SV[1][q] + V[2][p] * SV[2][q]) for p in R for q in R]
         return np.array(b0 + [z for row in b1 for z in row] + [z for plane in b2 for row in plane for z in row] + D, dtype=complex)
 
     @cached_property

@@ -2,7 +2,7 @@
 
 * the extension is built (a failed build must not fall back in silence: CI installs it);
 * grid synthesis, the real layout and the Gauss nodes equal the numpy versions (to round-off,
-  exactly, and to an ulp of SHTns' nodes);
+  exactly, and to an ulp of SHTns' nodes), and so do the ladder coefficients (exactly);
 * the generator's entries between any set of basis functions equal the assembled matrix's for
   every kind of quadratic model (fields, couplings, anisotropic noise), and, on the parity block,
   the numpy path's summed blocks entry for entry (same pattern and order);
@@ -62,6 +62,38 @@ def test_grid_synthesis_equals_the_numpy_clenshaw(L, rng):
         got = native.grid_synthesis(x, L, b.cos_theta, b.nphi)
         # both sum L + 1 terms of a stable recurrence: a few ulps per degree of the largest value
         assert np.max(np.abs(got - want)) <= 4 * (L + 1) * EPS * max(np.max(np.abs(want)), 1e-300)
+
+
+def test_grid_synthesis_on_an_odd_number_of_latitudes(rng):
+    """The kernel adds two latitude rows at a time; an odd count (any cos ϑ, not only Gauss grids) ends on one."""
+    L = 9
+    for nlat, nphi in ((5, 19), (1, 8), (7, 21)):
+        ct = np.sort(rng.uniform(-1, 1, nlat))[::-1].copy()
+        x = rng.standard_normal((L + 1) ** 2)
+        want = basis._grid_synthesis(x, L, ct, nphi)
+        got = native.grid_synthesis(x, L, ct, nphi)
+        assert got.shape == (nlat, nphi)
+        assert np.max(np.abs(got - want)) <= 4 * (L + 1) * EPS * np.max(np.abs(want))
+
+
+def _random_quadratic_models(rng, n):
+    """Quadratic models with random zero patterns: fields, couplings, anisotropic noise, both dissipation forms."""
+    for t in range(n):
+        A = rng.standard_normal((3, 3)) * (rng.random((3, 3)) < 0.5)
+        b = rng.standard_normal(3) * (rng.random(3) < 0.5)
+        V = rng.standard_normal((3, 3)) * (rng.random((3, 3)) < 0.7) + np.eye(3) * (t % 2)
+        yield fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=A + A.T, field=b), noise=fp.Noise(vectors=V),
+                       dissipation=fp.Dissipation(0.4 * (t % 3), ["casimir", "noise-matched"][t % 2]), radius=1.0 + 0.5 * (t % 4))
+
+
+def test_ladder_coefficients_equal_the_python_sums(to_numpy, rng):
+    """The same products summed in the same order over the same nonzero terms: equal, not only to round-off."""
+    models = [m for m, _ in MODELS.values()] + list(_random_quadratic_models(rng, 60))
+    got = [fp.FokkerPlanckOperator(m, lmax=3).ladder_coefficients() for m in models]
+    to_numpy()
+    for m, g in zip(models, got):
+        want = fp.FokkerPlanckOperator(m, lmax=3).ladder_coefficients()
+        assert g.shape == want.shape == (48,) and np.array_equal(g, want)
 
 
 @pytest.mark.parametrize("L", [0, 1, 2, 7, 32, 100])
@@ -172,6 +204,12 @@ def test_bad_buffers_are_refused():
                                        np.zeros(2, np.int64), np.full(25, 2), 1)
     with pytest.raises(ValueError, match="even"):
         native._native.gauss_nodes(5, np.empty(5))
+    with pytest.raises(ValueError, match="W2"):
+        native._native.ladder(1.0, np.zeros(3), np.zeros((3, 3)), np.zeros(26), np.zeros((3, 3)), np.empty(48, complex))
+    with pytest.raises(ValueError, match="out"):
+        native._native.ladder(1.0, np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros((3, 3)), np.empty(48))
+    with pytest.raises(ValueError, match="shapes"):
+        native.ladder_coefficients(1.0, np.zeros(3), np.zeros((3, 3)), np.zeros((3, 9)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match="shapes"):
         native.generator_blocks(4, np.zeros(47, complex), 0.5, [np.zeros(2, np.int64)] * 3, np.zeros(25, np.int64), 1)
 
