@@ -9,6 +9,7 @@
  *   gauss_nodes      the Gauss–Legendre nodes (fokker_planck.basis.gauss_legendre_nodes)
  *   gibbs_sum        the polynomial-rule Gibbs normaliser of a quadratic h (fokker_planck.measures._polynomial_normaliser)
  *   gibbs_values     the Gibbs density of a quadratic h at points (fokker_planck.measures.GibbsDensity)
+ *   random_signs     the fixed signs of the rounding-sensitivity check (fokker_planck.steady.random_signs)
  *   band_order       the (m, l, part) ordering of the band LU and its bandwidths (fokker_planck.steady._factor)
  *
  * The mathematics, the layout and the conventions are those of the Python functions named
@@ -556,6 +557,33 @@ static PyObject *generator_block(PyObject *self, PyObject *args) {
     return result;
 }
 
+/* random_signs(n, draws, out): out (n, draws) float64, entry (i, d) = 1 - 2·(bit 63 of SplitMix64's
+ * finaliser of the Weyl sequence at the counter k = d·n + i + 1), as steady.random_signs (in uint64:
+ * the same integers, modulo 2⁶⁴) */
+static PyObject *random_signs(PyObject *self, PyObject *args) {
+    Py_ssize_t n, draws;
+    PyObject *o;
+    if (!PyArg_ParseTuple(args, "nnO", &n, &draws, &o)) return NULL;
+    if (n < 0 || draws < 0 || (draws > 0 && n > PY_SSIZE_T_MAX / 8 / draws)) {
+        PyErr_Format(PyExc_ValueError, "random_signs: n = %zd, draws = %zd: expected sizes >= 0 of a buffer that fits", n, draws);
+        return NULL;
+    }
+    buf_t b[1];
+    memset(b, 0, sizeof b);
+    if (get_buf(o, &b[0], 'f', n * draws, 1, "out") < 0) { release(b, 1); return NULL; }
+    double *out = b[0].view.buf;
+    for (Py_ssize_t d = 0; d < draws; d++)
+        for (Py_ssize_t i = 0; i < n; i++) {
+            uint64_t z = ((uint64_t)d * (uint64_t)n + (uint64_t)i + 1u) * UINT64_C(0x9E3779B97F4A7C15);
+            z = (z ^ (z >> 30)) * UINT64_C(0xBF58476D1CE4E5B9);
+            z = (z ^ (z >> 27)) * UINT64_C(0x94D049BB133111EB);
+            z ^= z >> 31;
+            out[i * draws + d] = 1.0 - 2.0 * (double)(z >> 63);
+        }
+    release(b, 1);
+    Py_RETURN_NONE;
+}
+
 /* layout(L, l, m, part): (l, m, part) of every index of the real layout of degree <= L
  * (basis._layout_arrays: m-major, cosine then sine), into three int64 buffers of (L+1)² */
 static PyObject *layout(PyObject *self, PyObject *args) {
@@ -752,6 +780,7 @@ static PyMethodDef methods[] = {
     {"grid_synthesis", grid_synthesis, METH_VARARGS, "grid_synthesis(x, L, cos_theta, nphi, out): see fokker_planck.basis._grid_synthesis"},
     {"generator_block", generator_block, METH_VARARGS, "generator_block(...) -> (rows, cols, vals, cuts): see fokker_planck.native.generator_blocks"},
     {"ladder", ladder, METH_VARARGS, "ladder(c, w0, W1, W2, S, out): see fokker_planck.native.ladder_coefficients"},
+    {"random_signs", random_signs, METH_VARARGS, "random_signs(n, draws, out): see fokker_planck.steady.random_signs"},
     {"layout", layout, METH_VARARGS, "layout(L, l, m, part): see fokker_planck.basis._layout_arrays"},
     {"band_order", band_order, METH_VARARGS, "band_order(rows, cols, l, m, part, perm, inv) -> (kl, ku): see fokker_planck.steady._factor"},
     {"gibbs_values", gibbs_values, METH_VARARGS, "gibbs_values(A, b, beta, h_shift, log_z, points, out): see fokker_planck.measures.GibbsDensity"},

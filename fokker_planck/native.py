@@ -21,6 +21,8 @@ each a few microseconds (tens on its first call in a fresh process):
   :func:`fokker_planck.measures._polynomial_normaliser` over the nodes of its rule (without building
   them) and the density of :class:`fokker_planck.measures.GibbsDensity` at points, for
   h = ½Π·AΠ + b·Π;
+* :func:`random_signs`: the fixed signs of :func:`fokker_planck.steady.random_signs` (its hash
+  in uint64 arithmetic, the same integers);
 * :func:`band_order`: the ordering of the band LU of :func:`fokker_planck.steady._factor` and its
   bandwidths.
 
@@ -49,7 +51,7 @@ except ImportError:  # (not built: the numpy paths)
 if _native is not None and (Path(_native.__file__).resolve().parent != Path(__file__).resolve().parent or getattr(_native, "API", None) != API):
     _native = None
 
-__all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "ladder_coefficients", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum", "gibbs_values", "band_order"]
+__all__ = ["AVAILABLE", "USE", "enabled", "grid_synthesis", "ladder_coefficients", "generator_blocks", "layout", "gauss_nodes", "gibbs_sum", "gibbs_values", "band_order", "random_signs"]
 
 #: whether the compiled module is importable (built in this checkout, of interface :data:`API`)
 AVAILABLE = _native is not None
@@ -132,6 +134,13 @@ def ladder_coefficients(radius: float, w0: np.ndarray, W1: np.ndarray, W2: np.nd
         raise ValueError("ladder_coefficients: inconsistent shapes")
     out = np.empty(48, dtype=complex)
     _native.ladder(float(radius), w0, W1, W2, S, out)
+    return out
+
+
+def random_signs(n: int, draws: int) -> np.ndarray:
+    """The signs (n, draws) of :func:`fokker_planck.steady.random_signs` (the same numbers)."""
+    out = np.empty((int(n), int(draws)))
+    _native.random_signs(int(n), int(draws), out)
     return out
 
 

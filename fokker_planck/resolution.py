@@ -61,10 +61,10 @@ def degree_norms(x: np.ndarray, lmax: int) -> np.ndarray:
 def spectral_tail(x: np.ndarray, lmax: int) -> float:
     """(Σ of the top :data:`TAIL_DEGREES` degree norms²)^{1/2} / ‖x‖ (0 for x = 0)."""
     d = degree_norms(x, lmax)
-    total = float(np.sqrt(np.sum(d**2)))
+    total = math.sqrt(float((d**2).sum()))
     if total == 0:
         return 0.0
-    return float(np.sqrt(np.sum(d[-TAIL_DEGREES:] ** 2)) / total)
+    return math.sqrt(float((d[-TAIL_DEGREES:] ** 2).sum())) / total
 
 
 def check_resolution(x: np.ndarray, lmax: int, *, tol: float, density_grid: np.ndarray | None = None, what: str = "result") -> Resolution:
@@ -77,8 +77,9 @@ def check_resolution(x: np.ndarray, lmax: int, *, tol: float, density_grid: np.n
     elif tail > tol:
         problems.append(f"spectral tail {tail:.2g} > {tol:.2g} (the top {TAIL_DEGREES} degrees still carry that share of the norm)")
     if density_grid is not None:
-        pmax = float(np.max(density_grid))
-        mom = float(np.min(density_grid) / pmax) if pmax > 0 else -math.inf
+        density_grid = np.asarray(density_grid)
+        pmax = float(density_grid.max())
+        mom = float(density_grid.min()) / pmax if pmax > 0 else -math.inf
         if not mom >= -tol:
             neg = "" if pmax <= 0 else f" (min P / max P = {mom:.2g} < -{tol:.2g})"
             problems.append("negative density beyond the tolerance" + neg)

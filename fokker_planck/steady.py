@@ -124,6 +124,11 @@ def rounding_sensitivity(lu, A: sp.spmatrix, x: np.ndarray, *, draws: int = 2) -
     return _sensitivity(lu.solve, abs(A) @ np.abs(x), x, draws=draws)
 
 
+def _norm(v: np.ndarray) -> float:
+    """‖v‖₂ of a real vector (n,): np.linalg.norm's own arithmetic (√(v·v)) without its Python layer."""
+    return math.sqrt(float(v.dot(v)))
+
+
 def random_signs(n: int, draws: int) -> np.ndarray:
     """Signs ±1 of shape (n, draws), pseudo-random and fixed (the same in every process): bit 63 of
     SplitMix64 (S. Vigna's finaliser of a Weyl sequence, as in Steele, Lea and Flood, OOPSLA 2014)
@@ -135,6 +140,8 @@ def random_signs(n: int, draws: int) -> np.ndarray:
     guarantee and no more (the matrix does not know the seed); so does this hash, whose output
     bits pass the same statistical test batteries, at a fraction of the cost of a generator's
     first construction in a process (0.25 ms, half the rest of the check)."""
+    if native.enabled():  # (the same integers, compiled)
+        return native.random_signs(n, draws)
     k = np.arange(1, n * draws + 1, dtype=np.uint64).reshape(draws, n).T
     z = k * np.uint64(0x9E3779B97F4A7C15)  # (modulo 2⁶⁴)
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
@@ -149,8 +156,9 @@ def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> flo
     if not draws:
         return 0.0
     delta = (ROUNDING_FACTOR * np.finfo(float).eps) * random_signs(x.size, draws) * ax[:, None]
-    moved = np.linalg.norm(solve(delta), axis=0)
-    return float(np.max(moved) / np.linalg.norm(x))
+    y = solve(delta)
+    moved = np.sqrt((y * y).sum(axis=0))  # (np.linalg.norm(y, axis=0), without its Python layer)
+    return float(moved.max()) / _norm(x)
 
 
 #: degrees above lmax that the truncation-error estimate brings in
@@ -179,7 +187,7 @@ def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve) -> float:
     """:func:`truncation_error` from ``solve_hh`` (applies G_hh⁻¹)."""
     y = -solve_hh(Ghl @ x)
     delta = solve(-(Glh @ y))
-    est = math.sqrt(float(np.sum(delta**2) + np.sum(y**2))) / float(np.linalg.norm(x))
+    est = math.sqrt(float((delta**2).sum() + (y**2).sum())) / _norm(x)
     return est if math.isfinite(est) else math.inf
 
 
@@ -495,7 +503,7 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
         lu_hh = _factor(Ghh, *(a[nl:] for a in lab))
         return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve)
 
-    return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: float(np.linalg.norm(Gll @ x)),
+    return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: _norm(Gll @ x),
                    truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz)
 
 
@@ -523,16 +531,16 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     rhs[0] = 1.0 / (basis.radius**2 * math.sqrt(4.0 * math.pi))  # B₀ is the first of the block
     xw = np.zeros(system.index.size)  # x on the working coordinates
     xw[sub] = lu.solve(rhs)
-    if not np.all(np.isfinite(xw)):
+    if not np.isfinite(xw).all():
         raise SolverError(_singular_message(operator))
     if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, system.A):
         raise SolverError(_singular_message(operator))
     x = np.zeros(n)
     x[system.index] = xw
-    res = system.residual(xw) / float(np.linalg.norm(xw))  # ‖𝓛P‖/‖P‖ in L²(dA)
+    res = system.residual(xw) / _norm(xw)  # ‖𝓛P‖/‖P‖ in L²(dA)
 
     def solve(v: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(v)
+        out = np.zeros(v.shape, dtype=v.dtype)
         out[sub] = lu.solve(v[sub])
         return out
 
@@ -541,7 +549,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     err = None
     if exact is not None:
         Pe = exact(basis.points)
-        err = float(np.max(np.abs(P - Pe)) / np.max(np.abs(Pe)))
+        err = float(np.abs(P - Pe).max() / np.abs(Pe).max())
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
     sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
     problems = []

@@ -96,6 +96,15 @@ def test_ladder_coefficients_equal_the_python_sums(to_numpy, rng):
         assert g.shape == want.shape == (48,) and np.array_equal(g, want)
 
 
+def test_random_signs_equal_the_numpy_hash(to_numpy):
+    sizes = [(0, 2), (1, 1), (7, 3), (273, 2), (5000, 4)]
+    got = [steady.random_signs(n, d) for n, d in sizes]
+    to_numpy()
+    for (n, d), g in zip(sizes, got):
+        want = steady.random_signs(n, d)
+        assert g.shape == want.shape == (n, d) and np.array_equal(g, want)
+
+
 @pytest.mark.parametrize("L", [0, 1, 2, 7, 32, 100])
 def test_layout_equals_the_numpy_layout(L):
     for got, want in zip(native.layout(L), basis._layout_arrays_numpy(L)):
@@ -204,6 +213,10 @@ def test_bad_buffers_are_refused():
                                        np.zeros(2, np.int64), np.full(25, 2), 1)
     with pytest.raises(ValueError, match="even"):
         native._native.gauss_nodes(5, np.empty(5))
+    with pytest.raises(ValueError, match="out"):
+        native._native.random_signs(4, 2, np.empty(7))
+    with pytest.raises(ValueError, match="draws = -1"):
+        native._native.random_signs(4, -1, np.empty(0))
     with pytest.raises(ValueError, match="W2"):
         native._native.ladder(1.0, np.zeros(3), np.zeros((3, 3)), np.zeros(26), np.zeros((3, 3)), np.empty(48, complex))
     with pytest.raises(ValueError, match="out"):
