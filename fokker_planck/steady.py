@@ -480,7 +480,8 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
     Gll, Glh, Ghl, Ghh = _generator_blocks(ext, order, lab, nl)
     # the labels of _symmetry_labels that can still cut the block: the parities it does not fix (those it fixes are constant on it), and m
-    free = [label for label, fixed in zip(parity_labels(l, m, part), ext.parity_respected) if not fixed]
+    fixed_all = all(ext.parity_respected)  # (then no parity label is free: none computed)
+    free = [] if fixed_all else [label for label, fixed in zip(parity_labels(l, m, part), ext.parity_respected) if not fixed]
     sub = _block_of([*free, m], Gll.rows, Gll.cols)
     if sub is None:
         sub = np.arange(nl)
