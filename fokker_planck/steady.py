@@ -158,7 +158,7 @@ def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> flo
     delta = (ROUNDING_FACTOR * np.finfo(float).eps) * random_signs(x.size, draws) * ax[:, None]
     y = solve(delta)
     moved = np.sqrt((y * y).sum(axis=0))  # (np.linalg.norm(y, axis=0), without its Python layer)
-    return float(moved.max()) / _norm(x)
+    return float(moved.max() / _norm(x))  # (numpy's division: x = 0 gives inf or nan, as np.linalg.norm did, not an exception)
 
 
 #: degrees above lmax that the truncation-error estimate brings in
