@@ -146,10 +146,14 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
     }
     const double *x = b[0].view.buf, *ct = b[1].view.buf;
     double *out = b[2].view.buf;
-    /* FK, CK: the latitude and longitude factors of up to SYNTH_CHUNK terms (m, part), added to out together */
-    double *st = malloc(sizeof(double) * nlat * (3 + SYNTH_CHUNK)), *pmm = st + nlat, *y2 = st + 2 * nlat, *FK = st + 3 * nlat;
+    /* FK, CK: the latitude and longitude factors of up to `chunk` terms (m, part), added to out together; at most
+     * SYNTH_CHUNK, and fewer when the grid is degenerate (one latitude, or one longitude), so that they take no more
+     * memory than out itself (the sums do not depend on the chunk: each entry adds its terms in the same order) */
+    Py_ssize_t chunk = nlat * nphi / (nlat + nphi);
+    chunk = chunk < 1 ? 1 : (chunk > SYNTH_CHUNK ? SYNTH_CHUNK : chunk);
+    double *st = malloc(sizeof(double) * nlat * (3 + chunk)), *pmm = st + nlat, *y2 = st + 2 * nlat, *FK = st + 3 * nlat;
     double *cl = malloc(sizeof(double) * (3 * L + 7)), *al = cl + L + 1, *bl = al + L + 3;
-    double *ctab = malloc(sizeof(double) * nphi * (2 + SYNTH_CHUNK)), *stab = ctab + nphi, *CK = ctab + 2 * nphi;
+    double *ctab = malloc(sizeof(double) * nphi * (2 + chunk)), *stab = ctab + nphi, *CK = ctab + 2 * nphi;
     int kc = 0;
     Py_ssize_t tables_m = -1; /* the m of the Clenshaw tables al, bl */
     if (!st || !cl || !ctab) {
@@ -212,7 +216,7 @@ static PyObject *grid_synthesis(PyObject *self, PyObject *args) {
                 i += step;
                 if (i >= nphi) i -= nphi;
             }
-            if (++kc == SYNTH_CHUNK) {
+            if (++kc == chunk) {
                 synth_accumulate(out, nlat, nphi, FK, CK, kc);
                 kc = 0;
             }
@@ -350,13 +354,22 @@ static void image(const tables_t *t, int64_t l, int64_t m, const double complex 
 /* ladder(c, w0, W1, W2, S, out): generator_block's 48 coefficients (b0, b1, b2, D) from ω_j = w0_j +
  * c W1_ja n_a + c² W2_jab n_a n_b (w0 (3), W1 (3, 3), W2 (3, 3, 3) float64) and the noise covariance
  * S (3, 3), into out (48 complex128): operators._omega_ladder_coefficients and
- * FokkerPlanckOperator.ladder_coefficients, the same sums in the same order over the same nonzero terms. */
+ * FokkerPlanckOperator.ladder_coefficients, the same sums in the same order over the same nonzero terms,
+ * with Python's complex arithmetic (below), so the same bits, signed zeros and non-finite values too. */
 static inline double complex cx(double re, double im) {
     double complex z;
     ((double *)&z)[0] = re;
     ((double *)&z)[1] = im;
     return z;
 }
+/* Python's complex product (CPython's _Py_c_prod: no recovery of infinities, unlike C's) */
+static inline double complex py_mul(double complex a, double complex b) {
+    double ar = creal(a), ai = cimag(a), br = creal(b), bi = cimag(b);
+    return cx(ar * br - ai * bi, ar * bi + ai * br);
+}
+/* a float times a complex in Python: the float made complex(r, 0.0) first */
+static inline double complex py_rmul(double r, double complex z) { return py_mul(cx(r, 0.0), z); }
+static inline double complex py_add(double complex a, double complex b) { return cx(creal(a) + creal(b), cimag(a) + cimag(b)); }
 
 static PyObject *ladder(PyObject *self, PyObject *args) {
     double c;
@@ -371,23 +384,27 @@ static PyObject *ladder(PyObject *self, PyObject *args) {
     if (get_buf(o[4], &b[4], 'c', 48, 1, "out") < 0) { release(b, 5); return NULL; }
     const double *w0 = b[0].view.buf, *W1 = b[1].view.buf, *W2 = b[2].view.buf, *S = b[3].view.buf;
     double complex *out = b[4].view.buf, *b0 = out, *b1 = out + 3, *b2 = out + 12, *D = out + 39;
-    /* L_j = Σ_p V_jp G_p (operators._GENERATORS_OF_LADDER), U = -Vᵀ; n_a = Σ_p T_ap ν_p (_NU_OF_N) */
-    double complex V[3][3] = {{cx(0, 0.5), cx(0, 0.5), 0}, {0.5, -0.5, 0}, {0, 0, cx(0, 1)}}, U[3][3];
-    const double complex T[3][3] = {{0.5, 0.5, 0}, {cx(0, -0.5), cx(0, 0.5), 0}, {0, 0, 1}};
+    /* L_j = Σ_p V_jp G_p (operators._GENERATORS_OF_LADDER), U = -Vᵀ; n_a = Σ_p T_ap ν_p (_NU_OF_N), entry
+     * for entry as Python holds them (T_21 = -0.5j is complex(-0.0, -0.5)) */
+    const double complex V[3][3] = {{cx(0.0, 0.5), cx(0.0, 0.5), cx(0.0, 0.0)}, {cx(0.5, 0.0), cx(-0.5, 0.0), cx(0.0, 0.0)},
+                                    {cx(0.0, 0.0), cx(0.0, 0.0), cx(0.0, 1.0)}};
+    const double complex T[3][3] = {{cx(0.5, 0.0), cx(0.5, 0.0), cx(0.0, 0.0)}, {cx(-0.0, -0.5), cx(0.0, 0.5), cx(0.0, 0.0)},
+                                    {cx(0.0, 0.0), cx(0.0, 0.0), cx(1.0, 0.0)}};
+    double complex U[3][3];
     for (int k = 0; k < 3; k++)
-        for (int j = 0; j < 3; j++) U[k][j] = -V[j][k];
-    for (int i = 0; i < 48; i++) out[i] = 0;
+        for (int j = 0; j < 3; j++) U[k][j] = cx(-creal(V[j][k]), -cimag(V[j][k]));
+    for (int i = 0; i < 48; i++) out[i] = cx(0.0, 0.0);
     for (int k = 0; k < 3; k++) {
         for (int j = 0; j < 3; j++)
-            if (U[k][j] != 0 && w0[j] != 0) b0[k] += U[k][j] * w0[j];
+            if (U[k][j] != 0 && w0[j] != 0) b0[k] = py_add(b0[k], py_rmul(w0[j], U[k][j]));
         for (int a = 0; a < 3; a++) {
-            double complex uw = 0; /* (U W1)_ka */
+            double complex uw = cx(0.0, 0.0); /* (U W1)_ka */
             for (int j = 0; j < 3; j++)
-                if (U[k][j] != 0 && W1[3 * j + a] != 0) uw += U[k][j] * W1[3 * j + a];
+                if (U[k][j] != 0 && W1[3 * j + a] != 0) uw = py_add(uw, py_rmul(W1[3 * j + a], U[k][j]));
             for (int p = 0; p < 3; p++)
-                if (T[a][p] != 0) b1[3 * k + p] += uw * T[a][p];
+                if (T[a][p] != 0) b1[3 * k + p] = py_add(b1[3 * k + p], py_mul(uw, T[a][p]));
         }
-        for (int p = 0; p < 3; p++) b1[3 * k + p] = c * b1[3 * k + p];
+        for (int p = 0; p < 3; p++) b1[3 * k + p] = py_rmul(c, b1[3 * k + p]);
     }
     for (int j = 0; j < 3; j++)
         for (int a = 0; a < 3; a++)
@@ -396,22 +413,24 @@ static PyObject *ladder(PyObject *self, PyObject *args) {
                 if (w == 0) continue;
                 for (int k = 0; k < 3; k++) {
                     if (U[k][j] == 0) continue;
-                    double complex u = c * c * U[k][j] * w;
+                    double complex u = py_rmul(w, py_rmul(c * c, U[k][j])); /* c * c * U_kj * w */
                     for (int p = 0; p < 3; p++) {
                         if (T[a][p] == 0) continue;
                         for (int q = 0; q < 3; q++)
-                            if (T[bb][q] != 0) b2[9 * k + 3 * p + q] += u * T[a][p] * T[bb][q];
+                            if (T[bb][q] != 0) b2[9 * k + 3 * p + q] = py_add(b2[9 * k + 3 * p + q], py_mul(py_mul(u, T[a][p]), T[bb][q]));
                     }
                 }
             }
     for (int k = 0; k < 3; k++) /* ν_p ν_q = ν_q ν_p: the terms p > q onto p < q */
         for (int p = 0; p < 3; p++)
-            for (int q = p + 1; q < 3; q++) b2[9 * k + 3 * p + q] += b2[9 * k + 3 * q + p];
+            for (int q = p + 1; q < 3; q++) b2[9 * k + 3 * p + q] = py_add(b2[9 * k + 3 * p + q], b2[9 * k + 3 * q + p]);
     double complex SV[3][3]; /* the diffusion ½ VᵀSV */
     for (int j = 0; j < 3; j++)
-        for (int q = 0; q < 3; q++) SV[j][q] = S[3 * j] * V[0][q] + S[3 * j + 1] * V[1][q] + S[3 * j + 2] * V[2][q];
+        for (int q = 0; q < 3; q++)
+            SV[j][q] = py_add(py_add(py_rmul(S[3 * j], V[0][q]), py_rmul(S[3 * j + 1], V[1][q])), py_rmul(S[3 * j + 2], V[2][q]));
     for (int p = 0; p < 3; p++)
-        for (int q = 0; q < 3; q++) D[3 * p + q] = 0.5 * (V[0][p] * SV[0][q] + V[1][p] * SV[1][q] + V[2][p] * SV[2][q]);
+        for (int q = 0; q < 3; q++)
+            D[3 * p + q] = py_rmul(0.5, py_add(py_add(py_mul(V[0][p], SV[0][q]), py_mul(V[1][p], SV[1][q])), py_mul(V[2][p], SV[2][q])));
     release(b, 5);
     Py_RETURN_NONE;
 }

@@ -99,13 +99,14 @@ class QuadraticHamiltonian:
         if not max(abs(A[i][j] - A[j][i]) for i in R for j in R) <= 1e-14 * max(1.0, *(abs(x) for row in A for x in row)):
             raise InvalidParameterError(f"matrix must be symmetric, got {A}")
         b = _finite_array("field", self.field, (3,)).tolist()
-        sym = np.array([[0.5 * (A[i][j] + A[j][i]) for j in R] for i in R])
+        S = [[0.5 * (A[i][j] + A[j][i]) for j in R] for i in R]  # the stored matrix, which the degree is read from
+        sym = np.array(S)
         sym.setflags(write=False)
         field = np.array(b)
         field.setflags(write=False)
         object.__setattr__(self, "matrix", sym)
         object.__setattr__(self, "field", field)
-        object.__setattr__(self, "degree", 2 if any(x != 0 for row in A for x in row) else (1 if any(x != 0 for x in b) else 0))
+        object.__setattr__(self, "degree", 2 if any(x != 0 for row in S for x in row) else (1 if any(x != 0 for x in b) else 0))
 
     def value(self, Pi: np.ndarray) -> np.ndarray:
         Pi = np.asarray(Pi, dtype=float)

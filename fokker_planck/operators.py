@@ -313,9 +313,16 @@ def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
     (:func:`_quadratic_drift_bands`) as nested lists of complex numbers [k], [k][p], [k][p][q]:
     with U = -Vᵀ, b0 = U w0, b1 = c U W1 T, b2_kpq = c² Σ U_kj W2_jab T_ap T_bq, symmetrised onto
     p ≤ q (b2_kpq + b2_kqp for p < q).  Plain Python on these 3 × 3 (× 3) arrays, skipping the zeros
-    (cheaper than numpy's first calls in a fresh process)."""
+    (cheaper than numpy's first calls in a fresh process).  Every real number is made complex(x, 0.0)
+    before it multiplies: products of complex numbers only, whose rounding (signed zeros and
+    non-finite values included) every Python version shares (from 3.14 a float times a complex is
+    not promoted) and the compiled :func:`fokker_planck.native.ladder_coefficients` reproduces."""
     U, T = _U_OF_LADDER, _T_OF_NU
     w0, W1, W2 = (np.asarray(a, dtype=float).tolist() for a in (w0, W1, W2))
+    w0 = [complex(x) for x in w0]
+    W1 = [[complex(x) for x in row] for row in W1]
+    W2 = [[[complex(x) for x in row] for row in plane] for plane in W2]
+    cc, c = complex(c * c), complex(c)
     R = range(3)
     b0, b1 = [0j] * 3, [[0j] * 3 for _ in R]
     for k in R:  # (loops, not generator expressions: a fresh generator costs more than these sums)
@@ -338,7 +345,7 @@ def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
                 if w == 0:
                     continue
                 for k, ukj in _U_NONZERO[j]:
-                    u = c * c * ukj * w
+                    u = cc * ukj * w
                     for p, tap in _T_NONZERO[a]:
                         for q, tbq in _T_NONZERO[b]:
                             b2[k][p][q] += u * tap * tbq
@@ -460,6 +467,9 @@ def parity_symmetries(model: Model, poly=None) -> tuple[bool, bool, bool]:
         return (False, False, False)
     # (3 + 9 + 9 + 27 numbers: plain Python, which costs less than numpy's first calls on such small arrays)
     w0, W1, W2 = poly
+    if [np.shape(a) for a in poly] != [(3,), (3, 3), (3, 3, 3)]:
+        raise InvalidTypeError(f"parity_symmetries: poly must be (w0, W1, W2) of shapes (3,), (3, 3), (3, 3, 3), got shapes "
+                               f"{', '.join(str(np.shape(a)) for a in poly)}")
     values = [*np.ravel(w0).tolist(), *np.ravel(W1).tolist(), *model.noise.covariance.ravel().tolist(), *np.ravel(W2).tolist()]
     broken = 0  # bit a: a coefficient of sign product -1 under the rotation about e_a does not vanish
     for v, mask in zip(values, _BROKEN_ROTATIONS):
@@ -641,10 +651,10 @@ class FokkerPlanckOperator:
             return native.ladder_coefficients(self.model.radius, *self.omega_poly, self.model.noise.covariance)
         b0, b1, b2 = _omega_ladder_coefficients(self.model.radius, *self.omega_poly)
         V = _V_OF_LADDER  # (plain Python on 3 × 3: cheaper than numpy's first calls)
-        S = self.model.noise.covariance.tolist()
+        S = [[complex(x) for x in row] for row in self.model.noise.covariance.tolist()]  # (complex products only, as above)
         R = range(3)
         SV = [[S[j][0] * V[0][q] + S[j][1] * V[1][q] + S[j][2] * V[2][q] for q in R] for j in R]
-        D = [0.5 * (V[0][p] * SV[0][q] + V[1][p] * SV[1][q] + V[2][p] * SV[2][q]) for p in R for q in R]
+        D = [(0.5 + 0j) * (V[0][p] * SV[0][q] + V[1][p] * SV[1][q] + V[2][p] * SV[2][q]) for p in R for q in R]
         return np.array(b0 + [z for row in b1 for z in row] + [z for plane in b2 for row in plane for z in row] + D, dtype=complex)
 
     @cached_property

@@ -132,7 +132,7 @@ def _norm(v: np.ndarray) -> float:
 def random_signs(n: int, draws: int) -> np.ndarray:
     """Signs ±1 of shape (n, draws), pseudo-random and fixed (the same in every process): bit 63 of
     SplitMix64 (S. Vigna's finaliser of a Weyl sequence, as in Steele, Lea and Flood, OOPSLA 2014)
-    of the counter draw·n + i.
+    of the counter draw·n + i + 1.
 
     What statistical condition estimation needs of its signs is only that they be independent of
     the matrix: a sign pattern that followed its structure (alternating signs against a parity

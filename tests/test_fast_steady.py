@@ -23,6 +23,7 @@ import scipy.sparse.linalg as spla
 
 import fokker_planck as fp
 from fokker_planck import steady
+from fokker_planck.errors import InvalidTypeError
 from fokker_planck.measures import GibbsDensity, _polynomial_rule
 from fokker_planck.operators import parity_labels, parity_symmetries
 
@@ -55,6 +56,16 @@ MODELS = {
 def _labels(lmax):
     b = fp.SphereBasis(lmax=lmax)
     return parity_labels(b.l, b.m, b.part)
+
+
+def test_a_polynomial_of_the_wrong_shapes_claims_nothing():
+    """Coefficients of other shapes are refused, not read short (a flattened read once claimed all three
+    symmetries for a W2 of shape (3, 3))."""
+    model = MODELS["paper"][0]
+    w0, W1, W2 = model.omega_polynomial()
+    for poly in ((w0, W1, W2[0]), (w0, W1.ravel(), W2), (w0[:2], W1, W2)):
+        with pytest.raises(InvalidTypeError, match="shapes"):
+            parity_symmetries(model, poly)
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))

@@ -115,6 +115,15 @@ def test_degree_of_quadratic_hamiltonians():
     assert fp.QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=[0.0, 1e-300, 0.0]).degree == 1
 
 
+@pytest.mark.parametrize("matrix", [[[0, 1e-15, 0], [-1e-15, 0, 0], [0, 0, 0]], [[0, 5e-324, 0], [0, 0, 0], [0, 0, 0]]])
+def test_degree_is_read_from_the_stored_symmetric_matrix(matrix):
+    """A skew part within the symmetry tolerance, or a subnormal that halves to zero, leaves A = 0 stored: h is
+    linear (or constant), as the stored matrix says, not quadratic (an outside review found degree 2 here)."""
+    h = fp.QuadraticHamiltonian(matrix=matrix, field=[0.0, 0.0, 1.0])
+    assert not h.matrix.any() and h.degree == 1
+    assert fp.QuadraticHamiltonian(matrix=matrix).degree == 0
+
+
 def test_quadratic_value(rng):
     A = np.array([[1.0, 0.2, 0.0], [0.2, 0.5, 0.1], [0.0, 0.1, 0.3]])
     b = np.array([0.3, -0.2, 0.1])

@@ -86,14 +86,28 @@ def _random_quadratic_models(rng, n):
                        dissipation=fp.Dissipation(0.4 * (t % 3), ["casimir", "noise-matched"][t % 2]), radius=1.0 + 0.5 * (t % 4))
 
 
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal bit for bit (signed zeros too), NaN where the other is NaN (whatever its payload)."""
+    x, y = (np.ascontiguousarray(v).view(np.float64) for v in (a, b))
+    nan = np.isnan(x)
+    return x.shape == y.shape and np.array_equal(nan, np.isnan(y)) and np.array_equal(x[~nan].view(np.int64), y[~nan].view(np.int64))
+
+
 def test_ladder_coefficients_equal_the_python_sums(to_numpy, rng):
-    """The same products summed in the same order over the same nonzero terms: equal, not only to round-off."""
-    models = [m for m, _ in MODELS.values()] + list(_random_quadratic_models(rng, 60))
+    """The same complex products summed in the same order over the same nonzero terms: the same bits, signed
+    zeros included (an underflowing model), and the same non-finite values (an overflowing one, which the model's
+    checks let through); C's own complex product would recover infinities that Python's leaves NaN."""
+    tiny = fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.diag([1e-300, 2e-300, 3e-300])), noise=fp.Noise.isotropic(1.0),
+                    dissipation=fp.Dissipation(0.5), radius=1e-75)
+    huge = fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.diag([1e160] * 3)), noise=fp.Noise(vectors=[[1.0, -0.0, 2.0]] * 3),
+                    dissipation=fp.Dissipation(0.5), radius=1e75)
+    models = [m for m, _ in MODELS.values()] + list(_random_quadratic_models(rng, 60)) + [tiny, huge]
     got = [fp.FokkerPlanckOperator(m, lmax=3).ladder_coefficients() for m in models]
+    assert not np.all(np.isfinite(got[-1]))  # (the overflowing model does overflow)
     to_numpy()
     for m, g in zip(models, got):
         want = fp.FokkerPlanckOperator(m, lmax=3).ladder_coefficients()
-        assert g.shape == want.shape == (48,) and np.array_equal(g, want)
+        assert g.shape == want.shape == (48,) and _same_bits(g, want)
 
 
 def test_random_signs_equal_the_numpy_hash(to_numpy):
