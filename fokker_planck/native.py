@@ -28,8 +28,9 @@ each a few microseconds (tens on its first call in a fresh process):
 
 The numpy versions are the reference: the tests compare both (``tests/test_native.py``), and
 they are the path taken when the extension is not built (``AVAILABLE`` False; pip builds it
-with the package) or when ``FOKKER_PLANCK_NATIVE=0`` is set at import (``USE``).  The results
-agree to round-off (sums in another order), not bit for bit.
+with the package) or when ``FOKKER_PLANCK_NATIVE=0`` is set at import (``USE``).  The layout, the
+ladder coefficients and the signs are the same bits; the other results agree to round-off (sums in
+another order), not bit for bit.
 """
 
 from __future__ import annotations

@@ -219,8 +219,9 @@ def factor_deflated(operator: FokkerPlanckOperator, matrix: sp.spmatrix):
 
 
 def _symmetry_labels(l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The labels of :func:`symmetry_block` of the real basis functions (l, m, part)."""
-    return (m % 2, (l + m + part) % 2, (l + part) % 2, m)
+    """The labels of :func:`symmetry_block` of the real basis functions (l, m, part): the three parities of
+    :func:`fokker_planck.operators.parity_labels` and m (the block is their intersection, in any order)."""
+    return (*parity_labels(l, m, part), m)
 
 
 def _block_of(labels, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | None:
