@@ -13,7 +13,6 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from . import native
 from .arguments import integer, real
 from .conventions import MIN_NLAT, SHTNS_GRID_FLAGS, SHTNS_NORM, shtns
 from .errors import InvalidParameterError, InvalidTypeError
@@ -41,14 +40,14 @@ def fft_size(n: int) -> int:
 @lru_cache(maxsize=64)
 def _layout_arrays(lmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(l, m, part) of the real layout of degree ≤ lmax: m-major (SHTns order), cosine then sine; read-only."""
-    out = native.layout(lmax) if native.enabled() else _layout_arrays_numpy(lmax)
+    out = _layout_arrays_numpy(lmax)
     for a in out:
         a.flags.writeable = False
     return out
 
 
 def _layout_arrays_numpy(lmax: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_layout_arrays` by numpy (the reference of :func:`fokker_planck.native.layout`)."""
+    """:func:`_layout_arrays`, computed."""
     L = int(lmax)
     count = np.arange(L + 1, 0, -1)  # degrees m … L in the block of order m
     m0 = np.repeat(np.arange(L + 1), count)
@@ -78,18 +77,13 @@ def gauss_legendre_nodes(n: int) -> np.ndarray:
     Newton's iteration on P_n(cos ϑ) in the angle ϑ, from Tricomi's asymptotic guess, on the
     northern half (the rule is symmetric); P_n and P_{n-1} by :func:`scipy.special.eval_legendre`
     (the three-term recurrence, compiled).  They agree with SHTns' nodes to 2·eps (a few ulps near
-    the equator), and cost no SHTns planning.  Compiled when built (:func:`fokker_planck.native.gauss_nodes`:
-    the same iteration per node, in extended precision, rounded: within an ulp of SHTns' nodes).
+    the equator), and cost no SHTns planning.
     """
-    if native.enabled():
-        nodes = native.gauss_nodes(n)
-        nodes.flags.writeable = False
-        return nodes
     return _gauss_legendre_nodes_numpy(n)
 
 
 def _gauss_legendre_nodes_numpy(n: int) -> np.ndarray:
-    """:func:`gauss_legendre_nodes` by numpy and scipy (the reference of the compiled version)."""
+    """:func:`gauss_legendre_nodes` by numpy and scipy."""
     from scipy.special import eval_legendre  # (loaded with the solvers; not at import)
 
     n = int(n)
@@ -237,8 +231,6 @@ class SphereBasis:
         with the cosines and sines in φ (see :func:`_grid_synthesis`).
         """
         x = self.check_coefficients(x)
-        if native.enabled():  # the same sums, compiled (fokker_planck.native)
-            return native.grid_synthesis(x, self.lmax, self.cos_theta, self.nphi)
         return _grid_synthesis(x, self.lmax, self.cos_theta, self.nphi)
 
     # -- grid -----------------------------------------------------------------

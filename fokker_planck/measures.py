@@ -19,7 +19,6 @@ from typing import Callable
 import numpy as np
 from scipy import special
 
-from . import native
 from .arguments import real
 from .basis import SphereBasis
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
@@ -210,15 +209,6 @@ def _polynomial_rule(degree: int, radius: float) -> tuple[np.ndarray, np.ndarray
     return radius * pts.reshape(-1, 3), wts
 
 
-def _compiled_form(hamiltonian: Hamiltonian) -> tuple[np.ndarray, np.ndarray] | None:
-    """(A, b) of h for the compiled Gibbs normaliser and density (:mod:`fokker_planck.native`), or None
-    for the numpy paths: kernels off, or a Hamiltonian other than :class:`QuadraticHamiltonian`, whose
-    own ``value()`` stays authoritative."""
-    if native.enabled() and type(hamiltonian) is QuadraticHamiltonian:
-        return hamiltonian.quadratic_form()
-    return None
-
-
 def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float) -> tuple[float, float, int] | None:
     """(h_lo, log ∫ exp(-β(h - h_lo)) dA, nodes) by one rule of :func:`_polynomial_rule`, when a quadratic
     h is smooth enough against 1/β for it to be exact to round-off; else None.
@@ -251,12 +241,8 @@ def _polynomial_normaliser(hamiltonian: Hamiltonian, beta: float, radius: float)
     else:
         return None
     D = 2 * n - 1
-    form = _compiled_form(hamiltonian)
-    if form is not None:  # the same sum, compiled
-        z = native.gibbs_sum(*form, beta, h_lo, c, D)
-    else:
-        pts, wts = _polynomial_rule(D, c)
-        z = float(np.sum(wts * np.exp(-beta * (hamiltonian.value(pts) - h_lo))))
+    pts, wts = _polynomial_rule(D, c)
+    z = float(np.sum(wts * np.exp(-beta * (hamiltonian.value(pts) - h_lo))))
     if not (math.isfinite(z) and z > 0):
         return None
     return h_lo, math.log(z), (D + 1) ** 2
@@ -339,9 +325,6 @@ class GibbsDensity:
 
     def __call__(self, Pi: np.ndarray) -> np.ndarray:
         """Density values at points Π (..., 3) on the orbit."""
-        form = _compiled_form(self.hamiltonian)
-        if form is not None:  # (compiled: the same formula)
-            return native.gibbs_values(*form, self.beta, self.h_shift, self.log_z, Pi)
         return np.exp(-self.beta * (self.hamiltonian.value(Pi) - self.h_shift) - self.log_z)
 
     @property

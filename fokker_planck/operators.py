@@ -32,7 +32,6 @@ from functools import cached_property, lru_cache
 import numpy as np
 import scipy.sparse as sp
 
-from . import native
 from .arguments import integer
 from .basis import SpectralLayout, SphereBasis
 from .errors import InvalidParameterError, InvalidTypeError
@@ -316,7 +315,7 @@ def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
     (cheaper than numpy's first calls in a fresh process).  Every real number is made complex(x, 0.0)
     before it multiplies: products of complex numbers only, whose rounding (signed zeros and
     non-finite values included) every Python version shares (from 3.14 a float times a complex is
-    not promoted) and the compiled :func:`fokker_planck.native.ladder_coefficients` reproduces."""
+    not promoted)."""
     U, T = _U_OF_LADDER, _T_OF_NU
     w0, W1, W2 = (np.asarray(a, dtype=float).tolist() for a in (w0, W1, W2))
     w0 = [complex(x) for x in w0]
@@ -640,22 +639,6 @@ class FokkerPlanckOperator:
         r, c = position[rows], position[cols]
         ok = (r >= 0) & (c >= 0)
         return r[ok], c[ok], vals[ok]
-
-    def ladder_coefficients(self) -> np.ndarray:
-        """For a quadratic h, the 48 complex numbers of the compiled assembly
-        (:func:`fokker_planck.native.generator_blocks`): b0 (3), b1 (3 × 3), b2 (3 × 3 × 3) of
-        :func:`_omega_ladder_coefficients`, then the diffusion ½ VᵀSV (3 × 3) as in :func:`_diffusion_bands`."""
-        if self.omega_poly is None:
-            raise AssertionError("ladder_coefficients needs a quadratic h (omega_poly)")
-        if native.enabled():  # (the same sums, compiled: fokker_planck.native.ladder_coefficients)
-            return native.ladder_coefficients(self.model.radius, *self.omega_poly, self.model.noise.covariance)
-        b0, b1, b2 = _omega_ladder_coefficients(self.model.radius, *self.omega_poly)
-        V = _V_OF_LADDER  # (plain Python on 3 × 3: cheaper than numpy's first calls)
-        S = [[complex(x) for x in row] for row in self.model.noise.covariance.tolist()]  # (complex products only, as above)
-        R = range(3)
-        SV = [[S[j][0] * V[0][q] + S[j][1] * V[1][q] + S[j][2] * V[2][q] for q in R] for j in R]
-        D = [(0.5 + 0j) * (V[0][p] * SV[0][q] + V[1][p] * SV[1][q] + V[2][p] * SV[2][q]) for p in R for q in R]
-        return np.array(b0 + [z for row in b1 for z in row] + [z for plane in b2 for row in plane for z in row] + D, dtype=complex)
 
     @cached_property
     def _gens(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:

@@ -19,8 +19,7 @@ has the block form
 * The parity path: when the π-rotations that commute with 𝓛 can be read off the model
   (:func:`fokker_planck.operators.parity_symmetries`, a proof from the operator, exact tests on
   ω's coefficients and S), the generator at degree L + 2 is assembled for the parity block of
-  B₀ alone (compiled, :func:`fokker_planck.native.generator_blocks`; by numpy,
-  :meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
+  B₀ alone (:meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
   the full path's quantity, because the block's span V and its complement are both invariant
   (𝓛 commutes with the rotations, and so does the truncation to any degree):
   the solution lies in V (the right-hand side does, A maps V to V and the complement to
@@ -47,7 +46,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
-from . import native
 from .arguments import real
 from .basis import SpectralLayout
 from .errors import SolverError
@@ -140,8 +138,6 @@ def random_signs(n: int, draws: int) -> np.ndarray:
     guarantee and no more (the matrix does not know the seed); so does this hash, whose output
     bits pass the same statistical test batteries, at a fraction of the cost of a generator's
     first construction in a process (0.25 ms, half the rest of the check)."""
-    if native.enabled():  # (the same integers, compiled)
-        return native.random_signs(n, draws)
     k = np.arange(1, n * draws + 1, dtype=np.uint64).reshape(draws, n).T
     z = k * np.uint64(0x9E3779B97F4A7C15)  # (modulo 2⁶⁴)
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
@@ -389,14 +385,7 @@ def _summed_blocks(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int,
 
 def _generator_blocks(ext: FokkerPlanckOperator, order: np.ndarray, labels, nl: int) -> tuple[_Entries, ...]:
     """The generator's entries between the basis functions ``order`` (labels (l, m, part) of each),
-    summed and split at ``nl`` as :func:`_summed_blocks` of :meth:`FokkerPlanckOperator.block_entries`:
-    by the compiled kernel for a quadratic h (:func:`fokker_planck.native.generator_blocks`, the same
-    entries to round-off), else by numpy."""
-    if ext.omega_poly is not None and native.enabled():
-        position = np.full(ext.size, -1, dtype=np.int64)
-        position[order] = np.arange(order.size)
-        blocks = native.generator_blocks(ext.lmax, ext.ladder_coefficients(), ext.model.noise.isotropic_sigma, labels, position, nl)
-        return tuple(_Entries(*b) for b in blocks)
+    summed and split at ``nl`` (:func:`_summed_blocks` of :meth:`FokkerPlanckOperator.block_entries`)."""
     return _summed_blocks(*ext.block_entries(order), order.size, nl)
 
 
@@ -433,14 +422,11 @@ def _factor(E: _Entries, l: np.ndarray, m: np.ndarray, part: np.ndarray):
     nearby orders, so the bandwidth is about one order's worth of unknowns — when that is cheap
     (:data:`BAND_WORK_LIMIT`), else SuperLU (COLAMD)."""
     n = E.shape[0]
-    if native.enabled():
-        perm, inv, kl, ku = native.band_order(E.rows, E.cols, l, m, part)
-    else:
-        perm = np.lexsort((part, l, m))
-        inv = np.empty(n, dtype=np.int64)
-        inv[perm] = np.arange(n)
-        d = inv[E.rows] - inv[E.cols]
-        kl, ku = int(max(d.max(initial=0), 0)), int(max(-d.min(initial=0), 0))
+    perm = np.lexsort((part, l, m))
+    inv = np.empty(n, dtype=np.int64)
+    inv[perm] = np.arange(n)
+    d = inv[E.rows] - inv[E.cols]
+    kl, ku = int(max(d.max(initial=0), 0)), int(max(-d.min(initial=0), 0))
     if n * kl * (kl + ku) <= BAND_WORK_LIMIT:
         lu = _BandLU(E, perm, inv, kl, ku)
         return None if lu.singular else lu
