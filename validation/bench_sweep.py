@@ -144,7 +144,7 @@ def contours(th, sg, L, levels) -> dict:
 
 # -- the paper's "slope ≈ 0.4 of the λ⁺ = -1 line" (§5.4): why our map never reaches -1 (docs/maths.md §13.5) --------------
 #: the paper's rigid-body equation (RB-diss) as printed: +θ Π × (Π × Ω) on the left-hand side, i.e. energy-INCREASING
-#: dissipation (MATH.md §7).  In law it is the package's SDE with h → -h (drift -Π×Ω - θΠ×(Π×Ω); the noise sign is W → -W):
+#: dissipation (docs/maths.md §12).  In law it is the package's SDE with h → -h (drift -Π×Ω - θΠ×(Π×Ω); the noise sign is W → -W):
 #: a quadratic h with A = -I⁻¹, whose stable equilibrium is the maximum-energy axis e₁ (I₁ = 1) instead of e₃.
 PRINTED_SIGN_BASE = {"system": {"kind": "quadratic", "matrix": [[-1.0, 0.0, 0.0], [0.0, -0.5, 0.0], [0.0, 0.0, -1.0 / 3.0]], "radius": 1.0},
                      "noise": {"sigma": 0.5}, "dissipation": {"theta": 0.5, "form": "casimir"}, "monte-carlo": {"seed": 1}}
@@ -174,7 +174,7 @@ def linearised_exponents(theta, *, inertia=(1.0, 2.0, 3.0), radius: float = 1.0,
     """The σ → 0 limit of (λ₁, λ₂), shape (2,) (or (n, 2) for n values of θ), largest first: the real parts of the
     eigenvalues of the drift b(Π) = Π × g + θ Π × (Π × g), g = AΠ, A = sign·I⁻¹, linearised at its stable
     equilibrium c·e_k, e_k the axis of the smallest eigenvalue of A (the minimum of h = ½Π·AΠ).  sign = +1: the
-    package's SDE (MATH.md §2); sign = -1: the paper's (RB-diss) as printed (:data:`PRINTED_SIGN_BASE`).  On the
+    package's SDE (docs/maths.md §3); sign = -1: the paper's (RB-diss) as printed (:data:`PRINTED_SIGN_BASE`).  On the
     tangent plane (the other two axes) Db δ = δ × g + Π × Aδ + θ[δ × (Π × g) + Π × (δ × g) + Π × (Π × Aδ)] = (J₀ + θJ₁)δ,
     whose eigenvalues are tr/2 ± √(tr²/4 - det)."""
     J0, J1 = _linearised_parts(inertia=inertia, radius=radius, sign=sign)
