@@ -222,9 +222,9 @@ class SphereBasis:
     def grid_values(self, x: np.ndarray) -> np.ndarray:
         """The field's values on the grid, to round-off (about 1e-15 relative), computed without SHTns.
 
-        :meth:`synthesis` (SHTns, planned with its default polar optimisation) agrees with it to about
-        1e-12 relative at lmax 33-128 and is the less accurate of the two (checked against mpmath:
-        tests/test_review_findings.py).
+        :meth:`synthesis` (SHTns, planned with its default polar optimisation, which neglects Legendre
+        values below 1e-10) agrees with it within that threshold; how close depends on SHTns' build
+        (about 1e-12 relative at lmax 33-128 on some, round-off on others).
 
         For one or a few fields this is cheaper than planning the transform: Clenshaw's
         recurrence in l for all orders at once on the Gauss latitudes, then one matrix product

@@ -486,6 +486,50 @@ FIT_ROUNDOFF = 1e-13
 GENERAL_PRUNE = 64 * 2.0**-52
 
 
+#: a rotation symmetry whose forbidden couplings in a fitted drift matrix are all below this times its largest
+#: entry is taken as a symmetry of the model (the fit's round-off is ~1e-14); those couplings are set to zero
+SYMMETRY_TOL = 1e-10
+#: the k-fold rotations about e₃ tried (0: every angle); k = 2 is the π-rotation of :func:`parity_labels`
+_E3_FOLDS = (0, 2, 3, 4, 6)
+
+
+def _forbidden_couplings(rows: np.ndarray, cols: np.ndarray, basis: SphereBasis, width: int):
+    """For each rotation symmetry tried, the entries (rows, cols) of a real operator whose orders |Δm| ≤
+    ``width`` that the symmetry forbids: the π-rotations about e₁, e₂ (the parities of :func:`parity_labels`)
+    and the k-fold rotations about e₃ (:data:`_E3_FOLDS`).  A k-fold rotation multiplies the complex
+    Y_l^{±m} by e^{±2πim/k}, so it couples the real orders m, m' only through a complex Δm = m' ∓ m ≡ 0
+    mod k with |Δm| ≤ width."""
+    l, m, part = basis.l, basis.m, basis.part
+    for label in parity_labels(l, m, part)[:2]:
+        yield label[rows] != label[cols]
+    mr, mc = m[rows], m[cols]
+    d, s = np.abs(mr - mc), mr + mc
+    for k in _E3_FOLDS:
+        ok_d = (d == 0) if k == 0 else (d % k == 0) & (d <= width)
+        ok_s = (s == 0) if k == 0 else (s % k == 0) & (s <= width)
+        yield ~(ok_d | ok_s)
+
+
+def _symmetric_part(M: sp.csr_matrix, basis: SphereBasis, width: int) -> sp.csr_matrix:
+    """M without the couplings that break a rotation symmetry M has to :data:`SYMMETRY_TOL`, in place.
+
+    The drift of a fitted ω (a non-quadratic h) carries the fit's round-off in every entry, including
+    those that a symmetry of h makes exactly zero; kept, they would make the sparsity pattern, and the
+    symmetry sectors read off it, depend on an ulp of the fitting grid.  A symmetry is taken as
+    respected when every coupling it forbids (:func:`_forbidden_couplings`) is below SYMMETRY_TOL of the
+    largest entry: far above the fit's round-off, far below any physical term (docs/maths.md §4).
+    """
+    rows = np.repeat(np.arange(M.shape[0]), np.diff(M.indptr))
+    scale = SYMMETRY_TOL * float(np.abs(M.data).max(initial=0.0))
+    drop = np.zeros(M.data.size, dtype=bool)
+    for forbidden in _forbidden_couplings(rows, M.indices, basis, width):
+        if not np.any(np.abs(M.data[forbidden]) > scale):
+            drop |= forbidden
+    M.data[drop] = 0.0
+    M.eliminate_zeros()
+    return M
+
+
 def check_omega_degree(model: Model) -> None:
     """Refuse a Hamiltonian whose ``degree`` understates the degree of ω(Π) (the grid would alias).
 
@@ -710,7 +754,7 @@ class FokkerPlanckOperator:
         for j in range(3):
             Mw = sum((C[i, j] * mono[alpha] for i, alpha in enumerate(alphas) if C[i, j] != 0), sp.csr_matrix(mono[(0, 0, 0)].shape))
             out = out - self._gens[j] @ (R @ sp.csr_matrix(Mw) @ E)
-        out = out.tocsr()
+        out = _symmetric_part(out.tocsr(), self.basis, d + 1)  # (L_j M_ω: |Δm| ≤ d + 1)
         # the round-off of the fit and of the sums over monomials (each entry sums ~(d+1)(d+2)(d+3)/6 products) is dropped
         out.data[np.abs(out.data) < GENERAL_PRUNE * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
         out.eliminate_zeros()

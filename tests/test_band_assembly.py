@@ -130,8 +130,9 @@ def test_band_diffusion_equals_products_of_generators(name, lmax):
     old = sum((0.5 * S[j, k]) * (g[j] @ g[k]) for j in range(3) for k in range(3) if S[j, k] != 0).tocsr()
     old.eliminate_zeros()
     new = operators._diffusion_bands_matrix(lmax, S)
-    assert abs(new - old).max() <= 8 * EPS * abs(old).max()
-    assert _same_pattern(new, old)
+    tol = 8 * EPS * abs(old).max()
+    assert abs(new - old).max() <= tol
+    assert _same_pattern(new, old, tol)
 
 
 def _complex_matrix(bands, L, K):

@@ -1,7 +1,7 @@
 """Lyapunov exponents of the sampler's schemes and the exact exponent sum (docs/maths.md §13).
 
 Exact cases: the tangent map against finite differences of the one-step map; the base path
-against the sampler's, to the bit; isometric dynamics (both exponents zero to round-off); the
+against the sampler's, to round-off; isometric dynamics (both exponents zero to round-off); the
 deterministic limit at the stable equilibrium (the scheme's exponents equal log|eig| of its
 own linearised one-step map, computed here in numpy, and converge to the real parts of the
 SDE's linearised drift with the scheme's order); the Kubo body (I₁ = I₂, one noise vector
@@ -115,14 +115,21 @@ def test_tangent_map_is_the_derivative_of_the_step(form):
         assert one_step_derivative_error(model, scheme, P, V, 0.3, seed=4) < 1e-8
 
 
+def _same_path(a: np.ndarray, b: np.ndarray, steps: int) -> bool:
+    """Two compiled kernels of one scheme, fed the same random numbers: the compiler may contract or
+    reorder their sums differently (fast math, the CPU's vector width), so the paths agree to a
+    round-off of at most 100 ulps a step, amplified by at most e³ over these short runs."""
+    return float(np.max(np.abs(a - b))) <= 100 * np.finfo(float).eps * steps * math.exp(3.0) * max(1.0, float(np.max(np.abs(b))))
+
+
 @pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
-def test_base_path_is_the_samplers_to_the_bit(scheme):
+def test_base_path_is_the_samplers_to_round_off(scheme):
     model = rigid(0.5, 0.5)
     n = 4096 + 7  # two streams
     r = lyapunov_exponents(model, particles=n, dt=0.05, t_end=0.5, burn_in=0.1, seed=11, scheme=scheme,
                            reorthonormalise_every=3, keep_final=True)
     s = fp.sample(model, particles=n, dt=0.05, t_end=0.5, seed=11, scheme=scheme)
-    assert np.array_equal(r.final, s.final)
+    assert _same_path(r.final, s.final, 10)
 
 
 @pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
@@ -437,8 +444,8 @@ def test_heavy_top_tangent_map_is_the_derivative_of_the_step(scheme):
 
 
 @pytest.mark.parametrize("scheme", ["lie-trotter", pytest.param("strang", marks=pytest.mark.slow)])  # (Strang's compile: 13 s)
-def test_heavy_top_base_path_is_the_samplers_to_the_bit(scheme):
+def test_heavy_top_base_path_is_the_samplers_to_round_off(scheme):
     ht = fp.HeavyTop(inertia=I123, chi=[0.0, 0.0, 1.0], mg=1.0, sigma=0.5 * np.eye(3), eta=0.2 * np.eye(3), theta=0.2)
     r = lyapunov_exponents(ht, particles=300, dt=0.01, t_end=0.5, burn_in=0.1, seed=3, scheme=scheme, keep_final=True, reorthonormalise_every=7)
     s = fp.sample(ht, particles=300, dt=0.01, t_end=0.5, seed=3, scheme=scheme)
-    assert np.array_equal(r.final, s.final)
+    assert _same_path(r.final, s.final, 50)

@@ -124,3 +124,52 @@ def test_rotation_rate_reproduces_the_stated_drift(rng):
     assert np.max(np.abs(nm.drift(P) - (np.cross(P, g) - 0.7 * D_grad))) < ROUND_OFF
     # the energy decays along the Casimir drift: dh/dt = -θ|Π × ∇h|²
     assert np.max(np.abs(np.einsum("na,na->n", g, cas.drift(P)) + 0.7 * np.sum(np.cross(P, g) ** 2, axis=1))) < ROUND_OFF * 10
+
+
+# -- a non-quadratic h: the couplings come from the model's symmetries, not from the fit's round-off ------------
+def _quartic_models():
+    from fokker_planck import magnets as mg
+
+    kT = mg.BOLTZMANN * 300.0
+    V = 3.0 * kT / 1e4  # a 3 kT cubic barrier with 1 kT of field
+
+    def cubic(field_dir, k2=0.0):
+        B = kT / (4.8e5 * V) * np.asarray(field_dir, dtype=float)
+        m = mg.Magnet(anisotropy=mg.CubicAnisotropy(k1=1e4, k2=k2), volume=V, saturation_magnetisation=4.8e5,
+                      temperature=300.0, damping=0.5, field=B)
+        return mg.MagnetProblem(m, lmax=8).problem.model
+
+    axial = fp.FunctionHamiltonian(value_fn=lambda P: -P[..., 2] ** 2 - 0.3 * P[..., 2] ** 4 + 0.2 * P[..., 2],
+                                   gradient_fn=lambda P: np.stack([0 * P[..., 0], 0 * P[..., 1],
+                                                                   -2 * P[..., 2] - 1.2 * P[..., 2] ** 3 + 0.2], axis=-1),
+                                   degree=4)
+    return {
+        "cubic, field along e3 (4-fold about e3)": cubic((0.0, 0.0, 1.0)),
+        "cubic with K2, field along e1": cubic((1.0, 0.0, 0.0), k2=3e3),
+        "axial quartic h": fp.Model(hamiltonian=axial, noise=fp.Noise.isotropic(1.0), dissipation=fp.Dissipation(0.4)),
+    }
+
+
+QUARTIC = _quartic_models()
+
+
+@pytest.mark.parametrize("name", sorted(QUARTIC))
+@pytest.mark.parametrize("shift", [-np.inf, np.inf])
+def test_general_drift_pattern_does_not_depend_on_an_ulp_of_the_fitting_grid(monkeypatch, name, shift):
+    """ω of a non-quadratic h is fitted on a Gauss grid; moving every node by an ulp changes the fit's
+    round-off, never which couplings the generator has (its symmetry sectors are read off them)."""
+    from fokker_planck import basis
+
+    ref = fp.FokkerPlanckOperator(QUARTIC[name], lmax=10).matrix
+    nodes = basis.gauss_legendre_nodes
+    monkeypatch.setattr(basis, "gauss_legendre_nodes", lambda n: np.nextafter(nodes(n), shift))
+    moved = fp.FokkerPlanckOperator(QUARTIC[name], lmax=10).matrix
+    assert moved.nnz == ref.nnz
+    assert np.array_equal(moved.indptr, ref.indptr) and np.array_equal(moved.indices, ref.indices)
+    assert abs(moved - ref).max() <= 64 * np.finfo(float).eps * abs(ref).max()
+
+
+def test_an_axial_quartic_h_couples_no_two_orders():
+    G = fp.FokkerPlanckOperator(QUARTIC["axial quartic h"], lmax=10).matrix.tocoo()
+    m = fp.SphereBasis(lmax=10).m
+    assert np.array_equal(m[G.row], m[G.col]) and G.nnz > 0

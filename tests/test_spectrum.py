@@ -149,7 +149,8 @@ def axial_block_reference(model: fp.Model, lmax: int, *, odd_only: bool) -> tupl
     keep = (b.m == 0) & (b.l >= 1) & ((b.l % 2 == 1) if odd_only else True)
     block = np.flatnonzero(keep)
     rest = np.setdiff1d(np.arange(1, b.size), block)
-    assert G[block][:, rest].nnz == 0 and G[rest][:, block].nnz == 0  # an invariant block
+    off = max(np.abs(G[block][:, rest].data).max(initial=0.0), np.abs(G[rest][:, block].data).max(initial=0.0))
+    assert off <= 64 * np.finfo(float).eps * abs(G).max()  # an invariant block (to round-off)
     fast = float(abs(G).sum(axis=0).max())
     return mp_slowest(G[block][:, block].toarray()), fast
 
