@@ -478,7 +478,7 @@ def cmd_sample(args) -> dict:
             else:
                 stop_executor(ex)
     if choice is None:
-        executor_info = {"name": "in-process" if mc["workers"] == 1 else "processes", "workers": mc["workers"], "from": case.origin("monte-carlo", "workers")}
+        executor_info = {"name": "in-process" if r.workers == 1 else "processes", "workers": r.workers, "from": case.origin("monte-carlo", "workers")}
     else:
         executor_info = {"name": choice["name"], "workers": ex.workers} | ({"scheduler": ex.address} if choice["name"] == "dask" else {})
     acc = r.accumulators[0] if averaging else None

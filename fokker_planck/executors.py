@@ -4,7 +4,7 @@
 name       what runs the tasks
 =========  ==================================================================================
 local      worker processes on this machine (:class:`LocalExecutor`, a ProcessPoolExecutor
-           whose workers ignore Ctrl-C; ``workers`` of them, default ``os.cpu_count()``)
+           whose workers ignore Ctrl-C; ``workers`` of them, default every usable core)
 serial     this process, one task at a time, at ``submit`` (:class:`SerialExecutor`: tests,
            debugging, profiling; a KeyboardInterrupt raised by a task propagates from submit)
 dask       a Dask cluster (``dask.distributed``, an optional extra: ``pip install
@@ -25,10 +25,10 @@ only for ``"dask"``, and says which extra to install when it is missing.
 from __future__ import annotations
 
 import logging
-import os
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
 from .errors import InvalidParameterError, InvalidTypeError
+from .resources import usable_cores
 
 __all__ = ["EXECUTORS", "get_executor", "SerialExecutor", "LocalExecutor", "DaskExecutor", "stop_executor", "DASK_EXTRA"]
 
@@ -133,7 +133,7 @@ class DaskExecutor(Executor):
                 raise InvalidParameterError(f"scheduler {address!r}: cannot connect ({exc}); expected the address of a running "
                                             "dask scheduler, e.g. tcp://host:8786") from None
         else:
-            n = workers or os.cpu_count() or 1
+            n = workers or usable_cores()
             # the workers' own log lines are silenced (task errors still reach the caller through their futures):
             # at close a worker's heartbeat can race the scheduler's shutdown and log a traceback after a good run
             self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
@@ -165,7 +165,7 @@ class DaskExecutor(Executor):
 
 def get_executor(name: str = "local", *, workers: int | None = None, scheduler: str | None = None, local_cluster: bool = False) -> Executor:
     """The executor ``name`` (module docstring): "local" (``workers`` processes, default
-    ``os.cpu_count()``), "serial", or "dask" (``scheduler`` address, or ``local_cluster=True``
+    every usable core, :func:`~fokker_planck.resources.usable_cores`), "serial", or "dask" (``scheduler`` address, or ``local_cluster=True``
     for a LocalCluster of ``workers`` processes).  The caller shuts it down (``with`` works)."""
     if name not in EXECUTORS:
         raise InvalidParameterError(f"executor {name!r}: expected one of {', '.join(EXECUTORS)}")
@@ -178,7 +178,7 @@ def get_executor(name: str = "local", *, workers: int | None = None, scheduler: 
             raise InvalidParameterError(f"workers = {workers}: the serial executor runs one task at a time (use executor 'local' for {workers} processes)")
         return SerialExecutor()
     if name == "local":
-        return LocalExecutor(workers or os.cpu_count() or 1)
+        return LocalExecutor(workers or usable_cores())
     if scheduler is not None and local_cluster:
         raise InvalidParameterError("executor 'dask': give a scheduler address or ask for a local cluster, not both")
     if scheduler is None and not local_cluster:

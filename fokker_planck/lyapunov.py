@@ -52,6 +52,7 @@ import numpy as np
 from .arguments import integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import HeavyTop, Model
+from .options import DEFAULT_SDE_SCHEME
 from .systems import system_kind
 
 __all__ = [
@@ -184,7 +185,7 @@ def lyapunov_exponents(
     t_end: float,
     burn_in: float,
     seed: int,
-    scheme: str = "lie-trotter",
+    scheme: str = DEFAULT_SDE_SCHEME,
     reorthonormalise_every: int = DEFAULT_REORTHONORMALISE_EVERY,
     initial: np.ndarray | Callable[[np.random.Generator, int], np.ndarray] | str = "uniform",
     keep_final: bool = False,

@@ -18,6 +18,7 @@ __all__ = [
     "INITIAL_KINDS",
     "TIME_SCHEME_NAMES",
     "SDE_SCHEME_NAMES",
+    "DEFAULT_SDE_SCHEME",
     "SYSTEM_KINDS",
     "MAGNET_ANISOTROPIES",
     "VALIDATION_KINDS",
@@ -38,6 +39,8 @@ INITIAL_KINDS = ("uniform", "von-mises-fisher")
 TIME_SCHEME_NAMES = ("bdf2", "cnab2", "crank-nicolson", "imex-euler", "implicit-euler", "sbdf2")
 #: the keys of :data:`fokker_planck.sde.SDE_SCHEMES`
 SDE_SCHEME_NAMES = ("lie-trotter", "strang")
+#: the scheme of every entry point that samples (fp.sample, fp.lyapunov_exponents, case files, the CLI): weak order 2
+DEFAULT_SDE_SCHEME = "strang"
 SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body", "magnet")
 #: anisotropies of a magnet (:mod:`fokker_planck.magnets`)
 MAGNET_ANISOTROPIES = ("uniaxial", "cubic", "tensor")
@@ -130,11 +133,11 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "particles": (POSITIVE_INT, 100000, "number of sample paths"),
         "dt": (POSITIVE, 0.05, "time step"),
         "seed": (POSITIVE_INT, 1, "seed of the random streams"),
-        "scheme": (SDE_SCHEME_NAMES, "strang", "SDE scheme"),
+        "scheme": (SDE_SCHEME_NAMES, DEFAULT_SDE_SCHEME, "SDE scheme"),
         "t_end": (POSITIVE, None, "final time (default: [time] t_end)"),
         "burn_in": (NON_NEGATIVE, None, "start of time averages (default: half of t_end)"),
         "block": (POSITIVE_INT, 16, "streams of 4096 particles per batch"),
-        "workers": (POSITIVE_INT, 1, "worker processes"),
+        "workers": (POSITIVE_INT, None, "worker processes (default: every usable core for a run of seconds or more)"),
     },
     "validation": {
         "kind": (VALIDATION_KINDS, "invariant", "what is validated"),

@@ -6,7 +6,7 @@ import os
 
 from .errors import InvalidParameterError
 
-__all__ = ["available_memory_bytes", "require_memory", "format_bytes"]
+__all__ = ["available_memory_bytes", "require_memory", "format_bytes", "usable_cores"]
 
 
 def available_memory_bytes() -> int:
@@ -22,6 +22,14 @@ def available_memory_bytes() -> int:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
     except (ValueError, OSError, AttributeError):
         return 1 << 62  # unknown: do not refuse
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity; os.cpu_count() where that is unknown)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 
 def format_bytes(n: float) -> str:

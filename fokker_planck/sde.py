@@ -49,10 +49,11 @@ import numpy as np
 from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import HeavyTop, Model
+from .options import DEFAULT_SDE_SCHEME
 from .orbits import ORBIT_RTOL as _ORBIT_RTOL
 from .orbits import Sphere
 from .systems import system_kind
-from .resources import available_memory_bytes, format_bytes
+from .resources import available_memory_bytes, format_bytes, usable_cores
 
 __all__ = [
     "SDEScheme",
@@ -90,6 +91,11 @@ CHUNK_SECONDS = 0.1
 FIRST_CHUNK_PARTICLE_STEPS = 2**18
 #: a throughput the compiled kernels beat on one core (particle-steps/s): the run-time estimate
 NOMINAL_THROUGHPUT = 3e7
+#: ``workers=None`` starts a pool of every usable core for a run expected (at NOMINAL_THROUGHPUT) to last this
+#: long: starting the workers (imports, the compiled kernels' cache) costs about a second
+POOL_MIN_SECONDS = 2.0
+#: a pool of w workers gets at least this many batches each, so that the last ones end at about the same time
+BATCHES_PER_WORKER = 4
 #: runs estimated above this wall time (one day at NOMINAL_THROUGHPUT) are refused
 MAX_RUN_SECONDS = 86400.0
 #: most observations per particle along a run (each is a Python call per stream)
@@ -604,6 +610,8 @@ class SampleResult:
     particle_steps_per_s: float
     interrupted: bool
     message: str
+    #: the processes of the run's own pool (1: this process); None when an ``executor`` ran it
+    workers: int | None = None
 
 
 def so3_kernel_args(system: Model) -> tuple:
@@ -845,14 +853,14 @@ def sample(
     dt: float,
     t_end: float,
     seed: int,
-    scheme: str = "lie-trotter",
+    scheme: str = DEFAULT_SDE_SCHEME,
     initial: np.ndarray | Callable[[np.random.Generator, int], np.ndarray] | str = "uniform",
     snapshot_times: Sequence[float] = (),
     record_every: int = 1,
     accumulators: Sequence[Callable[[], TimeAverage]] = (),
     keep_final: bool = True,
     block: int = 16,
-    workers: int = 1,
+    workers: int | None = None,
     executor: Executor | None = None,
     progress: bool | Callable[[int, int], None] = False,
     drive: PeriodicDrive | None = None,
@@ -863,7 +871,10 @@ def sample(
     and Π = Γ, so Π·Γ = |Γ|² = 1), an array (N, d), or ``f(rng, n) -> (n, d)``.
     ``snapshot_times`` are rounded to whole steps.  ``accumulators`` are factories of
     :class:`TimeAverage`, observed every ``record_every`` steps.  ``workers`` processes
-    share the streams, ``block`` streams at a time; the numbers do not depend on either.
+    share the streams, at most ``block`` streams at a time; the numbers do not depend on either.
+    ``workers=None`` (the default): every usable core (:func:`~fokker_planck.resources.usable_cores`)
+    for a run expected to last :data:`POOL_MIN_SECONDS` or more, else this process.
+    ``scheme``: :data:`~fokker_planck.options.DEFAULT_SDE_SCHEME` by default, as in case files.
     ``executor``: a :class:`concurrent.futures.Executor` (e.g. from
     :func:`fokker_planck.executors.get_executor`: local processes, Dask) that runs the batches of
     ``block`` streams instead (``workers`` is then not used; the caller owns and shuts it down);
@@ -886,7 +897,7 @@ def sample(
     t_end = real("t_end", t_end, minimum=0.0, strict=True)
     record_every = integer("record_every", record_every, minimum=1)
     block = integer("block", block, minimum=1)
-    workers = integer("workers", workers, minimum=1)
+    workers = None if workers is None else integer("workers", workers, minimum=1)
     if executor is not None and not isinstance(executor, Executor):
         raise InvalidTypeError(f"executor must be a concurrent.futures.Executor or None, got {type(executor).__name__}")
     seed = integer("seed", seed, minimum=0)
@@ -947,6 +958,11 @@ def sample(
     hint = (f"at the start dt·rate = {dt * rates.precession:.3g} (precession {rates.precession_formula}) and "
             f"{dt * rates.relaxation:.3g} (dissipation {rates.relaxation_formula})")
     n_streams = (particles + STREAM_SIZE - 1) // STREAM_SIZE
+    if workers is None:
+        workers = usable_cores() if particles * nsteps >= POOL_MIN_SECONDS * NOMINAL_THROUGHPUT else 1
+    workers = min(workers, n_streams)
+    if executor is None and workers > 1:  # batches small enough that the workers finish together
+        block = min(block, -(-n_streams // (BATCHES_PER_WORKER * workers)))
     run = partial(_run_streams, system, scheme, n_total=particles, seed=int(seed), dt=dt, seg_steps=seg_steps, seg_times=seg_times,
                   initial=init, keep_final=keep_final, snapshot_idx=snapshot_idx, acc_factories=tuple(accumulators), hint=hint,
                   drive=drive)
@@ -999,7 +1015,7 @@ def sample(
             report(n_done * nsteps)
 
     try:
-        if executor is None and (workers == 1 or n_streams <= block):
+        if executor is None and workers == 1:
             for st in range(n_streams):  # one stream at a time: an interrupt loses at most the running one
                 absorb(run([st], tick=_Tick(st) if progress else None), [st])
         else:
@@ -1050,4 +1066,5 @@ def sample(
         particle_steps_per_s=ps,
         interrupted=interrupted,
         message=msg,
+        workers=workers if executor is None else None,
     )

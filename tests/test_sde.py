@@ -216,6 +216,31 @@ def test_reproducible_from_seed_independent_of_blocks_and_workers():
     assert a.final.shape == (n, 3)
 
 
+def test_default_workers_use_every_usable_core_with_the_bits_of_one(monkeypatch):
+    """workers=None on a run long enough for a pool: every usable core (at most one per stream), in
+    batches small enough to balance them, and the bits of one process (the streams are seeded alone)."""
+    from fokker_planck import sde
+    from fokker_planck.resources import usable_cores
+
+    m = _paper()
+    kw = dict(particles=3 * STREAM_SIZE + 100, dt=0.1, t_end=1.0, seed=5)
+    one = fp.sample(m, **kw, workers=1)
+    monkeypatch.setattr(sde, "POOL_MIN_SECONDS", 0.0)
+    default = fp.sample(m, **kw)
+    assert one.workers == 1 and default.workers == min(usable_cores(), 4)
+    assert np.array_equal(default.final, one.final)
+
+
+def test_every_sampling_entry_point_defaults_to_the_case_files_scheme():
+    from fokker_planck.options import SCHEMA
+
+    m = _paper()
+    expect = SCHEMA["monte-carlo"]["scheme"][1]
+    assert expect == "strang"
+    assert fp.sample(m, particles=8, dt=0.1, t_end=0.2, seed=1).scheme == expect
+    assert fp.lyapunov_exponents(m, particles=8, dt=0.1, t_end=0.4, burn_in=0.2, seed=1).scheme == expect
+
+
 def test_bad_input_is_refused():
     m = _paper()
     with pytest.raises(fp.InvalidParameterError, match="dt"):
