@@ -219,7 +219,7 @@ def cmd_solve(args) -> dict:
             f"{case.name}: {summary['mode']}" + ("" if summary["time"] is None else f" at t = {summary['time']:g}")
             + f", lmax {problem.lmax} per sphere ({problem.basis.size} unknowns); mass {summary['mass']:.15g}; residual {summary['residual']:.3g}; "
             + ("converged" if summary["converged"] else "NOT CONVERGED") + "; "
-            + ("error vs exact invariant law: n/a" if err is None else f"relative L2 error vs the {summary['exact_law']['law']} law: {err:.3e}")
+            + ("error vs exact invariant law: n/a" if err is None else f"max relative error vs the {summary['exact_law']['law']} law: {err:.3e}")
             + f"; <n+.n-> = {summary['observables']['mean_n_plus_dot_n_minus']:+.6f}; wrote {out.target}"
         )
         return summary

@@ -68,7 +68,7 @@ def solve_so4(d: Path, args, case, problem, steady: bool, direct: bool) -> dict:
     if direct:
         x, t_final = r.coefficients, math.inf
         summary.update(mode="direct steady state", time=None, mass=r.mass, converged=r.converged, residual=r.residual,
-                       error_vs_exact=r.error_vs_exact, message=r.message, tails=list(r.tails), truncation_error=r.truncation_error)
+                       error_vs_exact=r.error_vs_exact, l2_error_vs_exact=r.l2_error_vs_exact, message=r.message, tails=list(r.tails), truncation_error=r.truncation_error)
     else:
         if case.given("solver", "method"):
             raise UsageError(f"{case.origin('solver', 'method')}: does not apply to kind = \"so4-rigid-body\", which is evolved by SDIRK3 with [solver] dt")

@@ -271,9 +271,9 @@ class SO4SteadyStateResult:
     ≤ ``lmax`` per sphere (mass 1 against dA₊ dA₋); ``residual`` = ‖𝓛P∞‖/‖P∞‖ in L²(dA₊dA₋),
     recomputed from the returned coefficients; ``tails`` the spectral tails per sphere;
     ``truncation_error`` = ‖P_{lmax+2} - P_lmax‖/‖P_lmax‖ (the steady state solved again at two more
-    degrees from this one, None when not asked); ``error_vs_exact`` = ‖P - P_Gibbs‖/‖P_Gibbs‖ in
-    L²(dA₊dA₋) when ``model.gibbs_beta`` is known (Gibbs coefficients by quadrature at lmax + 4),
-    ``max_error_vs_exact`` the same in the max norm on the product grid relative to max P_Gibbs;
+    degrees from this one, None when not asked); ``error_vs_exact`` = max |P - P_Gibbs| / max P_Gibbs on
+    the product grid, as on S² (docs/maths.md §9), when ``model.gibbs_beta`` is known (Gibbs coefficients by
+    quadrature at lmax + 4), ``l2_error_vs_exact`` = ‖P - P_Gibbs‖/‖P_Gibbs‖ in L²(dA₊dA₋);
     ``min_over_max`` = min P / max P on the product grid.  ``converged``: the Krylov solve met its
     tolerance, residual, both tails and the truncation error are ≤ ``tolerance``, P is not negative
     beyond it, and the law is unique (module docstring); otherwise ``message`` says which failed.
@@ -286,7 +286,7 @@ class SO4SteadyStateResult:
     tails: tuple[float, float]
     truncation_error: float | None
     error_vs_exact: float | None
-    max_error_vs_exact: float | None
+    l2_error_vs_exact: float | None
     min_over_max: float
     lmax: int
     tolerance: float
@@ -403,7 +403,7 @@ def so4_steady_state(operator: SO4Operator, *, tol: float = 1e-10, exact: bool =
               + (f", truncation error {trunc:.2g}" if trunc is not None else " (truncation error not estimated)")
               + f" within {tol:g}" if converged else "NOT CONVERGED: " + "; ".join(problems)))
     return SO4SteadyStateResult(coefficients=x, converged=converged, residual=res, mass=pb.mass(x), tails=tails,
-                                truncation_error=trunc, error_vs_exact=err, max_error_vs_exact=maxerr, min_over_max=mom,
+                                truncation_error=trunc, error_vs_exact=maxerr, l2_error_vs_exact=err, min_over_max=mom,
                                 lmax=operator.lmax, tolerance=tol, wall_time_s=wall, counters=counters, message=msg)
 
 

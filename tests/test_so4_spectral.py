@@ -174,7 +174,7 @@ def test_steady_state_converges_exponentially_to_gibbs():
     for L in Ls:
         r = so4_steady_state(SO4Operator(m, lmax=L), tol=1e-10, truncation=False)
         assert math.isclose(r.mass, 1.0, rel_tol=1e-12)
-        errs.append(r.error_vs_exact)
+        errs.append(r.l2_error_vs_exact)
         assert not r.converged  # under-resolved at these degrees, and says so
         assert "tail" in r.message
     slope, _ = np.polyfit(Ls, np.log(errs), 1)
@@ -188,7 +188,7 @@ def test_steady_state_is_the_gibbs_law(make):
     r = so4_steady_state(SO4Operator(m, lmax=12), tol=1e-9)
     assert r.converged, r.message
     assert r.residual <= 1e-9 and max(r.tails) <= 1e-9 and r.truncation_error <= 1e-9
-    assert r.error_vs_exact < 1e-9 and r.max_error_vs_exact < 1e-9
+    assert r.error_vs_exact < 1e-9 and r.l2_error_vs_exact < 1e-9
     assert r.counters["gmres_iterations"] < 40
 
 

@@ -39,7 +39,7 @@ out = {{"lmax": L, "unknowns": op.size}}
 if case == "steady":
     r = so4_steady_state(op, tol=1e-10)
     out.update(wall_s=time.perf_counter() - t, converged=r.converged, residual=r.residual, tails=list(r.tails),
-               truncation_error=r.truncation_error, error_vs_gibbs=r.error_vs_exact, max_error_vs_gibbs=r.max_error_vs_exact,
+               truncation_error=r.truncation_error, error_vs_gibbs=r.error_vs_exact, l2_error_vs_gibbs=r.l2_error_vs_exact,
                counters=r.counters, message=r.message)
 elif case == "steady-nocheck":
     r = so4_steady_state(op, tol=1e-10, truncation=False)
@@ -77,7 +77,7 @@ def main() -> None:
     report["convergence"] = {"lmax": Ls.tolist(), "error_vs_gibbs": errs.tolist(), "wall_s": [c["wall_s"] for c in conv],
                              "gmres_iterations": [c["gmres_iterations"] for c in conv], "log10_error_per_degree": slope,
                              "first_lmax_below_1e-10": next((int(L) for L, e in zip(Ls, errs) if e < 1e-10), None)}
-    print("convergence to Gibbs (L, relative L2 error):")
+    print("convergence to Gibbs (L, max relative error):")
     for L, e in zip(Ls, errs):
         print(f"  {L:3d}  {e:.3e}")
     print(f"  slope {slope:.3f} decades per degree; first below 1e-10 at L = {report['convergence']['first_lmax_below_1e-10']}")
