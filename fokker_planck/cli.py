@@ -346,6 +346,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _error(f"error: {_os_message(exc)}", EXIT_BAD_INPUT)
         except SystemExit as exc:  # argparse after --help
             return int(exc.code or 0)
+        except (ArithmeticError, ValueError) as exc:  # the last line of defence against a solver failure
+            if isinstance(exc, ValueError) and type(exc).__name__ != "LinAlgError":  # (numpy's LinAlgError is a ValueError)
+                raise
+            return _error(f"numerical failure: {type(exc).__name__}: {exc}", EXIT_NOT_TRUSTED)
         status = int(result.pop("_status", EXIT_OK))
         warnings = result.pop("_warnings", [])
         if result.get("converged") is False and status == EXIT_OK:  # whatever command: a result not converged is not trusted

@@ -45,6 +45,7 @@ __all__ = [
     "HeavyTop",
     "HEAVY_TOP_CASIMIRS",
     "RADIUS_RANGE",
+    "NOISE_RANGE",
 ]
 
 #: ε_ijk as a (3, 3, 3) array.
@@ -58,6 +59,18 @@ _EPSILON_TERMS = tuple((j, a, 3 - j - a, float(LEVI_CIVITA[j, a, 3 - j - a])) fo
 
 #: admissible radii c = |Π| of the orbit: c⁴ and c⁻⁴ stay finite normal floats
 RADIUS_RANGE = (1e-75, 1e75)
+#: admissible sizes of the largest noise-vector component: its square (the covariance S, the diffusion
+#: rates ½σ²l(l+1)) stays a finite normal float, with room for the factors of the operator
+NOISE_RANGE = (1e-150, 1e150)
+
+
+def check_noise_scale(vectors: np.ndarray) -> None:
+    """Refuse noise vectors whose largest component is outside :data:`NOISE_RANGE` (InvalidParameterError)."""
+    big = float(np.max(np.abs(vectors)))
+    if not NOISE_RANGE[0] <= big <= NOISE_RANGE[1]:
+        raise InvalidParameterError(
+            f"noise sigma = {big!r} (the largest noise-vector component) is outside [{NOISE_RANGE[0]:g}, {NOISE_RANGE[1]:g}]: "
+            "the covariance S = sigma^2 and the rates derived from it must stay finite, non-zero normal floats")
 
 
 @runtime_checkable
@@ -183,6 +196,7 @@ class Noise:
             raise InvalidParameterError("noise needs at least one vector sigma_i, got none")
         if not (any(x != 0 for x in v.ravel().tolist()) if v.size <= 27 else v.any()):
             raise InvalidParameterError(f"noise vectors are all zero: {v.tolist()}; expected at least one non-zero")
+        check_noise_scale(v)
         v = v.copy()
         v.setflags(write=False)
         object.__setattr__(self, "vectors", v)
@@ -317,6 +331,10 @@ class Model:
             raise InvalidTypeError(f"noise must be a Noise, got {self.noise!r}")
         if not isinstance(self.dissipation, Dissipation):
             raise InvalidTypeError(f"dissipation must be a Dissipation, got {self.dissipation!r}")
+        theta, sigma = self.dissipation.theta, self.noise.isotropic_sigma
+        if theta > 0 and self.dissipation.form == "casimir" and sigma is not None and not math.isfinite(2.0 * theta / sigma**2):
+            raise InvalidParameterError(f"theta / sigma^2 = {theta!r} / {sigma!r}^2 overflows (beta = 2 theta / sigma^2 of the Gibbs law); "
+                                        f"expected theta <= {sigma**2 * 1e300:.3g} for this sigma")
 
     @property
     def orbit(self) -> Sphere:

@@ -42,7 +42,7 @@ import numpy as np
 from .arguments import finite_array as _finite_array
 from .arguments import real
 from .errors import InvalidParameterError, InvalidTypeError
-from .model import Dissipation
+from .model import Dissipation, check_noise_scale
 from .options import SO4_CASIMIRS
 from .orbits import SpherePair
 
@@ -191,6 +191,7 @@ class SO4Noise:
             raise InvalidTypeError(f"so(4) noise vectors must have shape (k, 6), got shape {v.shape}")
         if v.shape[0] == 0 or not np.any(v != 0):
             raise InvalidParameterError(f"noise vectors must include at least one non-zero 6-vector, got {v.tolist()}")
+        check_noise_scale(v)
         v = v.copy()
         v.setflags(write=False)
         object.__setattr__(self, "vectors", v)

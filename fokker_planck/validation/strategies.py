@@ -96,7 +96,21 @@ class Strategy:
         return tuple(self.runs)
 
     def run(self, case: Case, out: Path | None, tag: str) -> Outcome:
+        need = minimum_particles(case["validation"]["degree"], case["validation"]["bins"])
+        if case["monte-carlo"]["particles"] < need:
+            raise case.blame(InvalidParameterError(
+                f"particles = {case['monte-carlo']['particles']} is too few for the validation's statistics: expected at least {need} "
+                f"(10 per degree of freedom of its largest chi-square test, 5 expected per bin)"), ("monte-carlo", "particles"))
         return self.runs[case.kind.name](case, out, tag)
+
+
+def minimum_particles(degree: int, bins: int) -> int:
+    """The fewest particles whose statistics mean what they say: a Wald χ² of p means with the covariance
+    estimated from n particles is Hotelling's T², (n-1)p/(n-p) F(p, n-p), which the χ²_p reference
+    approximates to a factor 1 + p/n (n ≥ 10p: within 10 %, and the covariance has full rank); a binned
+    Pearson χ² needs about 5 expected counts per bin."""
+    p = max((degree + 1) ** 2 - 1, bins - 1)
+    return max(10 * p, 5 * bins)
 
 
 # -- picklable features (worker processes receive the accumulators' factories) --------------
