@@ -846,6 +846,17 @@ def _check_size(*, particles: int, steps: int, dim: int, kept_sets: int, availab
         )
 
 
+def _picklable(task) -> bool:
+    """Whether ``task`` can be sent to a worker process (a user's lambda accumulator cannot)."""
+    import pickle
+
+    try:
+        pickle.dumps(task)
+    except Exception:  # (pickling raises whatever the object's reducer raises)
+        return False
+    return True
+
+
 def sample(
     system: Model | HeavyTop,
     *,
@@ -958,14 +969,14 @@ def sample(
     hint = (f"at the start dt·rate = {dt * rates.precession:.3g} (precession {rates.precession_formula}) and "
             f"{dt * rates.relaxation:.3g} (dissipation {rates.relaxation_formula})")
     n_streams = (particles + STREAM_SIZE - 1) // STREAM_SIZE
-    if workers is None:
-        workers = usable_cores() if particles * nsteps >= POOL_MIN_SECONDS * NOMINAL_THROUGHPUT else 1
-    workers = min(workers, n_streams)
-    if executor is None and workers > 1:  # batches small enough that the workers finish together
-        block = min(block, -(-n_streams // (BATCHES_PER_WORKER * workers)))
     run = partial(_run_streams, system, scheme, n_total=particles, seed=int(seed), dt=dt, seg_steps=seg_steps, seg_times=seg_times,
                   initial=init, keep_final=keep_final, snapshot_idx=snapshot_idx, acc_factories=tuple(accumulators), hint=hint,
                   drive=drive)
+    if workers is None:
+        workers = usable_cores() if particles * nsteps >= POOL_MIN_SECONDS * NOMINAL_THROUGHPUT and _picklable(run) else 1
+    workers = min(workers, n_streams)
+    if executor is None and workers > 1:  # batches small enough that the workers finish together
+        block = min(block, -(-n_streams // (BATCHES_PER_WORKER * workers)))
     final = np.empty((particles, d)) if keep_final else None
     snaps = {k: np.empty((particles, d)) for k in snapshot_idx}
     accs_total = [f() for f in accumulators]

@@ -231,7 +231,7 @@ def test_theta_zero_sum_is_zero_for_the_sde_and_order_dt2_for_lie_trotter():
     density of the random maps); Strang's is below its error bar."""
     model = rigid(0.0, 0.5)
     seed = mc_seed(21)
-    lt = [lyapunov_exponents(model, particles=2000, dt=dt, t_end=100.0, burn_in=10.0, seed=seed) for dt in (0.2, 0.1)]
+    lt = [lyapunov_exponents(model, particles=2000, dt=dt, t_end=100.0, burn_in=10.0, seed=seed, scheme="lie-trotter") for dt in (0.2, 0.1)]
     assert lt[0].sum + 4 * lt[0].sum_standard_error < 0  # about 14 standard errors below 0 at dt = 0.2
     ratio_se = math.hypot(lt[0].sum_standard_error / lt[0].sum, lt[1].sum_standard_error / lt[1].sum)
     assert abs(math.log2(lt[0].sum / lt[1].sum) - 2) < 4 * ratio_se / math.log(2)
@@ -319,7 +319,7 @@ def test_lie_trotter_sum_bias_is_first_order():
     dts = np.array([0.2, 0.1, 0.05])
     bias, se = [], []
     for dt in dts:
-        r = lyapunov_exponents(model, particles=3000, dt=dt, t_end=100.0, burn_in=10.0, seed=mc_seed(5))
+        r = lyapunov_exponents(model, particles=3000, dt=dt, t_end=100.0, burn_in=10.0, seed=mc_seed(5), scheme="lie-trotter")
         bias.append(r.sum - exact)
         se.append(r.sum_standard_error)
     bias, se = np.array(bias), np.array(se)

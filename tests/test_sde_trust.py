@@ -146,7 +146,7 @@ def test_a_state_that_turns_non_finite_is_a_solver_error(monkeypatch):
     monkeypatch.setattr(sde, "FIRST_CHUNK_PARTICLE_STEPS", 1)
     monkeypatch.setattr(sde, "CHUNK_SECONDS", 1e-12)  # one step per call
     with pytest.raises(fp.SolverError, match=r"particle 5 is not finite after step 37 \(t = 0\.37; finite after step 36\)"):
-        fp.sample(_paper(), particles=10, dt=0.01, t_end=1.0, seed=1)
+        fp.sample(_paper(), particles=10, dt=0.01, t_end=1.0, seed=1, scheme="lie-trotter")
 
 
 # -- 3. huge sizes ---------------------------------------------------------------------------
