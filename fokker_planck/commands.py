@@ -219,7 +219,7 @@ def cmd_solve(args) -> dict:
             f"{case.name}: {summary['mode']}" + ("" if summary["time"] is None else f" at t = {summary['time']:g}")
             + f", lmax {problem.lmax} per sphere ({problem.basis.size} unknowns); mass {summary['mass']:.15g}; residual {summary['residual']:.3g}; "
             + ("converged" if summary["converged"] else "NOT CONVERGED") + "; "
-            + ("error vs exact invariant law: n/a" if err is None else f"relative L2 error vs the {summary['exact_law']['law']} law: {err:.3e}")
+            + ("error vs exact invariant law: n/a" if err is None else f"max relative error vs the {summary['exact_law']['law']} law: {err:.3e}")
             + f"; <n+.n-> = {summary['observables']['mean_n_plus_dot_n_minus']:+.6f}; wrote {out.target}"
         )
         return summary
@@ -478,7 +478,7 @@ def cmd_sample(args) -> dict:
             else:
                 stop_executor(ex)
     if choice is None:
-        executor_info = {"name": "in-process" if mc["workers"] == 1 else "processes", "workers": mc["workers"], "from": case.origin("monte-carlo", "workers")}
+        executor_info = {"name": "in-process" if r.workers == 1 else "processes", "workers": r.workers, "from": case.origin("monte-carlo", "workers")}
     else:
         executor_info = {"name": choice["name"], "workers": ex.workers} | ({"scheduler": ex.address} if choice["name"] == "dask" else {})
     acc = r.accumulators[0] if averaging else None
