@@ -165,19 +165,13 @@ class FokkerPlanckProblem:
         """The ``k`` slowest relaxation rates to relative accuracy ``tol`` (default: the problem's);
         see :func:`fokker_planck.spectrum.relaxation_spectrum`.
 
-        With ``lmax="auto"``, a spectrum whose eigenvectors this degree does not resolve is
-        recomputed at the degree their tails predict (as for the steady state, up to
-        :data:`AUTO_MAX`); the result's ``lmax`` says where it was computed.
+        Its errors include the truncation error in lmax (:mod:`fokker_planck.truncation`); with
+        ``lmax="auto"`` the degree is raised until they are ≤ tol (up to :data:`AUTO_MAX`), and
+        the result's ``lmax`` says where it was computed.
         """
         tol = self.tol if tol is None else tol
-        s = relaxation_spectrum(self.operator, k=k, tol=tol)
-        if self.lmax_choice["requested"] != "auto":
-            return s
-        cap = _auto_cap()
-        while not s.resolution.resolved and s.lmax < cap:
-            guesses = [predict_lmax(s.eigenvectors[:, i], s.lmax, tol=s.resolution.tolerance) for i in range(s.eigenvectors.shape[1])]
-            s = relaxation_spectrum(FokkerPlanckOperator(self.model, lmax=_next_degree(s.lmax, guesses, cap)), k=k, tol=tol)
-        return s
+        auto = self.lmax_choice["requested"] == "auto"
+        return relaxation_spectrum(self.operator, k=k, tol=tol, lmax_cap=_auto_cap() if auto else None)
 
     def evolve(self, x0: np.ndarray, *, t_end: float, **kwargs) -> EvolutionResult:
         """Evolve a density (coefficients (size,), mass 1) to ``t_end``; see

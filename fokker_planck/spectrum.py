@@ -73,7 +73,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -127,9 +127,12 @@ class SpectrumResult:
     errors: np.ndarray
     refined: np.ndarray
     eigenvectors: np.ndarray = field(repr=False)
+    truncation: np.ndarray | None = None
+    reference_lmax: int | None = None
 
 
-def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12) -> SpectrumResult:
+def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12,
+                        lmax_cap: int | None = None) -> SpectrumResult:
     """The ``k`` nonzero eigenvalues of 𝓛 with the largest real parts (the slowest decays).
 
     𝓛 is the Galerkin matrix of the forward generator on densities with respect to the
@@ -138,14 +141,50 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
     the real part are kept in the order of the imaginary part (the negative first).
     The method and its limits are in the module docstring.
 
-    ``tol`` is the relative accuracy asked of each eigenvalue.  ``converged`` means all of:
-    the selection is certified (module docstring), each eigenvalue's estimated relative
-    error is ≤ ``tol``, every eigenvector is resolved at this lmax, and Re λ₁ < 0.
-    Otherwise ``message`` says which failed.  Raises :class:`SolverError` when the noise
-    is degenerate and 𝓛' is singular (the invariant law is not unique).
+    ``tol`` is the relative accuracy asked of each eigenvalue.  ``errors`` is each eigenvalue's
+    precision plus its truncation error in lmax (``truncation``: the spectrum at degree
+    ``reference_lmax`` = lmax + ΔL, :mod:`fokker_planck.truncation`).  ``converged`` means all of:
+    the selection is certified (module docstring), every error is ≤ ``tol``, and Re λ₁ < 0.
+    Otherwise ``message`` says which failed.  With ``lmax_cap`` (lmax = "auto") the degree is
+    raised until the errors are ≤ tol, up to ``lmax_cap``; ``lmax`` says where the result was
+    computed.  Raises :class:`SolverError` when the noise is degenerate and 𝓛' is singular
+    (the invariant law is not unique).
     """
+    from .truncation import compare_degrees
+
     k = integer("k (number of eigenvalues)", k, minimum=1)
     tol = real("tol (relative accuracy of the eigenvalues)", tol, minimum=0.0, strict=True)
+    model, L0 = operator.model, operator.lmax
+    t0 = time.perf_counter()
+
+    def at(L: int) -> SpectrumResult:
+        return _spectrum_at(operator if L == L0 else FokkerPlanckOperator(model, lmax=L), k=k, tol=tol)
+
+    s, ref, trunc, _ = compare_degrees(at, L0, difference=_eigenvalue_difference, error=lambda r: r.errors, tol=tol,
+                                       cap=lmax_cap)
+    errors = s.errors + trunc
+    rate = -float(s.eigenvalues[0].real)
+    precise = bool(np.all(errors <= tol))
+    notes = [] if s.converged else [s.message.split("NOT CONVERGED: ", 1)[-1]]
+    if s.converged and not precise:
+        bad = int(np.argmax(errors))
+        notes.append(f"estimated relative error {errors[bad]:.2g} > tol {tol:g} for lambda_{bad + 1} = {s.eigenvalues[bad]:.6g}, "
+                     f"of which {trunc[bad]:.2g} is truncation (against lmax {ref.lmax}); raise lmax or use lmax = \"auto\"")
+    converged = bool(s.converged and precise)
+    method = s.message.split("; NOT CONVERGED", 1)[0] + f"; truncation error from lmax {ref.lmax}"
+    return replace(s, errors=errors, truncation=trunc, reference_lmax=ref.lmax, converged=converged,
+                   wall_time_s=time.perf_counter() - t0,
+                   message=method + ("" if converged else "; NOT CONVERGED: " + "; ".join(notes)))
+
+
+def _eigenvalue_difference(a: SpectrumResult, b: SpectrumResult) -> np.ndarray:
+    """|λ_i(L) - λ(L')| / |λ_i(L)| for the eigenvalue of the degree-L' spectrum nearest each λ_i(L)."""
+    lam, ref = a.eigenvalues, b.eigenvalues
+    return np.array([np.min(np.abs(ref - z)) / abs(z) for z in lam])
+
+
+def _spectrum_at(operator: FokkerPlanckOperator, *, k: int, tol: float) -> SpectrumResult:
+    """The spectrum at this degree, ``errors`` its precision only (no truncation)."""
     n = operator.size - 1
     if k > n - 2:
         raise InvalidParameterError(f"k must be <= {n - 2} for lmax={operator.lmax}, got {k}")
@@ -175,11 +214,9 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
     if not precise:
         bad = np.flatnonzero(errors > tol)
         notes.append(f"estimated relative error {errors[bad].max():.2g} > tol {tol:g} for lambda_{bad[0] + 1} = {lam[bad[0]]:.6g}")
-    if not worst.resolved:
-        notes.append(worst.message)
     if not rate > 0:
         notes.append(f"lambda_1 = {lam[0]:.6g} does not decay")
-    converged = bool(certified and precise and worst.resolved and rate > 0)
+    converged = bool(certified and precise and rate > 0)
     wall = time.perf_counter() - t0
     method = "shift-invert Arnoldi on the mass-deflated generator, selected by real part"
     if refined.any():
@@ -373,6 +410,7 @@ def _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, not
     if np.max(np.abs(lam[limited])) >= np.min(np.abs(np.delete(lam, limited)), initial=math.inf):
         notes.append("the precision-limited eigenvalues are not the smallest in modulus: no invariant subspace to refine them in")
         return lam, errors, refined, []
+    p = _cluster_size(operator, Gp, p, counter)
     W = _backward_subspace(operator, Gp, p, counter)
     if W is None:
         notes.append(f"the backward eigenvectors of the {p} slowest modes did not separate from the rest under inverse iteration")
@@ -384,14 +422,37 @@ def _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, not
         values.append(_pencil(operator, W, beta, extra))
     ref, fine = values[0], values[1]
     disagreement = np.abs(fine - ref) / np.abs(fine)
-    for j, i in enumerate(limited):
+    for i in limited:  # the pencil's eigenvalue nearest each (a cluster of p ≥ limited.size: degenerate slow modes)
+        j = int(np.argmin(np.abs(fine - lam[i])))
         lam[i] = fine[j]
         errors[i] = max(float(disagreement[j]), 1e-14)
         refined[i] = True
     for j in range(p):
         w = np.concatenate([[0.0], W[:, j]])
-        extra_res.append(check_resolution(w, L, tol=_tail_tolerance(lam[limited[j]], tol, gnorm), what=f"backward eigenfunction {j + 1}"))
+        extra_res.append(check_resolution(w, L, tol=_tail_tolerance(fine[j], tol, gnorm), what=f"backward eigenfunction {j + 1}"))
     return lam, errors, refined, extra_res
+
+
+#: the slow cluster ends at the first Ritz value this many times larger in modulus than the one before
+CLUSTER_GAP = 10.0
+
+
+def _cluster_size(operator, Gp, p: int, counter: dict) -> int:
+    """The number p' ≥ p of slowest modes that block inverse iteration separates quickly from the rest:
+    up to the first gap |λ_j+1| ≥ :data:`CLUSTER_GAP` |λ_j|, j ≥ p (degenerate or near slow modes, such as
+    a cubic magnet's triplet and doublet of inter-well modes, go together)."""
+    n = Gp.shape[0]
+    q = min(n - 2, p + 8)
+    lu = _factor(Gp, operator)
+    Q = np.linalg.qr(np.random.default_rng(20240614).standard_normal((n, q)))[0]
+    for _ in range(6):
+        Q = np.linalg.qr(np.column_stack([lu.solve(np.ascontiguousarray(Q[:, j]), trans="T") for j in range(q)]))[0]
+        counter["solves"] += q
+    mu = np.sort(np.abs(sla.eigvals(Q.T @ (Gp.T @ Q))))
+    for j in range(p - 1, q - 1):
+        if mu[j + 1] >= CLUSTER_GAP * mu[j]:
+            return j + 1
+    return p
 
 
 def _backward_subspace(operator, Gp, p: int, counter: dict, max_iter: int = 60) -> np.ndarray | None:
