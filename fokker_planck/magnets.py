@@ -483,8 +483,9 @@ class PeriodicStateResult:
     ``loss_per_cycle`` [J] = -μ∮⟨m⟩·dB = -2πμB₁[Im(e·m₁) + Re(e′·m₁)] ≥ 0, ``loss_power`` [W] its rate (× ω/2π);
     ``harmonic_tail`` ‖P_K‖/‖P₀‖; ``rounding`` the rounding sensitivity of the harmonic system's solve (statistical
     condition estimation, :func:`fokker_planck.steady.rounding_sensitivity`); ``residual`` of the harmonic system;
-    ``symmetric`` whether it was solved on the half-period-symmetric sector; ``unknowns`` its size.
-    ``converged``: tail, residual, rounding and the densities' spectral tail ≤ tol.
+    ``symmetric`` whether it was solved on the half-period-symmetric sector; ``unknowns`` its size; ``truncation``
+    the truncation error in lmax of the harmonics (docs/maths.md §9.4).
+    ``converged``: tail, residual, rounding and truncation ≤ tol.
     """
 
     direction: np.ndarray
@@ -508,6 +509,7 @@ class PeriodicStateResult:
     sine_direction: np.ndarray | None = None
     symmetric: bool = False
     unknowns: int = 0
+    truncation: float = math.nan
 
 
 def _is_signed_permutation(R: np.ndarray) -> bool:
@@ -588,6 +590,26 @@ class MagnetProblem:
         self.lmax = self.problem.lmax
 
     # -- helpers
+    def _at_degree(self, lmax: int) -> "MagnetProblem":
+        """This problem at another degree (cached: relaxation, χ and periodic states share it)."""
+        if lmax == self.lmax:
+            return self
+        cache = self.__dict__.setdefault("_degrees", {})
+        if lmax not in cache:
+            cache[lmax] = MagnetProblem(self.magnet, lmax=lmax, tol=self.tol, radius=self._gauge[0], sigma=self._gauge[1])
+        return cache[lmax]
+
+    def _compare(self, what, *, difference, error):
+        """(q(L), q(L'), truncation) of ``what(problem at degree L)``, raising L with lmax = "auto"
+        (:func:`fokker_planck.truncation.compare_degrees`; docs/maths.md §9.4)."""
+        from .problem import _auto_cap
+        from .truncation import compare_degrees
+
+        cap = _auto_cap() if self.problem.lmax_choice["requested"] == "auto" else None
+        q, qf, trunc, _ = compare_degrees(lambda L: what(self._at_degree(L)), self.lmax, difference=difference, error=error,
+                                          tol=self.tol, cap=cap)
+        return q, qf, trunc
+
     def _direction(self, direction) -> np.ndarray:
         if direction is not None:
             return _unit("direction", direction)
@@ -682,8 +704,29 @@ class MagnetProblem:
         LU fills in; symmetric block Gauss–Seidel in k), to a residual of 1e-13, with its error estimate (residual ×
         the rounding estimate's gain).
         ``harmonics="auto"``: K = 8, then the K the geometric decay of ‖P_k‖ predicts (+4), … (≤ 256), until
-        ‖P_K‖/‖P₀‖ ≤ tol.  ``converged``: harmonic tail, residual, rounding sensitivity and the spectral tail of
-        every P_k (relative to ‖P₀‖) ≤ tol."""
+        ‖P_K‖/‖P₀‖ ≤ tol.  ``converged``: harmonic tail, residual, rounding sensitivity and the truncation error in lmax of the
+        harmonics m_k (against lmax + ΔL, :mod:`fokker_planck.truncation`; lmax = "auto" raises lmax until it
+        is ≤ tol) ≤ tol."""
+        t0 = time.perf_counter()
+        kw = dict(amplitude=amplitude, frequency=frequency, direction=direction, sine_direction=sine_direction,
+                  harmonics=harmonics, points=points)
+
+        def diff(a, b):
+            K = min(a.harmonics.shape[0], b.harmonics.shape[0])
+            extra = [np.abs(h[K:]).max(initial=0.0) for h in (a.harmonics, b.harmonics)]
+            return max(float(np.abs(a.harmonics[:K] - b.harmonics[:K]).max()), *extra)
+
+        r, ref, trunc = self._compare(lambda mp: mp._periodic_at(**kw), difference=diff,
+                                      error=lambda q: 0.0 if q.converged else math.inf)
+        trunc = float(trunc)
+        ok = bool(r.converged and trunc <= self.tol)
+        part = f"truncation error {trunc:.2g} of the harmonics of <m> (against lmax {ref.lmax})"
+        msg = (r.message + "; " + part) if ok else (r.message if not r.converged else "NOT CONVERGED: " + part + f" > {self.tol:g}; " + r.message)
+        return dataclasses.replace(r, converged=ok, message=msg, truncation=trunc, wall_time_s=time.perf_counter() - t0)
+
+    def _periodic_at(self, *, amplitude: float, frequency: float, direction=None, sine_direction=None,
+                     harmonics: int | Literal["auto"] = "auto", points: int = 256) -> PeriodicStateResult:
+        """:meth:`periodic_state` at this degree (no truncation error)."""
         t0 = time.perf_counter()
         from .resolution import spectral_tail
         from .steady import ROUNDING_FACTOR
@@ -699,7 +742,7 @@ class MagnetProblem:
         if frame is not None:  # solve where the anisotropy's axes are the coordinate axes, and rotate back
             R, rotated = frame
             mp = MagnetProblem(rotated, lmax=self.lmax, tol=self.tol, radius=self._gauge[0], sigma=self._gauge[1])
-            r = mp.periodic_state(amplitude=B1, frequency=w, direction=R @ e, sine_direction=None if e2 is None else R @ e2,
+            r = mp._periodic_at(amplitude=B1, frequency=w, direction=R @ e, sine_direction=None if e2 is None else R @ e2,
                                   harmonics=harmonics, points=points)
             return dataclasses.replace(r, direction=_frozen(e), sine_direction=None if e2 is None else _frozen(e2),
                                        harmonics=r.harmonics @ R, mean=_frozen(r.mean @ R), field=_frozen(r.field @ R),
@@ -898,8 +941,6 @@ class MagnetProblem:
                             "harmonic system: no rotation by pi exchanges the wells while mapping the static field to itself and the "
                             "oscillating one to minus itself, e.g. B0 != 0 or a field rotating about the easy axis, at a high barrier; "
                             "the wells' populations are then fixed by rates that double precision resolves only to this)")
-        if not stail <= self.tol:
-            problems.append(f"the periodic densities are under-resolved at lmax {op.lmax}: spectral tail {stail:.2g} of |P_0| > {self.tol:g}")
         ok = not problems
         how = (f"harmonic balance with K = {K} harmonics on the {'half-period-symmetric sector' if symmetric else 'block'} of "
                f"{N} unknowns, " + ("one sparse LU" if direct is not None else f"{its} preconditioned GMRES steps"))
@@ -922,14 +963,16 @@ class MagnetProblem:
         """λ₁…λ_k, 1/|Re λ₁|, τ_int and τ_ef of m·``direction`` (default: the field's direction, else the
         uniaxial axis, else e₃); module docstring.  ``k = 0`` skips the spectrum (its certified selection by
         real part is the costly part at low damping, where precession makes the slow modes oscillate)."""
+        from .truncation import relative_difference
+
         t0 = time.perf_counter()
         e = self._direction(direction)
         k = integer("k", k, minimum=0)
         spec = self.problem.spectrum(k=k) if k else None
-        cor = self._correlation(e)
-        u, _, err_int, notes = cor.solve(0.0)
-        tint = cor.inner(u) / cor.var
-        teff, err_eff = cor.effective_time()
+        (mp, tint, teff, err_int, err_eff, notes), ref, trunc = self._compare(
+            lambda p: p._times(e), difference=lambda a, b: relative_difference(a[1:3], b[1:3]), error=lambda a: a[3:5])
+        err_int, err_eff = err_int + trunc[0], err_eff + trunc[1]
+        cor = mp._correlation(e)
         tau = self.mapping.time_unit
         tn = self.mapping.neel_time_model
         lam = np.asarray(spec.eigenvalues) if spec is not None else np.zeros(0, complex)
@@ -939,19 +982,28 @@ class MagnetProblem:
         if not cor.steady_ok:
             problems.append("steady state: " + cor.steady_message)
         if not err_int <= self.tol:
-            problems.append(f"tau_int estimated relative error {err_int:.2g} > {self.tol:g}")
+            problems.append(f"tau_int estimated relative error {err_int:.2g} > {self.tol:g} (truncation {trunc[0]:.2g} against lmax {ref[0].lmax})")
         if not err_eff <= self.tol:
-            problems.append(f"tau_ef: generator and Dirichlet form differ by {err_eff:.2g} > {self.tol:g}")
+            problems.append(f"tau_ef estimated relative error {err_eff:.2g} > {self.tol:g} (truncation {trunc[1]:.2g} against lmax {ref[0].lmax})")
         ok = not problems
         return RelaxationResult(
             direction=_frozen(e), eigenvalues=lam / tau, relaxation_time=spec.relaxation_time * tau if spec is not None else math.nan,
             block_eigenvalues=cor.slow_eigenvalues / tau,
             integral_time=tint * tau, effective_time=teff * tau, eigenvalues_reduced=lam * tn,
             integral_time_reduced=tint / tn, effective_time_reduced=teff / tn, variance=cor.var, slow_modes=cor.p,
-            errors={"spectrum": float(np.max(spec.errors)) if spec is not None else math.nan, "integral_time": err_int, "effective_time": err_eff},
-            converged=ok, tolerance=self.tol, lmax=self.lmax, wall_time_s=time.perf_counter() - t0,
-            message=("tau_int by a direct solve" + (f" with {cor.p} slow mode(s) split off" if cor.p else "") + ", tau_ef from the generator")
+            errors={"spectrum": float(np.max(spec.errors)) if spec is not None else math.nan, "integral_time": float(err_int),
+                    "effective_time": float(err_eff)},
+            converged=ok, tolerance=self.tol, lmax=mp.lmax, wall_time_s=time.perf_counter() - t0,
+            message=("tau_int by a direct solve" + (f" with {cor.p} slow mode(s) split off" if cor.p else "") + ", tau_ef from the generator"
+                     + f"; truncation errors from lmax {ref[0].lmax}" + (f"; spectrum at lmax {spec.lmax}" if spec is not None else ""))
             if ok else "NOT CONVERGED: " + "; ".join(problems))
+
+    def _times(self, e: np.ndarray):
+        """(self, τ_int, τ_ef, their relative errors without truncation, notes) at this degree (model time)."""
+        cor = self._correlation(e)
+        u, _, err_int, notes = cor.solve(0.0)
+        teff, err_eff = cor.effective_time()
+        return self, cor.inner(u) / cor.var, teff, err_int, err_eff, notes
 
     def susceptibility(self, frequencies, *, direction=None, method: Literal["reduced", "fdt", "direct"] = "reduced", checks: int = 2) -> SusceptibilityResult:
         """χ(ω) at angular frequencies ω [rad/s] (n,) ≥ 0 of m·``direction`` to a probe field along it.
@@ -966,23 +1018,23 @@ class MagnetProblem:
         ``"direct"``: ⟨A, (iω - 𝓛)⁻¹ 𝓛₁ P∞⟩ with 𝓛₁ the generator's derivative in the probe field (no split:
         at high barriers and ω below the slowest rate it is not precise, and says so).
 
-        With ``lmax="auto"``, a result whose only shortfall is the slow modes' spectral tail (the estimate
-        says "raise lmax") is recomputed at a higher degree (+ max(4, lmax/8) per try, up to
-        :data:`~fokker_planck.problem.AUTO_MAX`); the result's ``lmax`` says where it was computed.
+        ``error`` includes the truncation error in lmax (against lmax + ΔL, :mod:`fokker_planck.truncation`);
+        with ``lmax="auto"`` the degree is raised until it is ≤ tol (up to :data:`~fokker_planck.problem.AUTO_MAX`);
+        the result's ``lmax`` says where it was computed.
         """
-        from .problem import _auto_cap
-
         t0 = time.perf_counter()
-        r, more = self._susceptibility(frequencies, direction=direction, method=method, checks=checks)
-        mp = self
-        while more and self.problem.lmax_choice["requested"] == "auto" and mp.lmax < _auto_cap():
-            mp = MagnetProblem(self.magnet, lmax=min(_auto_cap(), mp.lmax + max(4, mp.lmax // 8)), tol=self.tol,
-                               radius=self._gauge[0], sigma=self._gauge[1])
-            r, more = mp._susceptibility(frequencies, direction=direction, method=method, checks=checks)
-        return dataclasses.replace(r, wall_time_s=time.perf_counter() - t0) if mp is not self else r
+        r, ref, trunc = self._compare(
+            lambda p: p._susceptibility(frequencies, direction=direction, method=method, checks=checks),
+            difference=lambda a, b: float(np.max(np.abs(a.reduced - b.reduced))) / b.static, error=lambda a: a.error)
+        trunc = float(trunc)
+        err = r.error + trunc
+        ok = bool(r.converged and err <= self.tol)
+        part = f"truncation error {trunc:.2g} of var(A) (against lmax {ref.lmax})"
+        msg = (r.message + "; " + part) if ok else (r.message if not r.converged else f"NOT CONVERGED: estimated relative error {err:.2g} > {self.tol:g}: " + part + "; " + r.message)
+        return dataclasses.replace(r, error=err, converged=ok, message=msg, wall_time_s=time.perf_counter() - t0)
 
-    def _susceptibility(self, frequencies, *, direction, method, checks) -> tuple["SusceptibilityResult", bool]:
-        """:meth:`susceptibility` at this lmax, and whether only the slow modes' tail kept it from converging."""
+    def _susceptibility(self, frequencies, *, direction, method, checks) -> "SusceptibilityResult":
+        """:meth:`susceptibility` at this lmax (its error without truncation)."""
         t0 = time.perf_counter()
         w = finite_array("frequencies [rad/s]", frequencies)
         if w.ndim != 1 or w.size == 0 or np.any(w < 0):
@@ -1029,22 +1081,19 @@ class MagnetProblem:
         problems = list(notes)
         if not cor.steady_ok:
             problems.append("steady state: " + cor.steady_message)
-        tail_bound = False
         if not worst <= self.tol:
             hint = ""
             if cor.p and cor.slow_tail > 0 and 2 * cor.slow_tail >= worst:
                 hint = f" (the slow modes' spectral tail {cor.slow_tail:.2g} at lmax {self.lmax} bounds it: raise lmax)"
-                tail_bound = True
             problems.append(f"estimated relative error {worst:.2g} > {self.tol:g}{hint}")
         ok = not problems
-        more = tail_bound and len(problems) == 1
         what = detail or f"resolvent solves on a block of {cor.n_block} unknowns"
         return SusceptibilityResult(
             direction=_frozen(e), frequencies=_frozen(w), reduced_frequencies=_frozen(w * mag.neel_time), reduced=out, volume=scale * out,
             static=cor.var, method=method, slow_modes=cor.p, error=worst, converged=ok, tolerance=self.tol, lmax=self.lmax,
             wall_time_s=time.perf_counter() - t0,
             message=(what + (f", {cor.p} slow mode(s) split off" if cor.p else "")) if ok
-            else "NOT CONVERGED: " + "; ".join(problems + [what])), more
+            else "NOT CONVERGED: " + "; ".join(problems + [what]))
 
 
 # -- magnetisation curves ------------------------------------------------------------------------
@@ -1260,8 +1309,7 @@ class _Block:
         # the Dirichlet form gives 𝓛′ᵀ's block on W only when the backward functions are resolved (the Galerkin
         # residual of an under-resolved f is not π-orthogonal to f: at lmax 59, 20 kT, transverse field, α = 0.1, the
         # slow modes' spectral tail is 3e-6 and R is off by 8e-8; at lmax 75 the tail is 1e-8 and R right to 2e-12).
-        # Check: R against the matrix's own R_lu = (VᵀW)⁻¹VᵀGᵀW, right to its rounding ε|W|ᵀ|G||V|/(|WᵀV||λ|) (x10);
-        # where that is above tol (high barriers) R cannot be checked so, and the slow modes' tail counts as its error.
+        # Check: R against the matrix's own R_lu = (VᵀW)⁻¹VᵀGᵀW, right to its rounding ε|W|ᵀ|G||V|/(|WᵀV||λ|) (x10).
         from .resolution import spectral_tail
 
         full = np.zeros(self.op.size)
@@ -1282,10 +1330,9 @@ class _Block:
             self.slow_problem = (f"the Dirichlet form of the slow block and the matrix's differ by {self.R_consistency:.2g} "
                                  f"(more than the matrix's rounding {allowed:.2g}): the slow modes are under-resolved at lmax {self.op.lmax} "
                                  f"(spectral tail {self.slow_tail:.2g}; low damping sharpens them); raise lmax")
-        elif allowed > tol and self.slow_tail > tol:
-            self.slow_problem = (f"the slow mode(s) are under-resolved at lmax {self.op.lmax}: spectral tail {self.slow_tail:.2g} > tol "
-                                 "(low damping sharpens them); raise lmax")
-        self.R_error = max(self.R_error, self.R_consistency if self.R_consistency > allowed else 0.0, self.slow_tail if allowed > tol else 0.0)
+        # where R cannot be checked so (allowed > tol), an under-resolved slow mode shows in the truncation error of
+        # every result (MagnetProblem._compare: the same result at lmax + ΔL), not in R's own error
+        self.R_error = max(self.R_error, self.R_consistency if self.R_consistency > allowed else 0.0)
         self.slowest = float(np.min(np.abs(np.linalg.eigvals(self.R))))
         self.fast_floor = float(np.sort(np.abs(mu))[p])  # the slowest rate left to the direct solve
         ev = np.linalg.eigvals(self.R)
@@ -1391,10 +1438,7 @@ class _Correlation(_Block):
             err = max(self.R_error, EPS * self.gnorm / self.fast_floor)
         if self.p and self.slow_problem:
             notes.append(self.slow_problem)
-        tail = self.tail(u)
-        if not tail <= math.sqrt(self.mp.tol):
-            notes.append(f"the response density is under-resolved at lmax {self.op.lmax}: spectral tail {tail:.2g} > sqrt(tol) = {math.sqrt(self.mp.tol):.2g}")
-        return u, Gu, float(err), notes
+        return u, Gu, float(err), notes  # (its truncation error in lmax: MagnetProblem._compare)
 
     #: the extended Krylov space grows by this many vectors (half from 𝓛′⁻¹, half from 𝓛′) per step
     KRYLOV_STEP = 20
@@ -1548,13 +1592,6 @@ class _Correlation(_Block):
             us[i] += aV @ z
             Gus[i] += aV @ np.linalg.solve(self.WV, RT @ s_)
         return us, Gus
-
-    def tail(self, u: np.ndarray) -> float:
-        from .resolution import spectral_tail
-
-        full = np.zeros(self.op.size, dtype=u.dtype)
-        full[1:][self.idx] = u
-        return spectral_tail(full, self.op.lmax)
 
     def effective_time(self) -> tuple[float, float]:
         """τ_ef = var / -⟨A, 𝓛(δA P∞)⟩ (model time) and the relative difference to the Dirichlet form
