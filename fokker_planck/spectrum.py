@@ -92,7 +92,7 @@ __all__ = ["SpectrumResult", "relaxation_spectrum", "COARSE_LMAX"]
 #: LAPACK on its unblocked, single-threaded paths (a threaded 120 × 120 eig stalls on a busy machine)
 COARSE_LMAX = 8
 #: at most this many shift-invert runs per call
-MAX_RUNS = 12
+MAX_RUNS = 24
 #: ε, the unit round-off of double precision
 #: seed of the Arnoldi start vector (results reproducible whatever ran before in the process)
 ARNOLDI_SEED = 20180101
@@ -218,7 +218,9 @@ def _spectrum_at(operator: FokkerPlanckOperator, *, k: int, tol: float) -> Spect
         notes.append(f"lambda_1 = {lam[0]:.6g} does not decay")
     converged = bool(certified and precise and rate > 0)
     wall = time.perf_counter() - t0
-    method = "shift-invert Arnoldi on the mass-deflated generator, selected by real part"
+    method = ("dense eigensolves of the order-m blocks (the model commutes with rotations about e3), "
+              f"{counter['orders']} of {operator.lmax + 1} above the k-th real part by their Bendixson bound" if "orders" in counter
+              else "shift-invert Arnoldi on the mass-deflated generator, selected by real part")
     if refined.any():
         method += f"; {int(refined.sum())} eigenvalue(s) from the Dirichlet form in L2(pi)"
     return SpectrumResult(
@@ -343,6 +345,11 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
     """The k eigenpairs of 𝓛' of largest real part (module docstring) and whether certified."""
     n = Gp.shape[0]
     Lc = min(COARSE_LMAX, operator.lmax)
+    if commutes_with_rotations_about_e3(operator.model):
+        picked = _select_orders(operator, Gp, k)
+        if picked is not None:
+            counter["orders"] = picked[2]
+            return picked[0], picked[1], True
     if Lc == operator.lmax:  # small: the dense spectrum is the answer
         lam, V = sla.eig(Gp.toarray())
         pick = _slowest(lam, k)
@@ -353,6 +360,7 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
     scale = float(np.abs(Gp[idx][:, idx]).sum(axis=0).max())
     s = max(0.25 * float(mags[min(k, mags.size) - 1]), 1e-8 * scale)
     count = min(n - 2, max(2 * k, k + 6))
+    bound = _ImaginaryBound(operator, Gp)
     runs = []
     lam, V, rho, ok = _nearest(Gp, complex(s, 0.0), count, tol, operator, counter)
     runs.append((complex(s, 0.0), lam, V, rho))
@@ -366,13 +374,13 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
             left = edge - SELECTION_MARGIN * abs(edge)
             slow_map = coarse[coarse.real >= left]
             right = max(0.0, float(slow_map.real.max(initial=0.0)))
-            top = max(float(np.abs(slow_map.imag).max(initial=0.0)), float(np.abs(vals[pick].imag).max()))
+            top = max(float(np.abs(slow_map.imag).max(initial=0.0)), float(np.abs(vals[pick].imag).max()), bound(left))
             gap = _first_gap(left, right, top, runs)
         if gap is None:
             return vals[pick], vecs[:, pick], all_ok
         if counter["runs"] >= MAX_RUNS:
-            notes.append(f"selection not certified after {MAX_RUNS} shift-invert runs: the region of slow modes of the degree-{Lc} "
-                         f"map is not covered from Im lambda = {gap:.4g} on")
+            notes.append(f"selection not certified after {MAX_RUNS} shift-invert runs: the strip Re lambda >= {left:.4g} is covered "
+                         f"up to |Im lambda| = {gap:.4g}, not to the numerical-range bound {top:.4g}")
             if vals.size < k:
                 raise SolverError(f"could not find {k} eigenvalues of the deflated generator in {MAX_RUNS} shift-invert runs")
             return vals[pick], vecs[:, pick], False
@@ -385,6 +393,99 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
             lam, V, rho, ok = _nearest(Gp, shift, min(n - 2, k + 4), tol, operator, counter)
             runs.append((shift, lam, V, rho))
         all_ok = all_ok and ok
+
+
+class _ImaginaryBound:
+    """y(left) ≥ |Im λ| of every eigenvalue of 𝓛' with Re λ ≥ left (docs/maths.md §9.5).
+
+    With H, K the symmetric and antisymmetric parts of 𝓛' and N = diag(½ μ_min(S) l(l+1)) ≤ the noise's
+    Dirichlet form (μ_min the least eigenvalue of the noise covariance S), an eigenvector v (‖v‖ = 1) with
+    Re λ ≥ left has v*Nv ≤ c - left, c = λ_max(H + N), so |Im λ| = |v*Kv| ≤ ‖N^-1/4 K N^-1/4‖ ‖N^1/4 v‖²
+    ≤ κ (c - left)^1/2.  Without full-rank noise (μ_min = 0), Bendixson's ‖K‖ alone.
+    """
+
+    def __init__(self, operator, Gp) -> None:
+        K = ((Gp - Gp.T) * 0.5).tocsr()
+        self.bendixson = float(abs(K).sum(axis=0).max())  # ‖K‖₁ ≥ ‖K‖₂ (K antisymmetric)
+        self.kappa = None
+        mu = float(np.linalg.eigvalsh(operator.model.noise.covariance)[0])
+        if mu > 1e-12 * float(np.trace(operator.model.noise.covariance)):
+            l = SpectralLayout(operator.lmax).arrays[0][1:].astype(float)
+            N = 0.5 * mu * l * (l + 1)
+            H = ((Gp + Gp.T) * 0.5).tocsr() + sp.diags(N)
+            try:
+                c = float(spla.eigsh(H, k=1, which="LA", return_eigenvectors=False, v0=np.ones(H.shape[0]))[0])
+            except spla.ArpackNoConvergence:
+                return
+            D = sp.diags(N ** -0.25)
+            self.c, self.kappa = c + 1e-8 * abs(c), float(abs(D @ K @ D).sum(axis=0).max())
+
+    def __call__(self, left: float) -> float:
+        if self.kappa is None:
+            return self.bendixson
+        return min(self.bendixson, self.kappa * math.sqrt(max(self.c - left, 0.0)))
+
+
+# -- models that commute with rotations about e₃: one block per order m (issue of modes the map misses)
+def commutes_with_rotations_about_e3(model) -> bool:
+    """Whether 𝓛 commutes with every rotation about e₃, read off the model exactly (docs/maths.md §9.5).
+
+    With J the generator of those rotations (JΠ = e₃ × Π), 𝓛 commutes with them when the drift
+    ω(Π) = w0 + W1Π + W2(Π, Π) is equivariant, Jω(Π) = Dω(Π)JΠ, and JS = SJ for the noise
+    covariance S (the proof of :func:`~fokker_planck.operators.parity_symmetries` with R = e^{tJ},
+    differentiated at t = 0).  J has integer entries, so the conditions are sums of ±coefficients,
+    tested in exact rational arithmetic: never claimed on round-off.  A non-quadratic h: False.
+    """
+    from fractions import Fraction
+
+    poly = model.omega_polynomial()
+    if poly is None:
+        return False
+    w0, W1, W2 = ([[Fraction(x) for x in np.ravel(a)]] for a in poly)
+    w0, W1, W2 = w0[0], np.array(W1[0], dtype=object).reshape(3, 3), np.array(W2[0], dtype=object).reshape(3, 3, 3)
+    S = np.array([Fraction(x) for x in np.ravel(model.noise.covariance)], dtype=object).reshape(3, 3)
+    J = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 0]], dtype=object)
+    Q = (W2 + W2.transpose(0, 2, 1)) / 2  # the symmetric part: the quadratic form that ω has
+    lin = J.dot(W1) - W1.dot(J)
+    quad = np.einsum("jk,kab->jab", J, Q) - np.einsum("jab,ac->jcb", Q, J) - np.einsum("jab,bc->jac", Q, J)
+    quad = quad + quad.transpose(0, 2, 1)
+    return (all(x == 0 for x in J.dot(np.array(w0, dtype=object))) and all(x == 0 for x in lin.ravel())
+            and all(x == 0 for x in quad.ravel()) and all(x == 0 for x in (J.dot(S) - S.dot(J)).ravel()))
+
+
+#: dense eigensolves of the order blocks are used while the work Σ size³ stays below this
+ORDER_BLOCK_WORK = 4e9
+
+
+def _select_orders(operator, Gp, k: int):
+    """The k eigenpairs of 𝓛' of largest real part for a model that commutes with rotations about e₃, or
+    None when the dense work is too large (docs/maths.md §9.5).
+
+    𝓛' is block diagonal over the order m (the rotations act on (cos mφ, sin mφ) by rotation; cross entries
+    are round-off and dropped).  The blocks are taken by decreasing Bendixson bound λ_max((B + Bᵀ)/2) ≥ Re λ of
+    every eigenvalue of block B, each solved densely (LAPACK), until the bound of the next block is below the
+    k-th real part found: no eigenvalue that is left out can be slower.
+    """
+    m = SpectralLayout(operator.lmax).arrays[1][1:]
+    blocks = [np.flatnonzero(m == j) for j in range(operator.lmax + 1)]
+    if sum(float(b.size) ** 3 for b in blocks) > ORDER_BLOCK_WORK:
+        return None
+    subs = [Gp[b][:, b].toarray() for b in blocks]
+    bounds = np.array([float(np.linalg.eigvalsh(0.5 * (B + B.T))[-1]) for B in subs])
+    vals, vecs = [], []
+    n = Gp.shape[0]
+    for j in np.argsort(-bounds):
+        if len(vals) >= k and bounds[j] < np.sort(np.real(vals))[-k]:
+            break
+        lam, V = sla.eig(subs[j])
+        for i in range(lam.size):
+            v = np.zeros(n, complex)
+            v[blocks[j]] = V[:, i]
+            vals.append(lam[i])
+            vecs.append(v)
+    vals = np.array(vals)
+    pick = _slowest(vals, k)
+    return vals[pick], np.array(vecs).T[:, pick], len({int(i) for i in range(len(blocks)) if bounds[i] >= np.sort(np.real(vals))[-k]})
 
 
 # -- precision-limited eigenvalues: the Dirichlet form in L²(π) -------------------------------
