@@ -73,7 +73,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -92,7 +92,7 @@ __all__ = ["SpectrumResult", "relaxation_spectrum", "COARSE_LMAX"]
 #: LAPACK on its unblocked, single-threaded paths (a threaded 120 × 120 eig stalls on a busy machine)
 COARSE_LMAX = 8
 #: at most this many shift-invert runs per call
-MAX_RUNS = 12
+MAX_RUNS = 24
 #: ε, the unit round-off of double precision
 #: seed of the Arnoldi start vector (results reproducible whatever ran before in the process)
 ARNOLDI_SEED = 20180101
@@ -127,9 +127,12 @@ class SpectrumResult:
     errors: np.ndarray
     refined: np.ndarray
     eigenvectors: np.ndarray = field(repr=False)
+    truncation: np.ndarray | None = None
+    reference_lmax: int | None = None
 
 
-def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12) -> SpectrumResult:
+def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12,
+                        lmax_cap: int | None = None) -> SpectrumResult:
     """The ``k`` nonzero eigenvalues of 𝓛 with the largest real parts (the slowest decays).
 
     𝓛 is the Galerkin matrix of the forward generator on densities with respect to the
@@ -138,14 +141,50 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
     the real part are kept in the order of the imaginary part (the negative first).
     The method and its limits are in the module docstring.
 
-    ``tol`` is the relative accuracy asked of each eigenvalue.  ``converged`` means all of:
-    the selection is certified (module docstring), each eigenvalue's estimated relative
-    error is ≤ ``tol``, every eigenvector is resolved at this lmax, and Re λ₁ < 0.
-    Otherwise ``message`` says which failed.  Raises :class:`SolverError` when the noise
-    is degenerate and 𝓛' is singular (the invariant law is not unique).
+    ``tol`` is the relative accuracy asked of each eigenvalue.  ``errors`` is each eigenvalue's
+    precision plus its truncation error in lmax (``truncation``: the spectrum at degree
+    ``reference_lmax`` = lmax + ΔL, :mod:`fokker_planck.truncation`).  ``converged`` means all of:
+    the selection is certified (module docstring), every error is ≤ ``tol``, and Re λ₁ < 0.
+    Otherwise ``message`` says which failed.  With ``lmax_cap`` (lmax = "auto") the degree is
+    raised until the errors are ≤ tol, up to ``lmax_cap``; ``lmax`` says where the result was
+    computed.  Raises :class:`SolverError` when the noise is degenerate and 𝓛' is singular
+    (the invariant law is not unique).
     """
+    from .truncation import compare_degrees
+
     k = integer("k (number of eigenvalues)", k, minimum=1)
     tol = real("tol (relative accuracy of the eigenvalues)", tol, minimum=0.0, strict=True)
+    model, L0 = operator.model, operator.lmax
+    t0 = time.perf_counter()
+
+    def at(L: int) -> SpectrumResult:
+        return _spectrum_at(operator if L == L0 else FokkerPlanckOperator(model, lmax=L), k=k, tol=tol)
+
+    s, ref, trunc, _ = compare_degrees(at, L0, difference=_eigenvalue_difference, error=lambda r: r.errors, tol=tol,
+                                       cap=lmax_cap)
+    errors = s.errors + trunc
+    rate = -float(s.eigenvalues[0].real)
+    precise = bool(np.all(errors <= tol))
+    notes = [] if s.converged else [s.message.split("NOT CONVERGED: ", 1)[-1]]
+    if s.converged and not precise:
+        bad = int(np.argmax(errors))
+        notes.append(f"estimated relative error {errors[bad]:.2g} > tol {tol:g} for lambda_{bad + 1} = {s.eigenvalues[bad]:.6g}, "
+                     f"of which {trunc[bad]:.2g} is truncation (against lmax {ref.lmax}); raise lmax or use lmax = \"auto\"")
+    converged = bool(s.converged and precise)
+    method = s.message.split("; NOT CONVERGED", 1)[0] + f"; truncation error from lmax {ref.lmax}"
+    return replace(s, errors=errors, truncation=trunc, reference_lmax=ref.lmax, converged=converged,
+                   wall_time_s=time.perf_counter() - t0,
+                   message=method + ("" if converged else "; NOT CONVERGED: " + "; ".join(notes)))
+
+
+def _eigenvalue_difference(a: SpectrumResult, b: SpectrumResult) -> np.ndarray:
+    """|λ_i(L) - λ(L')| / |λ_i(L)| for the eigenvalue of the degree-L' spectrum nearest each λ_i(L)."""
+    lam, ref = a.eigenvalues, b.eigenvalues
+    return np.array([np.min(np.abs(ref - z)) / abs(z) for z in lam])
+
+
+def _spectrum_at(operator: FokkerPlanckOperator, *, k: int, tol: float) -> SpectrumResult:
+    """The spectrum at this degree, ``errors`` its precision only (no truncation)."""
     n = operator.size - 1
     if k > n - 2:
         raise InvalidParameterError(f"k must be <= {n - 2} for lmax={operator.lmax}, got {k}")
@@ -175,13 +214,13 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
     if not precise:
         bad = np.flatnonzero(errors > tol)
         notes.append(f"estimated relative error {errors[bad].max():.2g} > tol {tol:g} for lambda_{bad[0] + 1} = {lam[bad[0]]:.6g}")
-    if not worst.resolved:
-        notes.append(worst.message)
     if not rate > 0:
         notes.append(f"lambda_1 = {lam[0]:.6g} does not decay")
-    converged = bool(certified and precise and worst.resolved and rate > 0)
+    converged = bool(certified and precise and rate > 0)
     wall = time.perf_counter() - t0
-    method = "shift-invert Arnoldi on the mass-deflated generator, selected by real part"
+    method = ("dense eigensolves of the order-m blocks (the model commutes with rotations about e3), "
+              f"{counter['orders']} of {operator.lmax + 1} above the k-th real part by their Bendixson bound" if "orders" in counter
+              else "shift-invert Arnoldi on the mass-deflated generator, selected by real part")
     if refined.any():
         method += f"; {int(refined.sum())} eigenvalue(s) from the Dirichlet form in L2(pi)"
     return SpectrumResult(
@@ -306,6 +345,11 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
     """The k eigenpairs of 𝓛' of largest real part (module docstring) and whether certified."""
     n = Gp.shape[0]
     Lc = min(COARSE_LMAX, operator.lmax)
+    if commutes_with_rotations_about_e3(operator.model):
+        picked = _select_orders(operator, Gp, k)
+        if picked is not None:
+            counter["orders"] = picked[2]
+            return picked[0], picked[1], True
     if Lc == operator.lmax:  # small: the dense spectrum is the answer
         lam, V = sla.eig(Gp.toarray())
         pick = _slowest(lam, k)
@@ -316,6 +360,7 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
     scale = float(np.abs(Gp[idx][:, idx]).sum(axis=0).max())
     s = max(0.25 * float(mags[min(k, mags.size) - 1]), 1e-8 * scale)
     count = min(n - 2, max(2 * k, k + 6))
+    bound = _ImaginaryBound(operator, Gp)
     runs = []
     lam, V, rho, ok = _nearest(Gp, complex(s, 0.0), count, tol, operator, counter)
     runs.append((complex(s, 0.0), lam, V, rho))
@@ -329,13 +374,13 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
             left = edge - SELECTION_MARGIN * abs(edge)
             slow_map = coarse[coarse.real >= left]
             right = max(0.0, float(slow_map.real.max(initial=0.0)))
-            top = max(float(np.abs(slow_map.imag).max(initial=0.0)), float(np.abs(vals[pick].imag).max()))
+            top = max(float(np.abs(slow_map.imag).max(initial=0.0)), float(np.abs(vals[pick].imag).max()), bound(left))
             gap = _first_gap(left, right, top, runs)
         if gap is None:
             return vals[pick], vecs[:, pick], all_ok
         if counter["runs"] >= MAX_RUNS:
-            notes.append(f"selection not certified after {MAX_RUNS} shift-invert runs: the region of slow modes of the degree-{Lc} "
-                         f"map is not covered from Im lambda = {gap:.4g} on")
+            notes.append(f"selection not certified after {MAX_RUNS} shift-invert runs: the strip Re lambda >= {left:.4g} is covered "
+                         f"up to |Im lambda| = {gap:.4g}, not to the numerical-range bound {top:.4g}")
             if vals.size < k:
                 raise SolverError(f"could not find {k} eigenvalues of the deflated generator in {MAX_RUNS} shift-invert runs")
             return vals[pick], vecs[:, pick], False
@@ -348,6 +393,99 @@ def _select(operator, Gp, k: int, tol: float, counter: dict, notes: list):
             lam, V, rho, ok = _nearest(Gp, shift, min(n - 2, k + 4), tol, operator, counter)
             runs.append((shift, lam, V, rho))
         all_ok = all_ok and ok
+
+
+class _ImaginaryBound:
+    """y(left) ≥ |Im λ| of every eigenvalue of 𝓛' with Re λ ≥ left (docs/maths.md §9.5).
+
+    With H, K the symmetric and antisymmetric parts of 𝓛' and N = diag(½ μ_min(S) l(l+1)) ≤ the noise's
+    Dirichlet form (μ_min the least eigenvalue of the noise covariance S), an eigenvector v (‖v‖ = 1) with
+    Re λ ≥ left has v*Nv ≤ c - left, c = λ_max(H + N), so |Im λ| = |v*Kv| ≤ ‖N^-1/4 K N^-1/4‖ ‖N^1/4 v‖²
+    ≤ κ (c - left)^1/2.  Without full-rank noise (μ_min = 0), Bendixson's ‖K‖ alone.
+    """
+
+    def __init__(self, operator, Gp) -> None:
+        K = ((Gp - Gp.T) * 0.5).tocsr()
+        self.bendixson = float(abs(K).sum(axis=0).max())  # ‖K‖₁ ≥ ‖K‖₂ (K antisymmetric)
+        self.kappa = None
+        mu = float(np.linalg.eigvalsh(operator.model.noise.covariance)[0])
+        if mu > 1e-12 * float(np.trace(operator.model.noise.covariance)):
+            l = SpectralLayout(operator.lmax).arrays[0][1:].astype(float)
+            N = 0.5 * mu * l * (l + 1)
+            H = ((Gp + Gp.T) * 0.5).tocsr() + sp.diags(N)
+            try:
+                c = float(spla.eigsh(H, k=1, which="LA", return_eigenvectors=False, v0=np.ones(H.shape[0]))[0])
+            except spla.ArpackNoConvergence:
+                return
+            D = sp.diags(N ** -0.25)
+            self.c, self.kappa = c + 1e-8 * abs(c), float(abs(D @ K @ D).sum(axis=0).max())
+
+    def __call__(self, left: float) -> float:
+        if self.kappa is None:
+            return self.bendixson
+        return min(self.bendixson, self.kappa * math.sqrt(max(self.c - left, 0.0)))
+
+
+# -- models that commute with rotations about e₃: one block per order m (issue of modes the map misses)
+def commutes_with_rotations_about_e3(model) -> bool:
+    """Whether 𝓛 commutes with every rotation about e₃, read off the model exactly (docs/maths.md §9.5).
+
+    With J the generator of those rotations (JΠ = e₃ × Π), 𝓛 commutes with them when the drift
+    ω(Π) = w0 + W1Π + W2(Π, Π) is equivariant, Jω(Π) = Dω(Π)JΠ, and JS = SJ for the noise
+    covariance S (the proof of :func:`~fokker_planck.operators.parity_symmetries` with R = e^{tJ},
+    differentiated at t = 0).  J has integer entries, so the conditions are sums of ±coefficients,
+    tested in exact rational arithmetic: never claimed on round-off.  A non-quadratic h: False.
+    """
+    from fractions import Fraction
+
+    poly = model.omega_polynomial()
+    if poly is None:
+        return False
+    w0, W1, W2 = ([[Fraction(x) for x in np.ravel(a)]] for a in poly)
+    w0, W1, W2 = w0[0], np.array(W1[0], dtype=object).reshape(3, 3), np.array(W2[0], dtype=object).reshape(3, 3, 3)
+    S = np.array([Fraction(x) for x in np.ravel(model.noise.covariance)], dtype=object).reshape(3, 3)
+    J = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 0]], dtype=object)
+    Q = (W2 + W2.transpose(0, 2, 1)) / 2  # the symmetric part: the quadratic form that ω has
+    lin = J.dot(W1) - W1.dot(J)
+    quad = np.einsum("jk,kab->jab", J, Q) - np.einsum("jab,ac->jcb", Q, J) - np.einsum("jab,bc->jac", Q, J)
+    quad = quad + quad.transpose(0, 2, 1)
+    return (all(x == 0 for x in J.dot(np.array(w0, dtype=object))) and all(x == 0 for x in lin.ravel())
+            and all(x == 0 for x in quad.ravel()) and all(x == 0 for x in (J.dot(S) - S.dot(J)).ravel()))
+
+
+#: dense eigensolves of the order blocks are used while the work Σ size³ stays below this
+ORDER_BLOCK_WORK = 4e9
+
+
+def _select_orders(operator, Gp, k: int):
+    """The k eigenpairs of 𝓛' of largest real part for a model that commutes with rotations about e₃, or
+    None when the dense work is too large (docs/maths.md §9.5).
+
+    𝓛' is block diagonal over the order m (the rotations act on (cos mφ, sin mφ) by rotation; cross entries
+    are round-off and dropped).  The blocks are taken by decreasing Bendixson bound λ_max((B + Bᵀ)/2) ≥ Re λ of
+    every eigenvalue of block B, each solved densely (LAPACK), until the bound of the next block is below the
+    k-th real part found: no eigenvalue that is left out can be slower.
+    """
+    m = SpectralLayout(operator.lmax).arrays[1][1:]
+    blocks = [np.flatnonzero(m == j) for j in range(operator.lmax + 1)]
+    if sum(float(b.size) ** 3 for b in blocks) > ORDER_BLOCK_WORK:
+        return None
+    subs = [Gp[b][:, b].toarray() for b in blocks]
+    bounds = np.array([float(np.linalg.eigvalsh(0.5 * (B + B.T))[-1]) for B in subs])
+    vals, vecs = [], []
+    n = Gp.shape[0]
+    for j in np.argsort(-bounds):
+        if len(vals) >= k and bounds[j] < np.sort(np.real(vals))[-k]:
+            break
+        lam, V = sla.eig(subs[j])
+        for i in range(lam.size):
+            v = np.zeros(n, complex)
+            v[blocks[j]] = V[:, i]
+            vals.append(lam[i])
+            vecs.append(v)
+    vals = np.array(vals)
+    pick = _slowest(vals, k)
+    return vals[pick], np.array(vecs).T[:, pick], len({int(i) for i in range(len(blocks)) if bounds[i] >= np.sort(np.real(vals))[-k]})
 
 
 # -- precision-limited eigenvalues: the Dirichlet form in L²(π) -------------------------------
@@ -373,6 +511,7 @@ def _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, not
     if np.max(np.abs(lam[limited])) >= np.min(np.abs(np.delete(lam, limited)), initial=math.inf):
         notes.append("the precision-limited eigenvalues are not the smallest in modulus: no invariant subspace to refine them in")
         return lam, errors, refined, []
+    p = _cluster_size(operator, Gp, p, counter)
     W = _backward_subspace(operator, Gp, p, counter)
     if W is None:
         notes.append(f"the backward eigenvectors of the {p} slowest modes did not separate from the rest under inverse iteration")
@@ -384,14 +523,37 @@ def _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, not
         values.append(_pencil(operator, W, beta, extra))
     ref, fine = values[0], values[1]
     disagreement = np.abs(fine - ref) / np.abs(fine)
-    for j, i in enumerate(limited):
+    for i in limited:  # the pencil's eigenvalue nearest each (a cluster of p ≥ limited.size: degenerate slow modes)
+        j = int(np.argmin(np.abs(fine - lam[i])))
         lam[i] = fine[j]
         errors[i] = max(float(disagreement[j]), 1e-14)
         refined[i] = True
     for j in range(p):
         w = np.concatenate([[0.0], W[:, j]])
-        extra_res.append(check_resolution(w, L, tol=_tail_tolerance(lam[limited[j]], tol, gnorm), what=f"backward eigenfunction {j + 1}"))
+        extra_res.append(check_resolution(w, L, tol=_tail_tolerance(fine[j], tol, gnorm), what=f"backward eigenfunction {j + 1}"))
     return lam, errors, refined, extra_res
+
+
+#: the slow cluster ends at the first Ritz value this many times larger in modulus than the one before
+CLUSTER_GAP = 10.0
+
+
+def _cluster_size(operator, Gp, p: int, counter: dict) -> int:
+    """The number p' ≥ p of slowest modes that block inverse iteration separates quickly from the rest:
+    up to the first gap |λ_j+1| ≥ :data:`CLUSTER_GAP` |λ_j|, j ≥ p (degenerate or near slow modes, such as
+    a cubic magnet's triplet and doublet of inter-well modes, go together)."""
+    n = Gp.shape[0]
+    q = min(n - 2, p + 8)
+    lu = _factor(Gp, operator)
+    Q = np.linalg.qr(np.random.default_rng(20240614).standard_normal((n, q)))[0]
+    for _ in range(6):
+        Q = np.linalg.qr(np.column_stack([lu.solve(np.ascontiguousarray(Q[:, j]), trans="T") for j in range(q)]))[0]
+        counter["solves"] += q
+    mu = np.sort(np.abs(sla.eigvals(Q.T @ (Gp.T @ Q))))
+    for j in range(p - 1, q - 1):
+        if mu[j + 1] >= CLUSTER_GAP * mu[j]:
+            return j + 1
+    return p
 
 
 def _backward_subspace(operator, Gp, p: int, counter: dict, max_iter: int = 60) -> np.ndarray | None:
