@@ -137,7 +137,7 @@ _PAD = 3
 
 
 @lru_cache(maxsize=8)
-def _band_tables(K: int) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _band_tables(K: int, dtype=float) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Closed-form matrix elements of the band operators of the complex basis Y_lm, degree ≤ K.
 
     An operator O with O Y_lm = Σ_(δl,δm) c_(δl,δm)(l, m) Y_{l+δl, m+δm} is stored as bands
@@ -153,21 +153,22 @@ def _band_tables(K: int) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.n
     and J± (module docstring), m (L₃ = i m) and 1.  Returns (ν, J₊, J₋, m, 1): ν maps 0, 1, 2
     (ν₊, ν₋, ν₃) to its two bands, the others are one band each (δl = 0, δm = ±1, 0, 0).
     Only the orders m ≥ -3 are kept: the real basis reads the rows m' ≥ 0 (:func:`_bands_to_real`).
+    ``dtype``: the real type of the tables (np.longdouble for the residuals of :mod:`fokker_planck.steady`).
     """
     P = _PAD
-    l = np.arange(-P, K + 1 + P, dtype=float)[:, None]
-    m = np.arange(-2 * P, K + 1 + P, dtype=float)[None, :]
-    one = ((np.abs(m) <= l) & (l <= K)).astype(float)
+    l = np.arange(-P, K + 1 + P, dtype=dtype)[:, None]
+    m = np.arange(-2 * P, K + 1 + P, dtype=dtype)[None, :]
+    one = ((np.abs(m) <= l) & (l <= K)).astype(dtype)
     up = np.abs((2 * l + 1) * (2 * l + 3))  # (nonzero for integer l)
     dn = np.abs((2 * l - 1) * (2 * l + 1))
     lpm, lmm = l + m, l - m
     # all eight tables at once: sign · one · √(max(num, 0)/den), den > 0 (outside the valid (l, m) masked by 0)
-    num = np.empty((8,) + one.shape)
+    num = np.empty((8,) + one.shape, dtype=dtype)
     for i, v in enumerate(((lpm + 1) * (lpm + 2), lmm * (lmm - 1), (lmm + 1) * (lmm + 2), lpm * (lpm - 1),
                            (l + 1) ** 2 - m * m, l * l - m * m, lmm * (lpm + 1), lpm * (lmm + 1))):
         num[i] = v
     den = np.concatenate([up, dn, up, dn, up, dn, np.ones_like(up), np.ones_like(up)], axis=1).T[:, :, None]  # (8, l, 1)
-    sign = np.array([-1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0])[:, None, None]
+    sign = np.array([-1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0], dtype=dtype)[:, None, None]
     t = (sign * one) * np.sqrt(np.maximum(num, 0.0, out=num) / den)
     t.flags.writeable = False
     nu = {0: {(1, 1): t[0], (-1, 1): t[1]}, 1: {(1, -1): t[2], (-1, -1): t[3]}, 2: {(1, 0): t[4], (-1, 0): t[5]}}
@@ -244,7 +245,7 @@ def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1) -> tuple[np
     dl = np.array([k[0] for k in keys], dtype=np.int64)
     dm = np.array([k[1] for k in keys], dtype=np.int64)
     mo = _source_orders(K, step)  # the order of each column of the grid
-    V = np.empty((len(keys), L + 1, mo.size), dtype=complex)
+    V = np.empty((len(keys), L + 1, mo.size), dtype=np.result_type(complex, *(b.dtype for b in bands.values())))
     m0 = int(mo[0])
     for q, key in enumerate(keys):  # with the targets out of range (l' > lmax, m' < 0) zeroed
         V[q] = bands[key]
@@ -260,11 +261,12 @@ def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1) -> tuple[np
     m_src = mo[j]
     l_dst, m_dst = l_src + dl[q], m_src + dm[q]
     # the factors by order (source)
+    sqrt2 = np.sqrt(V.real.dtype.type(2))  # (in the bands' precision)
     par = np.where(mo % 2 == 0, 1.0, -1.0)
-    g = np.where(mo == 0, 1.0, 1.0 / SQRT2)
+    g = np.where(mo == 0, 1.0, 1.0 / sqrt2)
     sg = (np.where(mo >= 0, 1.0, par) * g)[j]
     tg = (np.where(mo > 0, -1.0, par) * g)[j]
-    f = np.where(m_dst == 0, 1.0, SQRT2)
+    f = np.where(m_dst == 0, 1.0, sqrt2)
     IC, IS = _real_index_tables(L)
     dst, src = l_dst * (L + 1) + m_dst, l_src * (L + 1) + np.abs(m_src)
     rc, cc = IC[dst], IC[src]
@@ -274,7 +276,7 @@ def _bands_to_entries(bands: dict, K: int, lmax: int, step: int = 1) -> tuple[np
     cs, sc, ss, cc_ = src_s & rb, dst_s & rb, src_s & dst_s & ra, ra
     rows = np.concatenate([rc[cc_], rc[cs], IS[dst[sc]], IS[dst[ss]]])
     cols = np.concatenate([cc[cc_], IS[src[cs]], cc[sc], IS[src[ss]]])
-    vals = np.concatenate([(f * sg * a)[cc_], (-f * tg * b)[cs], (-SQRT2 * sg * b)[sc], (-SQRT2 * tg * a)[ss]])
+    vals = np.concatenate([(f * sg * a)[cc_], (-f * tg * b)[cs], (-sqrt2 * sg * b)[sc], (-sqrt2 * tg * a)[ss]])
     return rows, cols, vals
 
 
@@ -355,7 +357,8 @@ def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
     return b0, b1, b2
 
 
-def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray, step: int = 1) -> dict:
+def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, W2: np.ndarray, step: int = 1,
+                           dtype=float) -> dict:
     """The complex bands of -Σ_j L_j P M_{ω_j} P for ω_j = w0_j + c W1_ja n_a + c² W2_jab n_a n_b
     (P: degree ≤ lmax), exact, over the sources of :func:`_source_orders` (tables of degree lmax + 1).
 
@@ -368,7 +371,7 @@ def _quadratic_drift_bands(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray, 
     """
     L = int(lmax)
     K = L + 1
-    nu, jp, jm, mm, one = _band_tables(K)
+    nu, jp, jm, mm, one = _band_tables(K, dtype)
     b0, b1, b2 = _omega_ladder_coefficients(c, w0, W1, W2)
     nz0 = [z != 0 for z in b0]
     nz1 = [[z != 0 for z in row] for row in b1]
@@ -401,12 +404,12 @@ def _quadratic_drift_matrix(lmax: int, c: float, w0: np.ndarray, W1: np.ndarray,
     return _bands_to_real(_quadratic_drift_bands(lmax, c, w0, W1, W2), int(lmax) + 1, lmax)
 
 
-def _diffusion_bands(lmax: int, S: np.ndarray, step: int = 1) -> dict:
+def _diffusion_bands(lmax: int, S: np.ndarray, step: int = 1, dtype=float) -> dict:
     """The complex bands of ½ Σ_jk S_jk L_j L_k (degree ≤ lmax), from those of G_p G_q (L = VG,
     :data:`_GENERATORS_OF_LADDER`): ½ Σ_pq (VᵀSV)_pq G_p G_q (tables of degree lmax + 1)."""
     L = int(lmax)
     K = L + 1  # (the tables of the drift; G_p keeps the degree)
-    nu, jp, jm, mm, one = _band_tables(K)
+    nu, jp, jm, mm, one = _band_tables(K, dtype)
     V = _GENERATORS_OF_LADDER
     C = 0.5 * (V.T @ np.asarray(S, dtype=complex) @ V)
     G = [{(0, 1): jp}, {(0, -1): jm}, {(0, 0): mm}]
@@ -608,14 +611,17 @@ class FokkerPlanckOperator:
         block.flags.writeable = False
         return block
 
-    def block_entries(self, order: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def block_entries(self, order: np.ndarray, *, dtype=float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The entries of :attr:`matrix` between the basis functions ``order`` (distinct indices),
         as (rows, cols, vals) at their positions in ``order``, duplicates not summed, without
         assembling the rest.
 
         For a quadratic h the bands are converted for the columns of ``order`` only, over the even
         orders alone when every m in ``order`` is even (:func:`_bands_to_entries`); the values are
-        those of :attr:`matrix` to round-off (sums in another order, no pruning).
+        those of :attr:`matrix` to round-off (sums in another order, no pruning).  ``dtype``: the real
+        type of the values, np.longdouble for the extended-precision residuals of
+        :mod:`fokker_planck.steady` (the same formulas in that precision; a general h gives the
+        assembled matrix's values, float, whatever is asked: :attr:`extended_precision_entries`).
         """
         order = np.asarray(order, dtype=np.int64)
         position = np.full(self.size, -1, dtype=np.int64)
@@ -627,18 +633,26 @@ class FokkerPlanckOperator:
         else:
             step = 2 if not np.any(self.basis.m[order] % 2) else 1
             L = self.lmax
-            parts = [_bands_to_entries(_quadratic_drift_bands(L, self.model.radius, *poly, step=step), L + 1, L, step)]
+            drift = _quadratic_drift_bands(L, self.model.radius, *poly, step=step, dtype=dtype)
+            parts = [_bands_to_entries(drift, L + 1, L, step)]
             sigma = self.model.noise.isotropic_sigma
             if sigma is None:
-                parts.append(_bands_to_entries(_diffusion_bands(L, self.model.noise.covariance, step=step), L + 1, L, step))
+                diffusion = _diffusion_bands(L, self.model.noise.covariance, step=step, dtype=dtype)
+                parts.append(_bands_to_entries(diffusion, L + 1, L, step))
             else:
-                l = self.basis.l[order].astype(float)
+                l = self.basis.l[order].astype(dtype)
                 k = np.flatnonzero(l)
                 parts.append((order[k], order[k], -0.5 * sigma**2 * l[k] * (l[k] + 1)))
         rows, cols, vals = (np.concatenate(a) for a in zip(*parts))
         r, c = position[rows], position[cols]
         ok = (r >= 0) & (c >= 0)
         return r[ok], c[ok], vals[ok]
+
+    @property
+    def extended_precision_entries(self) -> bool:
+        """Whether :meth:`block_entries` computes its values in the dtype asked for (a quadratic h:
+        closed-form bands), rather than reading the double-precision :attr:`matrix`."""
+        return self.omega_poly is not None
 
     @cached_property
     def _gens(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:

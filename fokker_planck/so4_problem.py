@@ -14,7 +14,7 @@ orthonormal real basis of degree l):
 X the (n, n) matrix form of the coefficients.
 
 ``lmax="auto"`` solves at :data:`AUTO_START` and raises the degree by :data:`AUTO_STEP` while the
-steady state is not converged for resolution reasons (tails or truncation estimate above tol),
+steady state is not converged for resolution reasons (its truncation error estimate above tol),
 up to what the memory holds.
 """
 
@@ -89,7 +89,7 @@ class SO4Problem:
             op = SO4Operator(self.model, lmax=L)
             r = so4_steady_state(op, tol=self.tol)
             tries.append({"lmax": L, "tails": list(r.tails), "truncation_error": r.truncation_error})
-            resolved = max(r.tails) <= self.tol and r.truncation_error is not None and r.truncation_error <= self.tol
+            resolved = r.truncation_error is not None and r.truncation_error <= self.tol  # (the verdict's test: so4_steady_state)
             if resolved:
                 self._steady = r
                 return op, tries

@@ -275,8 +275,9 @@ class SO4SteadyStateResult:
     L²(dA₊dA₋) when ``model.gibbs_beta`` is known (Gibbs coefficients by quadrature at lmax + 4),
     ``max_error_vs_exact`` the same in the max norm on the product grid relative to max P_Gibbs;
     ``min_over_max`` = min P / max P on the product grid.  ``converged``: the Krylov solve met its
-    tolerance, residual, both tails and the truncation error are ≤ ``tolerance``, P is not negative
-    beyond it, and the law is unique (module docstring); otherwise ``message`` says which failed.
+    tolerance, the residual and the truncation error are ≤ ``tolerance`` (both tails too when the
+    truncation error is not estimated: they are the size of the top degrees, not an error), P is not
+    negative beyond it, and the law is unique (module docstring); otherwise ``message`` says which failed.
     """
 
     coefficients: np.ndarray = field(repr=False)
@@ -389,7 +390,11 @@ def so4_steady_state(operator: SO4Operator, *, tol: float = 1e-10, exact: bool =
         problems.append(f"GMRES did not reach its tolerance in {maxiter} cycles of {restart}")
     if not res <= tol:
         problems.append(f"residual {res:.3g} above tol {tol:g}")
-    for name, tl in zip(("+", "-"), tails):
+    # the tails are the size of the top degrees, not an error: with the truncation error estimated (the
+    # difference to the solve at lmax + 2, which holds the coefficients the truncation drops), that is the
+    # verdict's test (for the quadratic h of an SO(4) model the law's next nonzero degree is at most lmax + 2,
+    # which that solve holds); without it the tails are the only sign of resolution left
+    for name, tl in zip(("+", "-"), tails if trunc is None else ()):
         if not tl <= tol:
             problems.append(f"spectral tail {tl:.2g} > {tol:g} on the sphere S2_{name} (raise lmax)")
     if trunc is not None and not trunc <= tol:

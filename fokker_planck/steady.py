@@ -149,12 +149,95 @@ def random_signs(n: int, draws: int) -> np.ndarray:
 def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
     """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|;
     the signs: :func:`random_signs`."""
+    return _response(solve, (ROUNDING_FACTOR * np.finfo(float).eps) * ax, x, draws=draws)
+
+
+def _response(solve, size: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
+    """max over ``draws`` of ‖A⁻¹δ‖/‖x‖ for δ = s∘``size`` (signs s: :func:`random_signs`)."""
     if not draws:
         return 0.0
-    delta = (ROUNDING_FACTOR * np.finfo(float).eps) * random_signs(x.size, draws) * ax[:, None]
+    delta = random_signs(x.size, draws) * size[:, None]
     y = solve(delta)
     moved = np.sqrt((y * y).sum(axis=0))  # (np.linalg.norm(y, axis=0), without its Python layer)
     return float(moved.max() / _norm(x))  # (numpy's division: x = 0 gives inf or nan, as np.linalg.norm did, not an exception)
+
+
+#: the unit round-off of the extended precision of the refinement (2⁻⁶⁴ for x86-64's 80-bit long double; where
+#: long double is double, refinement cannot go below double precision and its estimate says so)
+EXTENDED_EPS = float(np.finfo(np.longdouble).eps)
+#: at most this many steps of iterative refinement
+REFINEMENT_STEPS = 10
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """The outcome of :func:`refine`: ``x`` (the refined solution, double), ``steps`` taken, ``correction``
+    ‖d‖/‖x‖ of the last correction (the error of the iterate it was computed from: :func:`refine`),
+    ``entries`` the estimated error from the precision of the matrix entries, ``error`` the sum of both
+    and of the final rounding to double (the precision part of the error estimate), ``contracted``:
+    whether the first correction was accepted and the corrections then decreased (the LU contracts:
+    rounding sensitivity ≲ ½); they stop at the floor that the extended precision's residuals and
+    entries leave, about s·u_ext/ε."""
+
+    x: np.ndarray
+    steps: int
+    correction: float
+    entries: float
+    error: float
+    contracted: bool
+
+
+def refine(lu, A: sp.csr_matrix, b: np.ndarray, x: np.ndarray, *, exact_entries: sp.csr_matrix | None,
+           sensitivity: float) -> Refinement:
+    """Iterative refinement of A x = b with residuals in extended precision (docs/maths.md §9.2).
+
+    ``A`` (double, the matrix ``lu`` factors), ``exact_entries``: A's entries computed in long double
+    (the same formulas, :meth:`FokkerPlanckOperator.block_entries`) or None when only the double
+    values exist.  Each step computes r = b - A_ext x in long double with x kept in long double and
+    adds d = LU⁻¹ r.  The LU contracts the error by about the rounding sensitivity s per step (the
+    error of d as an approximation of A⁻¹ r), so while s < ½ the iterates converge to the solution of
+    A_ext x = b, and ‖d‖ estimates the error of the iterate it corrects.
+
+    The error left is then that of the entries themselves: A_ext - A_exact.  The long-double
+    assembly performs the double assembly's operations at the unit u_ext instead of ε, so its
+    entry errors are those of the double assembly, E = A - A_ext (known to u_ext), scaled by
+    u_ext/ε; their effect on x is estimated as in :func:`rounding_sensitivity`, with
+    δ = (u_ext/ε) s∘(|E||x|) (row sums of |E||x|, which bound Σ_j E_ij x_j whatever its signs).
+    Without long-double entries the entries are known to double precision only: that part is
+    the rounding sensitivity s itself (16 ε |A||x|, as for the LU's own backward error).
+    """
+    ld = np.longdouble
+    Al = A.astype(ld) if exact_entries is None else exact_entries
+    bl = b.astype(ld)
+    xl = x.astype(ld)
+    nx = _norm(x)
+    steps, last, first = 0, math.inf, math.inf
+    while steps < REFINEMENT_STEPS:
+        r = bl - Al @ xl
+        d = lu.solve(np.asarray(r, dtype=float))
+        nu = _norm(d) / nx
+        if not math.isfinite(nu) or nu > 0.5 * last:
+            last = nu  # (the error estimate of the current iterate)
+            break  # no contraction: the LU's solves are too inaccurate (s ≳ ½), or the corrections are at round-off
+        xl += d
+        steps += 1
+        first = nu if steps == 1 else first
+        last = nu
+        if nu <= 4.0 * EXTENDED_EPS:
+            break
+    contracted = steps >= 2 and last <= 0.5 * first or last <= 64.0 * EXTENDED_EPS
+    xr = np.asarray(xl, dtype=float)
+    if exact_entries is None:
+        entries = sensitivity
+    else:
+        E = abs(A.astype(ld) - exact_entries)
+        size = np.asarray(E @ np.abs(xl), dtype=float) * (EXTENDED_EPS / np.finfo(float).eps)
+        entries = _response(lu.solve, size, xr)
+    eps = float(np.finfo(float).eps)
+    error = last + entries + eps
+    # without contraction the iterates are no better than the LU's own solve: its sensitivity bounds them too
+    return Refinement(x=xr, steps=steps, correction=last, entries=entries,
+                      error=error if contracted else max(error, sensitivity), contracted=contracted)
 
 
 #: degrees above lmax that the truncation-error estimate brings in
@@ -274,7 +357,8 @@ class _System:
     ``lu``: the factor of A = 𝓛 + e₀e₀ᵀ on them (``solve``); ``A``: A as a sparse matrix where it
     exists (the full system); ``abs_times(v)``: |A| v; ``residual(x)``: ‖𝓛x‖ over the working
     coordinates (x on them); ``truncation(x, solve)``: :func:`truncation_error`; ``nnz`` and
-    ``lu_nnz``: the stored entries of 𝓛 among the working coordinates and of the factors."""
+    ``lu_nnz``: the stored entries of 𝓛 among the working coordinates and of the factors;
+    ``csr()``: A (the matrix factored) as a csr matrix, for :func:`refine`."""
 
     index: np.ndarray
     sub: np.ndarray
@@ -285,6 +369,7 @@ class _System:
     truncation: object
     nnz: int
     lu_nnz: int
+    csr: object
 
 
 def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _System:
@@ -325,7 +410,7 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
     return _System(index=np.arange(n), sub=kept, lu=lu, A=A, abs_times=lambda v: abs(A) @ v, residual=residual,
                    truncation=lambda x, solve: truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve),
-                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz))
+                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz), csr=lambda: sp.csr_matrix(A))
 
 
 class _Entries:
@@ -492,7 +577,40 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
         return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve)
 
     return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: _norm(Gll @ x),
-                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz)
+                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz,
+                   csr=lambda: sp.csr_matrix((A.vals, (A.rows, A.cols)), shape=A.shape))
+
+
+#: refine when the rounding sensitivity of the plain LU solve exceeds this fraction of the tolerance
+REFINE_ABOVE = 0.1
+_EXTENDED_NAME = "double" if EXTENDED_EPS >= np.finfo(float).eps else f"long-double (unit {EXTENDED_EPS:.2g})"
+
+
+def _extended_entries(operator: FokkerPlanckOperator, system: _System) -> sp.csr_matrix | None:
+    """A = 𝓛 + e₀e₀ᵀ on the factored unknowns with entries in long double
+    (:meth:`FokkerPlanckOperator.block_entries`), or None when only double values exist (a general h)
+    or long double is double."""
+    if not operator.extended_precision_entries or EXTENDED_EPS >= np.finfo(float).eps:
+        return None
+    r, c, v = operator.block_entries(system.index[system.sub], dtype=np.longdouble)
+    m = system.sub.size
+    return sp.csr_matrix((np.concatenate([v, [np.longdouble(1)]]), (np.concatenate([r, [0]]), np.concatenate([c, [0]]))),
+                         shape=(m, m), dtype=np.longdouble)
+
+
+def _precision_message(sensitivity: float, refined: Refinement | None, rtol: float) -> str:
+    """Why the precision part of the error estimate exceeds ``rtol``."""
+    head = (f"ill-conditioned: rounding errors of double precision move the LU solution by {sensitivity:.2g} (relative; metastable "
+            "states: the relaxation between wells is too slow for the arithmetic to fix their populations)")
+    if refined is None:
+        return head
+    if not refined.contracted:
+        return (head + f"; iterative refinement with {_EXTENDED_NAME} residuals did not contract (last correction "
+                f"{refined.correction:.2g}): the generator's condition number is beyond 1/eps of double precision, so its "
+                f"LU cannot reach rtol; the error is estimated at {refined.error:.2g}: lower the barrier, or accept a looser rtol")
+    return (head + f"; {refined.steps} step(s) of refinement with {_EXTENDED_NAME} residuals and entries reach an error "
+            f"estimated at {refined.error:.2g} (of it {refined.entries:.2g} from the precision of the matrix entries), the floor "
+            f"that this precision leaves (about the sensitivity times its unit / eps), above rtol {rtol:g}: accept a looser rtol")
 
 
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
@@ -523,6 +641,13 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         raise SolverError(_singular_message(operator))
     if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, system.A):
         raise SolverError(_singular_message(operator))
+    sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
+    precision, steps, refined = sensitivity, 0, None
+    if sensitivity > REFINE_ABOVE * rtol:  # the LU's rounding could matter: refine (docs/maths.md §9.2)
+        refined = refine(lu, system.csr(), rhs, xw[sub], exact_entries=_extended_entries(operator, system),
+                         sensitivity=sensitivity)
+        xw[sub] = refined.x
+        precision, steps = refined.error, refined.steps
     x = np.zeros(n)
     x[system.index] = xw
     res = system.residual(xw) / _norm(xw)  # ‖𝓛P‖/‖P‖ in L²(dA)
@@ -539,17 +664,16 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         Pe = exact(basis.points)
         err = float(np.abs(P - Pe).max() / np.abs(Pe).max())
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
-    sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
+    estimate = truncation + precision
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
     if not truncation <= rtol:
         problems.append(f"truncation error estimated at {truncation:.2g} > {rtol:g} (the degrees above lmax {L} still feed back; raise lmax or use lmax = \"auto\")")
-    if not sensitivity <= rtol:
-        problems.append(
-            f"ill-conditioned: rounding errors of the size of the arithmetic's move the solution by {sensitivity:.2g} (relative), "
-            "more than the tolerance (metastable states: the relaxation between wells is too slow for double precision to fix their populations)"
-        )
+    if not precision <= rtol:
+        problems.append(_precision_message(sensitivity, refined, rtol))
+    elif not estimate <= rtol:
+        problems.append(f"estimated error {estimate:.2g} (truncation {truncation:.2g} + precision {precision:.2g}) > {rtol:g}")
     if not resolution.resolved:
         problems.append(resolution.message)
     if err is not None and not err <= EXACT_LAW_SLACK * rtol:
@@ -571,8 +695,10 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         tolerance=rtol,
         wall_time_s=wall,
         counters={"unknowns": operator.size, "factored_unknowns": int(sub.size), "matrix_nnz": system.nnz,
-                  "lu_nnz": system.lu_nnz, "rounding_sensitivity": sensitivity, "truncation_error": truncation},
-        message="sparse LU of the generator with the mass constraint; "
-        + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, truncation error {truncation:.2g} and rounding sensitivity {sensitivity:.2g} within {rtol:g}"
-           if converged else "; ".join(problems)),
+                  "lu_nnz": system.lu_nnz, "rounding_sensitivity": sensitivity, "truncation_error": truncation,
+                  "precision_error": precision, "refinement_steps": steps, "error_estimate": estimate},
+        message="sparse LU of the generator with the mass constraint"
+        + (f" and {steps} step(s) of refinement with {_EXTENDED_NAME} residuals" if refined is not None else "") + "; "
+        + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, estimated error {estimate:.2g} (truncation {truncation:.2g}, "
+           f"precision {precision:.2g}) within {rtol:g}" if converged else "; ".join(problems)),
     )

@@ -182,6 +182,18 @@ def test_steady_state_converges_exponentially_to_gibbs():
     assert np.all(np.diff(np.log(errs)) < -2.0)
 
 
+def test_steady_state_verdict_tests_its_error_not_the_size_of_its_top_degrees():
+    """At lmax 8 the Gibbs law's top four degrees carry 4e-5 of its norm while the steady state is right
+    to ~4e-9 (its truncation error, from the solve at lmax 10, says so): at tol 1e-6 it is converged
+    (it was not, on the tail); at tol 1e-10 it is not, on that estimate."""
+    op = SO4Operator(casimir_model(sigma=0.5, theta=0.5), lmax=8)
+    r = so4_steady_state(op, tol=1e-6)
+    assert max(r.tails) > 10 * 1e-6 and r.converged, r.message
+    assert r.error_vs_exact <= 1e-6 and r.truncation_error >= 0.5 * r.error_vs_exact
+    fine = so4_steady_state(op, tol=1e-10)
+    assert not fine.converged and "truncation error" in fine.message
+
+
 @pytest.mark.parametrize("make", [casimir_model, matched_model])
 def test_steady_state_is_the_gibbs_law(make):
     m = make()

@@ -51,17 +51,20 @@ def test_a_law_with_gaps_in_its_degrees_is_not_called_resolved():
 def test_ill_conditioned_high_barrier_steady_state_is_not_converged():
     """A 40 kT magnet with a small field breaking the symmetry of the wells: the direct solve's
     well populations were off by 16 % and 11 %, reported converged.  Rounding-size perturbations
-    of the system (statistical condition estimation) show it; with symmetric wells (no field)
-    the slow mode is decoupled and the solve is exact, and stays converged."""
-    for K, b, converged in ((20.0, 0.1, False), (10.0, 0.1, False), (20.0, 0.0, True)):
+    of the system (statistical condition estimation) show it, and refinement cannot help (the LU
+    does not contract); with symmetric wells (no field) the slow mode is decoupled and the solve is
+    exact, and stays converged.  At 20 kT (K = 10) refinement with long-double residuals and entries
+    makes the solve right to ~1e-12, and it is certified so (it was NOT CONVERGED on its rounding
+    sensitivity, 3e-10 > rtol)."""
+    for K, b, converged in ((20.0, 0.1, False), (10.0, 0.1, True), (20.0, 0.0, True)):
         p = fp.FokkerPlanckProblem(magnet(K, field=(0.0, 0.0, b)), lmax=96)
         r = p.steady_state()
         assert r.converged == converged, (K, b, r.error_vs_exact, r.message)
         if not converged:
             assert r.error_vs_exact > 1e-10 and "ill-conditioned" in r.message
-            assert r.counters["rounding_sensitivity"] >= r.error_vs_exact  # the estimate is conservative
+            assert r.counters["precision_error"] >= r.error_vs_exact  # the estimate is conservative
         else:
-            assert r.error_vs_exact < 1e-12
+            assert r.error_vs_exact < 1e-11 and r.counters["error_estimate"] <= p.tol
 
 
 def test_under_resolved_steady_state_is_not_converged():
