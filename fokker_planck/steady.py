@@ -303,8 +303,45 @@ def _symmetry_labels(l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np
     return (*parity_labels(l, m, part), m)
 
 
-def _block_of(labels, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | None:
-    """Where every label that the entries (rows, cols) respect equals that of index 0; None if everywhere."""
+#: the generator of the rotations about e₃ (R(φ) = exp(φJ))
+_J3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+def axially_symmetric(model, poly) -> bool:
+    """Whether 𝓛 commutes with every rotation about e₃, read off the model exactly (as
+    :func:`fokker_planck.operators.parity_symmetries` for the π-rotations): then the Galerkin matrix
+    couples only equal orders m (a rotation by φ multiplies the pair (cos mφ', sin mφ') by a
+    rotation of angle mφ, and distinct m are distinct characters of the circle group).
+
+    By the proof of :func:`~fokker_planck.operators.parity_symmetries`, 𝓛 commutes with R(φ) = exp(φJ) for all φ when ω is
+    equivariant and S is invariant; differentiating at φ = 0, with ω_j = w0_j + W1_ja Π_a +
+    W2_jab Π_a Π_b: J w0 = 0, [J, W1] = 0, [J, S] = 0 and the symmetrised part in (a, b) of
+    J_jk W2_kab + J_ac W2_jcb + J_bc W2_jac vanishes.  J has entries 0 and ±1, so each is a
+    sum of at most six of the coefficients with signs, tested == 0: a false "no" only costs
+    speed; a sum that rounds to 0 although its terms differ is a model whose asymmetry is below
+    the coefficients' own rounding (treated as exact, a perturbation of ω of relative size ε, not
+    of the matrix entries).  ``poly``: :meth:`Model.omega_polynomial`; None (a non-quadratic h): False."""
+    if poly is None:
+        return False
+    w0, W1, W2 = (np.asarray(a, dtype=float) for a in poly)
+    S = model.noise.covariance
+    J = _J3
+    d2 = np.einsum("jk,kab->jab", J, W2) + np.einsum("ac,jcb->jab", J, W2) + np.einsum("bc,jac->jab", J, W2)
+    return bool(not np.any(J @ w0) and not np.any(J @ W1 - W1 @ J) and not np.any(J @ S - S @ J)
+                and not np.any(d2 + d2.transpose(0, 2, 1)))
+
+
+#: couplings below this many units of round-off, times the largest entry and the entries per row, are taken to be
+#: the round-off of the assembly of a general h when symmetry labels are read off the matrix (:func:`_respected`)
+LABEL_ROUNDOFF_UNITS = 1e3
+
+
+def _block_of(labels, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray | None = None) -> np.ndarray | None:
+    """Where every label that the entries (rows, cols) respect equals that of index 0; None if everywhere.
+    With ``vals``, entries at round-off (:func:`_respected`) do not count."""
+    if vals is not None:
+        big = np.abs(vals) > _roundoff_level(rows, vals)
+        rows, cols = rows[big], cols[big]
     keep = np.ones(labels[0].size, dtype=bool)
     for label in labels:
         if np.array_equal(label[rows], label[cols]):
@@ -312,17 +349,36 @@ def _block_of(labels, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | None:
     return None if keep.all() else np.flatnonzero(keep)
 
 
+def _roundoff_level(rows: np.ndarray, vals: np.ndarray) -> float:
+    """:data:`LABEL_ROUNDOFF_UNITS` · k · ε · max |A| (k the most entries of a row).
+
+    Why it is safe.  Where the exact operator has a symmetry, an entry of the assembled matrix that
+    couples two labels is the rounding of a sum that is exactly 0: of at most k' products, each at
+    most max |A| · g in size (g the growth of the monomial products of a general h, a few units), so
+    it is below k' g ε max |A|, far below this level (k' ≤ k here, and 10³ covers g).  The level is
+    machine independent to a factor 1 ± 10⁻¹³ (ε and max |A|), so no round-off entry decides the
+    pattern.  A true coupling below it is dropped from the factored block, but not from the residual
+    ‖𝓛x‖, which is computed with every entry: were the dropped couplings to matter, the residual
+    would show it (they move the solution by at most ‖A⁻¹‖ times the same residual)."""
+    if not vals.size:
+        return 0.0
+    k = int(np.bincount(rows).max())
+    return LABEL_ROUNDOFF_UNITS * k * float(np.finfo(float).eps) * float(np.abs(vals).max())
+
+
 def symmetry_block(matrix: sp.csr_matrix, lmax: int) -> np.ndarray | None:
     """Indices of the block of B₀ when ``matrix`` respects one of the symmetry labels below, else None.
 
     Labels of the real basis function (l, m, part): its sign under the rotation by π about
     e₃ ((-1)^m), about e₁ ((-1)^(l+m+part)), about e₂ (the product), and its order m
-    (rotations about e₃).  A label is respected when every stored entry joins two equal
-    labels; the block is where every respected label equals that of B₀ (l = m = 0).
+    (rotations about e₃).  A label is respected when every stored entry above round-off
+    (:func:`_roundoff_level`, relative to the largest) joins two equal labels; the block is where
+    every respected label equals that of B₀ (l = m = 0).  (The solver reads the symmetries of a
+    quadratic h off the model instead: :func:`axially_symmetric`, :func:`~fokker_planck.operators.parity_symmetries`.)
     """
     G = sp.csr_matrix(matrix)
     rows = np.repeat(np.arange(G.shape[0]), np.diff(G.indptr))
-    return _block_of(_symmetry_labels(*SpectralLayout(lmax).arrays), rows, G.indices)
+    return _block_of(_symmetry_labels(*SpectralLayout(lmax).arrays), rows, G.indices, G.data)
 
 
 class _Coupling:
@@ -377,7 +433,7 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
 
     The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
     order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.  The
-    symmetry block of B₀ (:func:`symmetry_block`, from the stored entries) is factored when the
+    symmetry block of B₀ (of a general h: from the entries above round-off, :func:`_roundoff_level`) is factored when the
     noise has rank ≥ 2."""
     L = operator.lmax
     n, nK = operator.size, GK.shape[0]
@@ -392,8 +448,11 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     rl, cl = to_low[rows], to_low[cols]
     in_low = (rl >= 0) & (cl >= 0)
     block = None
-    if operator.model.noise.rank >= 2:
-        block = _block_of(_symmetry_labels(*SpectralLayout(L).arrays), rl[in_low], cl[in_low])
+    # a quadratic h on this path has no symmetry that the labels see (one about e₃, of any angle, includes
+    # the π-rotation, which would have taken the parity path); a general h's is read off the entries
+    # above round-off (_roundoff_level)
+    if operator.model.noise.rank >= 2 and operator.omega_poly is None:
+        block = _block_of(_symmetry_labels(*SpectralLayout(L).arrays), rl[in_low], cl[in_low], vals[in_low])
     kept = np.arange(n) if block is None else block
     position = np.full(nK, -1)
     position[lo[kept]] = np.arange(kept.size)
@@ -539,9 +598,9 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
 
     The block's basis functions are numbered degrees ≤ L first (both in increasing layout order),
     so its generator G_b (duplicates summed, round-off of cancellations dropped) has the blocks
-    [[G_ll, G_lh], [G_hl, G_hh]] and A = G_ll + e₀e₀ᵀ.  Within the block, the stored entries may
-    respect the order m too (a model symmetric about e₃): then only the block of B₀'s m is
-    factored (:func:`_block_of`).  The factors: :func:`_factor`."""
+    [[G_ll, G_lh], [G_hl, G_hh]] and A = G_ll + e₀e₀ᵀ.  When the model is symmetric about e₃
+    (:func:`axially_symmetric`) the block couples equal orders only, and only B₀'s order, m = 0,
+    is factored.  The factors: :func:`_factor`."""
     L = operator.lmax
     lK = ext.basis.l[block_K]
     low = lK <= L
@@ -551,10 +610,8 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     l, m, part = (a[:nl] for a in lab)
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
     Gll, Glh, Ghl, Ghh = _generator_blocks(ext, order, lab, nl)
-    # the labels of _symmetry_labels that can still cut the block: the parities it does not fix (those it fixes are constant on it), and m
-    fixed_all = all(ext.parity_respected)  # (then no parity label is free: none computed)
-    free = [] if fixed_all else [label for label, fixed in zip(parity_labels(l, m, part), ext.parity_respected) if not fixed]
-    sub = _block_of([*free, m], Gll.rows, Gll.cols)
+    # within the block, the order m when the model is symmetric about e₃ (read off the model, not the entries)
+    sub = np.flatnonzero(m == m[0]) if axially_symmetric(operator.model, operator.omega_poly) else None
     if sub is None:
         sub = np.arange(nl)
         r, c, v = Gll.rows, Gll.cols, Gll.vals

@@ -123,3 +123,31 @@ def test_steady_state_builds_no_grid():
     assert "_omega_grid" not in vars(p.operator), "the steady state built the ω grid"
     # the grid-free values are those of the planned synthesis
     assert r.min_density == pytest.approx(float(p.basis.synthesis(r.coefficients).min()), rel=1e-13)
+
+
+def test_symmetry_block_does_not_depend_on_round_off_entries():
+    """The block read off a matrix is the same when round-off-size couplings (1e-14 of the largest
+    entry, what an ulp of a fitting grid creates for a general h) join basis functions of different
+    symmetry labels: a pattern, and a block, must not depend on round-off."""
+    op = fp.FokkerPlanckOperator(MODELS["paper"], lmax=16)
+    G = op.matrix.tocsr()
+    clean = symmetry_block(G, 16)
+    l, m, part = SpectralLayout(16).arrays
+    odd = np.flatnonzero(m % 2 == 1)[:20]
+    noise = sp.csr_matrix((1e-14 * abs(G).max() * np.ones(odd.size), (odd, np.zeros(odd.size, dtype=int) + 4)), shape=G.shape)
+    assert clean is not None and np.array_equal(symmetry_block(G + noise, 16), clean)
+
+
+def test_axial_symmetry_is_read_off_the_model():
+    from fokker_planck.steady import axially_symmetric
+
+    def model(inertia, field=(0.0, 0.0, 0.0), noise=None):
+        h = fp.rigid_body(inertia) if field is None else fp.QuadraticHamiltonian(matrix=np.diag(1.0 / np.asarray(inertia)), field=field)
+        return fp.Model(hamiltonian=h, noise=noise or fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.3))
+
+    for m, want in ((model([1.0, 1.0, 2.0]), True), (model([1.0, 1.5, 2.0]), False),
+                    (model([1.0, 1.0, 2.0], field=(0.0, 0.0, 0.3)), True), (model([1.0, 1.0, 2.0], field=(0.1, 0.0, 0.3)), False),
+                    (model([1.0, 1.0, 2.0], noise=fp.Noise(vectors=[[0.5, 0, 0], [0, 0.4, 0], [0, 0, 0.5]])), False)):
+        assert axially_symmetric(m, m.omega_polynomial()) == want
+    r = fp.steady_state(fp.FokkerPlanckOperator(model([1.0, 1.0, 2.0], field=(0.0, 0.0, 0.3)), lmax=12))
+    assert r.counters["factored_unknowns"] == 13  # m = 0: l = 0 … 12
