@@ -18,13 +18,13 @@ has the block form
   < 2 the whole matrix is factored and its degeneracy reported.
 * The parity path: when the π-rotations that commute with 𝓛 can be read off the model
   (:func:`fokker_planck.operators.parity_symmetries`, a proof from the operator, exact tests on
-  ω's coefficients and S), the generator at degree L + 2 is assembled for the parity block of
+  ω's coefficients and S), the generator at degree L + 4 is assembled for the parity block of
   B₀ alone (:meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
   the full path's quantity, because the block's span V and its complement are both invariant
   (𝓛 commutes with the rotations, and so does the truncation to any degree):
   the solution lies in V (the right-hand side does, A maps V to V and the complement to
   itself, A is non-singular); the residual ‖𝓛x‖ has no component off V; in the truncation
-  estimate G_hl x, y = -G_hh⁻¹ G_hl x and G_lh y lie in the block at degree L + 2 (G_hh maps
+  estimate G_hl x, y = -G_hh⁻¹ G_hl x and G_lh y lie in the block at degree L + 4 (G_hh maps
   the block to itself; a singular G_hh on the complement alone does not enter y); the rounding
   perturbations δ are built on the pattern of |A||x| anyway, which lies in V.  The factor is
   LAPACK's band LU with partial pivoting when the block, ordered by (m, l, part), is narrow
@@ -241,13 +241,22 @@ def refine(lu, A: sp.csr_matrix, b: np.ndarray, x: np.ndarray, *, exact_entries:
 
 
 #: degrees above lmax that the truncation-error estimate brings in
-TRUNCATION_PROBE_DEGREES = 2
+TRUNCATION_PROBE_DEGREES = 4
 
 
-def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
-    """Estimate ‖x_{L+2} - x_L‖/‖x_L‖: one block Gauss–Seidel step towards the steady state at
-    two more degrees.  The degrees above L driven by x_L, y = -G_hh⁻¹ G_hl x, feed back into the
-    kept ones as δ = -𝓛_L⁻¹ G_lh y (``solve`` applies 𝓛_L⁻¹ with the mass row, which G_lh leaves 0).
+def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve, *, degrees: np.ndarray | None = None,
+                     lmax: int = 0) -> float:
+    """Estimate ‖x_∞ - x_L‖/‖x_L‖ from one block Gauss–Seidel step towards the steady state at
+    :data:`TRUNCATION_PROBE_DEGREES` = 4 more degrees.  The degrees above L driven by x_L,
+    y = -G_hh⁻¹ G_hl x, feed back into the kept ones as δ = -𝓛_L⁻¹ G_lh y (``solve`` applies 𝓛_L⁻¹
+    with the mass row, which G_lh leaves 0): e₄ = ‖(δ, y)‖/‖x‖ estimates ‖x_{L+4} - x_L‖/‖x_L‖.
+
+    The degrees beyond L + 4 add to it.  With spectral (geometric) convergence each pair of degrees
+    carries q times the previous one, q = ‖y₃₄‖/‖y₁₂‖ (y's parts of degree L + 3, L + 4 and L + 1,
+    L + 2; ``degrees``: the degree of each of y's coordinates, ``lmax`` = L), so the rest sums to
+    ‖y₃₄‖ q/(1 - q) (docs/calibration-steady.md: with two degrees and no rest the estimate was
+    0.8 of the truth where the coefficients decay slowly); q ≥ 1 (no decay yet) gives inf.
+    Without ``degrees``: e₄ alone.
 
     Where the drift is strong against the noise (high Péclet number), that feedback makes the
     truncation error far larger than the spectral tail of x itself (450× in a case found by
@@ -259,14 +268,19 @@ def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
         solve_hh = spla.splu(sp.csc_matrix(Ghh), permc_spec="COLAMD").solve
     except RuntimeError:
         return math.inf
-    return _truncation(solve_hh, Ghl, Glh, x, solve)
+    return _truncation(solve_hh, Ghl, Glh, x, solve, degrees, lmax)
 
 
-def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve) -> float:
+def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve, degrees: np.ndarray | None = None, lmax: int = 0) -> float:
     """:func:`truncation_error` from ``solve_hh`` (applies G_hh⁻¹)."""
     y = -solve_hh(Ghl @ x)
     delta = solve(-(Glh @ y))
-    est = math.sqrt(float((delta**2).sum() + (y**2).sum())) / _norm(x)
+    nx = _norm(x)
+    est = math.sqrt(float((delta**2).sum() + (y**2).sum())) / nx
+    if degrees is not None and est > 0:
+        near, far = _norm(y[degrees <= lmax + 2]), _norm(y[degrees > lmax + 2])
+        q = far / near if near > 0 else (0.0 if far == 0 else math.inf)
+        est = est + far / nx * q / (1.0 - q) if q < 1.0 else math.inf
     return est if math.isfinite(est) else math.inf
 
 
@@ -429,7 +443,7 @@ class _System:
 
 
 def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _System:
-    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree K = L + 2.
+    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree K = L + 4.
 
     The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
     order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.  The
@@ -468,7 +482,8 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     to_high[hi] = np.arange(hi.size)
     Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
     return _System(index=np.arange(n), sub=kept, lu=lu, A=A, abs_times=lambda v: abs(A) @ v, residual=residual,
-                   truncation=lambda x, solve: truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve),
+                   truncation=lambda x, solve: truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve,
+                                                                degrees=layout_K.arrays[0][hi], lmax=L),
                    nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz), csr=lambda: sp.csr_matrix(A))
 
 
@@ -594,7 +609,7 @@ class _SuperLUFactor:
 
 def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, block_K: np.ndarray) -> _System:
     """The system on the parity block of B₀ (:attr:`FokkerPlanckOperator.parity_block` of the
-    generator at degree L + 2, ``ext``), assembled for that block alone (module docstring).
+    generator at degree L + 4, ``ext``), assembled for that block alone (module docstring).
 
     The block's basis functions are numbered degrees ≤ L first (both in increasing layout order),
     so its generator G_b (duplicates summed, round-off of cancellations dropped) has the blocks
@@ -631,15 +646,18 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
         if nb == nl:
             return 0.0
         lu_hh = _factor(Ghh, *(a[nl:] for a in lab))
-        return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve)
+        return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve, lab[0][nl:], L)
 
     return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: _norm(Gll @ x),
                    truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz,
                    csr=lambda: sp.csr_matrix((A.vals, (A.rows, A.cols)), shape=A.shape))
 
 
-#: refine when the rounding sensitivity of the plain LU solve exceeds this fraction of the tolerance
+#: refine when the rounding sensitivity of the plain LU solve exceeds this fraction of the tolerance, or
+#: REFINE_FLOOR: below it the sensitivity (16 ε perturbations, ~100× the LU's own error) is itself the estimate,
+#: above it the refined estimate is the tighter one (docs/calibration-steady.md)
 REFINE_ABOVE = 0.1
+REFINE_FLOOR = 1e-12
 _EXTENDED_NAME = "double" if EXTENDED_EPS >= np.finfo(float).eps else f"long-double (unit {EXTENDED_EPS:.2g})"
 
 
@@ -682,7 +700,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     rtol = real("rtol", rtol, minimum=0.0, strict=True)
     t0 = time.perf_counter()
     basis = operator.basis
-    # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
+    # the generator at four more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
     # couples to the degrees that the truncation drops (the estimate of the truncation error below)
     L = operator.lmax
     ext = operator.extended(TRUNCATION_PROBE_DEGREES)
@@ -700,7 +718,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         raise SolverError(_singular_message(operator))
     sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
     precision, steps, refined = sensitivity, 0, None
-    if sensitivity > REFINE_ABOVE * rtol:  # the LU's rounding could matter: refine (docs/maths.md §9.2)
+    if sensitivity > min(REFINE_ABOVE * rtol, REFINE_FLOOR):  # the LU's rounding could matter: refine (docs/maths.md §9.2)
         refined = refine(lu, system.csr(), rhs, xw[sub], exact_entries=_extended_entries(operator, system),
                          sensitivity=sensitivity)
         xw[sub] = refined.x
@@ -729,7 +747,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         problems.append(f"truncation error estimated at {truncation:.2g} > {rtol:g} (the degrees above lmax {L} still feed back; raise lmax or use lmax = \"auto\")")
     if not precision <= rtol:
         problems.append(_precision_message(sensitivity, refined, rtol))
-    elif not estimate <= rtol:
+    elif truncation <= rtol and not estimate <= rtol:
         problems.append(f"estimated error {estimate:.2g} (truncation {truncation:.2g} + precision {precision:.2g}) > {rtol:g}")
     if not resolution.resolved:
         problems.append(resolution.message)

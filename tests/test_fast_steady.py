@@ -97,8 +97,8 @@ def test_block_solve_equals_the_full_solve(name, lmax):
     full = _full_solve(op)
     assert np.max(np.abs(r.coefficients - full)) <= 1e-14 * np.max(np.abs(full))
     # the checks: the residual is round-off, the truncation estimate the full path's
-    GK = op.extended(2).matrix
-    full_path = steady._full_system(op, GK, lmax + 2)
+    GK = op.extended(steady.TRUNCATION_PROBE_DEGREES).matrix
+    full_path = steady._full_system(op, GK, lmax + steady.TRUNCATION_PROBE_DEGREES)
     xw = r.coefficients[full_path.index]
     assert r.residual <= 64 * EPS * float(abs(op.matrix).max())
     t_full = full_path.truncation(xw, lambda v: _solve_sub(full_path, v))
@@ -117,7 +117,7 @@ def _solve_sub(system, v):
 def test_models_without_the_symmetry_take_the_full_path(name, monkeypatch):
     model, _ = MODELS[name]
     op = fp.FokkerPlanckOperator(model, lmax=12)
-    assert op.extended(2).parity_block is None
+    assert op.extended(steady.TRUNCATION_PROBE_DEGREES).parity_block is None
 
     def refuse(*args, **kwargs):
         raise AssertionError("the parity path was taken")
