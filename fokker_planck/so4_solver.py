@@ -270,8 +270,9 @@ class SO4SteadyStateResult:
     ``coefficients`` (size,) of P∞ on the :class:`~fokker_planck.product_basis.ProductBasis` of degree
     ≤ ``lmax`` per sphere (mass 1 against dA₊ dA₋); ``residual`` = ‖𝓛P∞‖/‖P∞‖ in L²(dA₊dA₋),
     recomputed from the returned coefficients; ``tails`` the spectral tails per sphere;
-    ``truncation_error`` = ‖P_{lmax+2} - P_lmax‖/‖P_lmax‖ (the steady state solved again at two more
-    degrees from this one, None when not asked); ``error_vs_exact`` = ‖P - P_Gibbs‖/‖P_Gibbs‖ in
+    ``truncation_error`` ≈ ‖P_∞ - P_lmax‖/‖P_lmax‖ (the steady state solved again at two more
+    degrees from this one, the rest summed as a geometric series: :func:`_truncation_sum`; None when
+    not asked); ``error_vs_exact`` = ‖P - P_Gibbs‖/‖P_Gibbs‖ in
     L²(dA₊dA₋) when ``model.gibbs_beta`` is known (Gibbs coefficients by quadrature at lmax + 4),
     ``max_error_vs_exact`` the same in the max norm on the product grid relative to max P_Gibbs;
     ``min_over_max`` = min P / max P on the product grid.  ``converged``: the Krylov solve met its
@@ -325,6 +326,17 @@ def _padded(x: np.ndarray, small: ProductBasis, big: ProductBasis) -> np.ndarray
     return out
 
 
+def _truncation_sum(basis: ProductBasis, xb: np.ndarray, L: int, e2: float) -> float:
+    """‖x_∞ - x_L‖/‖x_L‖ from e₂ = ‖x_{L+2} - x_L‖/‖x_L‖: the degrees beyond L + 2 summed as a geometric series,
+    e₂/(1 - q), with q the decay per two degrees of x_{L+2} on the slower sphere (degrees L + 1, L + 2 against
+    L - 1, L); q ≥ 1 (no decay yet) gives inf (docs/calibration-steady.md: e₂ alone was 0.97 of the truth)."""
+    q = 0.0
+    for d in basis.degree_norms(xb):
+        near, far = math.hypot(d[L - 1], d[L]), math.hypot(d[L + 1], d[L + 2])
+        q = max(q, far / near if near > 0 else (0.0 if far == 0 else math.inf))
+    return e2 / (1.0 - q) if q < 1.0 else math.inf
+
+
 def _solve_mass_one(operator: SO4Operator, red: _Reduced, *, atol_rel: float, restart: int, maxiter: int, x0=None):
     pb = operator.basis
     x00 = 1.0 / (4.0 * math.pi * (pb.radii[0] * pb.radii[1]) ** 2)
@@ -371,7 +383,8 @@ def so4_steady_state(operator: SO4Operator, *, tol: float = 1e-10, exact: bool =
         red_big = _Reduced(big)
         xb0 = _padded(x, pb, big.basis)
         xb, ok_b, it_b = _solve_mass_one(big, red_big, atol_rel=0.01 * tol, restart=restart, maxiter=maxiter, x0=xb0[1:])
-        trunc = float(np.linalg.norm(xb - xb0) / np.linalg.norm(x)) if ok_b else math.inf
+        e2 = float(np.linalg.norm(xb - xb0) / np.linalg.norm(x))
+        trunc = _truncation_sum(big.basis, xb, operator.lmax, e2) if ok_b else math.inf
         counters.update(truncation_gmres_iterations=it_b, truncation_preconditioner_setup_s=red_big.pre.setup_time_s)
     P = pb.grid_values(x)
     pmax = float(P.max())
