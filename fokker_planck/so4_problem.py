@@ -89,7 +89,8 @@ class SO4Problem:
             op = SO4Operator(self.model, lmax=L)
             r = so4_steady_state(op, tol=self.tol)
             tries.append({"lmax": L, "tails": list(r.tails), "truncation_error": r.truncation_error})
-            resolved = r.truncation_error is not None and r.truncation_error <= self.tol  # (the verdict's test: so4_steady_state)
+            # (the verdict's test of so4_steady_state)
+            resolved = r.truncation_error is not None and r.truncation_error <= self.tol
             if resolved:
                 self._steady = r
                 return op, tries

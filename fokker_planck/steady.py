@@ -187,8 +187,8 @@ class Refinement:
     contracted: bool
 
 
-def refine(lu, A: sp.csr_matrix, b: np.ndarray, x: np.ndarray, *, exact_entries: sp.csr_matrix | None,
-           sensitivity: float) -> Refinement:
+def refine(lu, A: sp.csr_matrix, b: np.ndarray, x: np.ndarray, *,
+           exact_entries: sp.csr_matrix | None, sensitivity: float) -> Refinement:
     """Iterative refinement of A x = b with residuals in extended precision (docs/maths.md §9.2).
 
     ``A`` (double, the matrix ``lu`` factors), ``exact_entries``: A's entries computed in long double
@@ -218,7 +218,7 @@ def refine(lu, A: sp.csr_matrix, b: np.ndarray, x: np.ndarray, *, exact_entries:
         nu = _norm(d) / nx
         if not math.isfinite(nu) or nu > 0.5 * last:
             last = nu  # (the error estimate of the current iterate)
-            break  # no contraction: the LU's solves are too inaccurate (s ≳ ½), or the corrections are at round-off
+            break  # no contraction: the LU's solves are too inaccurate (s ≳ ½), or d is round-off
         xl += d
         steps += 1
         first = nu if steps == 1 else first
@@ -244,8 +244,8 @@ def refine(lu, A: sp.csr_matrix, b: np.ndarray, x: np.ndarray, *, exact_entries:
 TRUNCATION_PROBE_DEGREES = 4
 
 
-def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve, *, degrees: np.ndarray | None = None,
-                     lmax: int = 0) -> float:
+def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve, *,
+                     degrees: np.ndarray | None = None, lmax: int = 0) -> float:
     """Estimate ‖x_∞ - x_L‖/‖x_L‖ from one block Gauss–Seidel step towards the steady state at
     :data:`TRUNCATION_PROBE_DEGREES` = 4 more degrees.  The degrees above L driven by x_L,
     y = -G_hh⁻¹ G_hl x, feed back into the kept ones as δ = -𝓛_L⁻¹ G_lh y (``solve`` applies 𝓛_L⁻¹
@@ -271,7 +271,8 @@ def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve, *, degree
     return _truncation(solve_hh, Ghl, Glh, x, solve, degrees, lmax)
 
 
-def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve, degrees: np.ndarray | None = None, lmax: int = 0) -> float:
+def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve, degrees: np.ndarray | None = None,
+                lmax: int = 0) -> float:
     """:func:`truncation_error` from ``solve_hh`` (applies G_hh⁻¹)."""
     y = -solve_hh(Ghl @ x)
     delta = solve(-(Glh @ y))
@@ -340,7 +341,8 @@ def axially_symmetric(model, poly) -> bool:
     w0, W1, W2 = (np.asarray(a, dtype=float) for a in poly)
     S = model.noise.covariance
     J = _J3
-    d2 = np.einsum("jk,kab->jab", J, W2) + np.einsum("ac,jcb->jab", J, W2) + np.einsum("bc,jac->jab", J, W2)
+    d2 = (np.einsum("jk,kab->jab", J, W2) + np.einsum("ac,jcb->jab", J, W2)
+          + np.einsum("bc,jac->jab", J, W2))
     return bool(not np.any(J @ w0) and not np.any(J @ W1 - W1 @ J) and not np.any(J @ S - S @ J)
                 and not np.any(d2 + d2.transpose(0, 2, 1)))
 
@@ -350,7 +352,8 @@ def axially_symmetric(model, poly) -> bool:
 LABEL_ROUNDOFF_UNITS = 1e3
 
 
-def _block_of(labels, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray | None = None) -> np.ndarray | None:
+def _block_of(labels, rows: np.ndarray, cols: np.ndarray,
+              vals: np.ndarray | None = None) -> np.ndarray | None:
     """Where every label that the entries (rows, cols) respect equals that of index 0; None if everywhere.
     With ``vals``, entries at round-off (:func:`_respected`) do not count."""
     if vals is not None:
@@ -466,7 +469,8 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     # the π-rotation, which would have taken the parity path); a general h's is read off the entries
     # above round-off (_roundoff_level)
     if operator.model.noise.rank >= 2 and operator.omega_poly is None:
-        block = _block_of(_symmetry_labels(*SpectralLayout(L).arrays), rl[in_low], cl[in_low], vals[in_low])
+        labels = _symmetry_labels(*SpectralLayout(L).arrays)
+        block = _block_of(labels, rl[in_low], cl[in_low], vals[in_low])
     kept = np.arange(n) if block is None else block
     position = np.full(nK, -1)
     position[lo[kept]] = np.arange(kept.size)
@@ -482,9 +486,11 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     to_high[hi] = np.arange(hi.size)
     Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
     return _System(index=np.arange(n), sub=kept, lu=lu, A=A, abs_times=lambda v: abs(A) @ v, residual=residual,
-                   truncation=lambda x, solve: truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve,
-                                                                degrees=layout_K.arrays[0][hi], lmax=L),
-                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz), csr=lambda: sp.csr_matrix(A))
+                   truncation=lambda x, solve: truncation_error(
+                       Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve,
+                       degrees=layout_K.arrays[0][hi], lmax=L),
+                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz),
+                   csr=lambda: sp.csr_matrix(A))
 
 
 class _Entries:
@@ -626,7 +632,8 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
     Gll, Glh, Ghl, Ghh = _generator_blocks(ext, order, lab, nl)
     # within the block, the order m when the model is symmetric about e₃ (read off the model, not the entries)
-    sub = np.flatnonzero(m == m[0]) if axially_symmetric(operator.model, operator.omega_poly) else None
+    axial = axially_symmetric(operator.model, operator.omega_poly)
+    sub = np.flatnonzero(m == m[0]) if axial else None
     if sub is None:
         sub = np.arange(nl)
         r, c, v = Gll.rows, Gll.cols, Gll.vals
@@ -646,7 +653,9 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
         if nb == nl:
             return 0.0
         lu_hh = _factor(Ghh, *(a[nl:] for a in lab))
-        return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve, lab[0][nl:], L)
+        if lu_hh is None:
+            return math.inf
+        return _truncation(lu_hh.solve, Ghl, Glh, x, solve, lab[0][nl:], L)
 
     return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: _norm(Gll @ x),
                    truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz,
@@ -658,7 +667,8 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
 #: above it the refined estimate is the tighter one (docs/calibration-steady.md)
 REFINE_ABOVE = 0.1
 REFINE_FLOOR = 1e-12
-_EXTENDED_NAME = "double" if EXTENDED_EPS >= np.finfo(float).eps else f"long-double (unit {EXTENDED_EPS:.2g})"
+_EXTENDED_NAME = ("double" if EXTENDED_EPS >= np.finfo(float).eps
+                  else f"long-double (unit {EXTENDED_EPS:.2g})")
 
 
 def _extended_entries(operator: FokkerPlanckOperator, system: _System) -> sp.csr_matrix | None:
@@ -669,23 +679,27 @@ def _extended_entries(operator: FokkerPlanckOperator, system: _System) -> sp.csr
         return None
     r, c, v = operator.block_entries(system.index[system.sub], dtype=np.longdouble)
     m = system.sub.size
-    return sp.csr_matrix((np.concatenate([v, [np.longdouble(1)]]), (np.concatenate([r, [0]]), np.concatenate([c, [0]]))),
-                         shape=(m, m), dtype=np.longdouble)
+    vals = np.concatenate([v, [np.longdouble(1)]])
+    ij = (np.concatenate([r, [0]]), np.concatenate([c, [0]]))
+    return sp.csr_matrix((vals, ij), shape=(m, m), dtype=np.longdouble)
 
 
 def _precision_message(sensitivity: float, refined: Refinement | None, rtol: float) -> str:
     """Why the precision part of the error estimate exceeds ``rtol``."""
-    head = (f"ill-conditioned: rounding errors of double precision move the LU solution by {sensitivity:.2g} (relative; metastable "
-            "states: the relaxation between wells is too slow for the arithmetic to fix their populations)")
+    head = (f"ill-conditioned: rounding errors of double precision move the LU solution by {sensitivity:.2g} "
+            "(relative; metastable states: the relaxation between wells is too slow for the arithmetic to fix "
+            "their populations)")
     if refined is None:
         return head
     if not refined.contracted:
-        return (head + f"; iterative refinement with {_EXTENDED_NAME} residuals did not contract (last correction "
-                f"{refined.correction:.2g}): the generator's condition number is beyond 1/eps of double precision, so its "
-                f"LU cannot reach rtol; the error is estimated at {refined.error:.2g}: lower the barrier, or accept a looser rtol")
-    return (head + f"; {refined.steps} step(s) of refinement with {_EXTENDED_NAME} residuals and entries reach an error "
-            f"estimated at {refined.error:.2g} (of it {refined.entries:.2g} from the precision of the matrix entries), the floor "
-            f"that this precision leaves (about the sensitivity times its unit / eps), above rtol {rtol:g}: accept a looser rtol")
+        return (head + f"; iterative refinement with {_EXTENDED_NAME} residuals did not contract "
+                f"(last correction {refined.correction:.2g}): the generator's condition number is beyond "
+                f"1/eps of double precision, so its LU cannot reach rtol; the error is estimated at "
+                f"{refined.error:.2g}: lower the barrier, or accept a looser rtol")
+    return (head + f"; {refined.steps} step(s) of refinement with {_EXTENDED_NAME} residuals and entries "
+            f"reach an error estimated at {refined.error:.2g} (of it {refined.entries:.2g} from the precision "
+            "of the matrix entries), the floor that this precision leaves (about the sensitivity times its "
+            f"unit / eps), above rtol {rtol:g}: accept a looser rtol")
 
 
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
@@ -718,9 +732,9 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         raise SolverError(_singular_message(operator))
     sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
     precision, steps, refined = sensitivity, 0, None
-    if sensitivity > min(REFINE_ABOVE * rtol, REFINE_FLOOR):  # the LU's rounding could matter: refine (docs/maths.md §9.2)
-        refined = refine(lu, system.csr(), rhs, xw[sub], exact_entries=_extended_entries(operator, system),
-                         sensitivity=sensitivity)
+    if sensitivity > min(REFINE_ABOVE * rtol, REFINE_FLOOR):  # refine (docs/maths.md §9.2)
+        refined = refine(lu, system.csr(), rhs, xw[sub], sensitivity=sensitivity,
+                         exact_entries=_extended_entries(operator, system))
         xw[sub] = refined.x
         precision, steps = refined.error, refined.steps
     x = np.zeros(n)
@@ -748,7 +762,8 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     if not precision <= rtol:
         problems.append(_precision_message(sensitivity, refined, rtol))
     elif truncation <= rtol and not estimate <= rtol:
-        problems.append(f"estimated error {estimate:.2g} (truncation {truncation:.2g} + precision {precision:.2g}) > {rtol:g}")
+        problems.append(f"estimated error {estimate:.2g} (truncation {truncation:.2g} + precision "
+                        f"{precision:.2g}) > {rtol:g}")
     if not resolution.resolved:
         problems.append(resolution.message)
     if err is not None and not err <= EXACT_LAW_SLACK * rtol:
@@ -773,7 +788,8 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
                   "lu_nnz": system.lu_nnz, "rounding_sensitivity": sensitivity, "truncation_error": truncation,
                   "precision_error": precision, "refinement_steps": steps, "error_estimate": estimate},
         message="sparse LU of the generator with the mass constraint"
-        + (f" and {steps} step(s) of refinement with {_EXTENDED_NAME} residuals" if refined is not None else "") + "; "
-        + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, estimated error {estimate:.2g} (truncation {truncation:.2g}, "
-           f"precision {precision:.2g}) within {rtol:g}" if converged else "; ".join(problems)),
+        + (f" and {steps} step(s) of refinement with {_EXTENDED_NAME} residuals" if refined else "") + "; "
+        + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, estimated error {estimate:.2g} "
+           f"(truncation {truncation:.2g}, precision {precision:.2g}) within {rtol:g}"
+           if converged else "; ".join(problems)),
     )
