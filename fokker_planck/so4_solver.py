@@ -270,13 +270,15 @@ class SO4SteadyStateResult:
     ``coefficients`` (size,) of P∞ on the :class:`~fokker_planck.product_basis.ProductBasis` of degree
     ≤ ``lmax`` per sphere (mass 1 against dA₊ dA₋); ``residual`` = ‖𝓛P∞‖/‖P∞‖ in L²(dA₊dA₋),
     recomputed from the returned coefficients; ``tails`` the spectral tails per sphere;
-    ``truncation_error`` = ‖P_{lmax+2} - P_lmax‖/‖P_lmax‖ (the steady state solved again at two more
-    degrees from this one, None when not asked); ``error_vs_exact`` = max |P - P_Gibbs| / max P_Gibbs on
-    the product grid, as on S² (docs/maths.md §9), when ``model.gibbs_beta`` is known (Gibbs coefficients by
-    quadrature at lmax + 4), ``l2_error_vs_exact`` = ‖P - P_Gibbs‖/‖P_Gibbs‖ in L²(dA₊dA₋);
+    ``truncation_error`` ≈ ‖P_∞ - P_lmax‖/‖P_lmax‖ (the steady state solved again at two more
+    degrees from this one, the rest summed as a geometric series: :func:`_truncation_sum`; None when
+    not asked); ``error_vs_exact`` = max |P - P_Gibbs| / max P_Gibbs on the product grid, as on S²
+    (docs/maths.md §9), when ``model.gibbs_beta`` is known (Gibbs coefficients by quadrature at
+    lmax + 4), ``l2_error_vs_exact`` = ‖P - P_Gibbs‖/‖P_Gibbs‖ in L²(dA₊dA₋);
     ``min_over_max`` = min P / max P on the product grid.  ``converged``: the Krylov solve met its
-    tolerance, residual, both tails and the truncation error are ≤ ``tolerance``, P is not negative
-    beyond it, and the law is unique (module docstring); otherwise ``message`` says which failed.
+    tolerance, the residual and the truncation error are ≤ ``tolerance`` (both tails too when the
+    truncation error is not estimated: they are the size of the top degrees, not an error), P is not
+    negative beyond it, and the law is unique (module docstring); otherwise ``message`` says which failed.
     """
 
     coefficients: np.ndarray = field(repr=False)
@@ -322,6 +324,17 @@ def _padded(x: np.ndarray, small: ProductBasis, big: ProductBasis) -> np.ndarray
     out = np.zeros(big.size)
     out[big.restriction(small.lmax)] = x
     return out
+
+
+def _truncation_sum(basis: ProductBasis, xb: np.ndarray, L: int, e2: float) -> float:
+    """‖x_∞ - x_L‖/‖x_L‖ from e₂ = ‖x_{L+2} - x_L‖/‖x_L‖: the degrees beyond L + 2 summed as a geometric series,
+    e₂/(1 - q), with q the decay per two degrees of x_{L+2} on the slower sphere (degrees L + 1, L + 2 against
+    L - 1, L); q ≥ 1 (no decay yet) gives inf (docs/calibration-steady.md: e₂ alone was 0.97 of the truth)."""
+    q = 0.0
+    for d in basis.degree_norms(xb):
+        near, far = math.hypot(d[L - 1], d[L]), math.hypot(d[L + 1], d[L + 2])
+        q = max(q, far / near if near > 0 else (0.0 if far == 0 else math.inf))
+    return e2 / (1.0 - q) if q < 1.0 else math.inf
 
 
 def _solve_mass_one(operator: SO4Operator, red: _Reduced, *, atol_rel: float, restart: int, maxiter: int, x0=None):
@@ -370,7 +383,8 @@ def so4_steady_state(operator: SO4Operator, *, tol: float = 1e-10, exact: bool =
         red_big = _Reduced(big)
         xb0 = _padded(x, pb, big.basis)
         xb, ok_b, it_b = _solve_mass_one(big, red_big, atol_rel=0.01 * tol, restart=restart, maxiter=maxiter, x0=xb0[1:])
-        trunc = float(np.linalg.norm(xb - xb0) / np.linalg.norm(x)) if ok_b else math.inf
+        e2 = float(np.linalg.norm(xb - xb0) / np.linalg.norm(x))
+        trunc = _truncation_sum(big.basis, xb, operator.lmax, e2) if ok_b else math.inf
         counters.update(truncation_gmres_iterations=it_b, truncation_preconditioner_setup_s=red_big.pre.setup_time_s)
     P = pb.grid_values(x)
     pmax = float(P.max())
@@ -389,7 +403,11 @@ def so4_steady_state(operator: SO4Operator, *, tol: float = 1e-10, exact: bool =
         problems.append(f"GMRES did not reach its tolerance in {maxiter} cycles of {restart}")
     if not res <= tol:
         problems.append(f"residual {res:.3g} above tol {tol:g}")
-    for name, tl in zip(("+", "-"), tails):
+    # the tails are the size of the top degrees, not an error: with the truncation error estimated (the
+    # difference to the solve at lmax + 2, which holds the coefficients the truncation drops), that is the
+    # verdict's test (for the quadratic h of an SO(4) model the law's next nonzero degree is at most lmax + 2,
+    # which that solve holds); without it the tails are the only sign of resolution left
+    for name, tl in zip(("+", "-"), tails if trunc is None else ()):
         if not tl <= tol:
             problems.append(f"spectral tail {tl:.2g} > {tol:g} on the sphere S2_{name} (raise lmax)")
     if trunc is not None and not trunc <= tol:

@@ -18,13 +18,13 @@ has the block form
   < 2 the whole matrix is factored and its degeneracy reported.
 * The parity path: when the π-rotations that commute with 𝓛 can be read off the model
   (:func:`fokker_planck.operators.parity_symmetries`, a proof from the operator, exact tests on
-  ω's coefficients and S), the generator at degree L + 2 is assembled for the parity block of
+  ω's coefficients and S), the generator at degree L + 4 is assembled for the parity block of
   B₀ alone (:meth:`FokkerPlanckOperator.block_entries`), and every check is done on it.  Each is
   the full path's quantity, because the block's span V and its complement are both invariant
   (𝓛 commutes with the rotations, and so does the truncation to any degree):
   the solution lies in V (the right-hand side does, A maps V to V and the complement to
   itself, A is non-singular); the residual ‖𝓛x‖ has no component off V; in the truncation
-  estimate G_hl x, y = -G_hh⁻¹ G_hl x and G_lh y lie in the block at degree L + 2 (G_hh maps
+  estimate G_hl x, y = -G_hh⁻¹ G_hl x and G_lh y lie in the block at degree L + 4 (G_hh maps
   the block to itself; a singular G_hh on the complement alone does not enter y); the rounding
   perturbations δ are built on the pattern of |A||x| anyway, which lies in V.  The factor is
   LAPACK's band LU with partial pivoting when the block, ordered by (m, l, part), is narrow
@@ -149,22 +149,114 @@ def random_signs(n: int, draws: int) -> np.ndarray:
 def _sensitivity(solve, ax: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
     """:func:`rounding_sensitivity` from ``solve`` (applies A⁻¹ to a vector or to columns) and ax = |A||x|;
     the signs: :func:`random_signs`."""
+    return _response(solve, (ROUNDING_FACTOR * np.finfo(float).eps) * ax, x, draws=draws)
+
+
+def _response(solve, size: np.ndarray, x: np.ndarray, *, draws: int = 2) -> float:
+    """max over ``draws`` of ‖A⁻¹δ‖/‖x‖ for δ = s∘``size`` (signs s: :func:`random_signs`)."""
     if not draws:
         return 0.0
-    delta = (ROUNDING_FACTOR * np.finfo(float).eps) * random_signs(x.size, draws) * ax[:, None]
+    delta = random_signs(x.size, draws) * size[:, None]
     y = solve(delta)
     moved = np.sqrt((y * y).sum(axis=0))  # (np.linalg.norm(y, axis=0), without its Python layer)
     return float(moved.max() / _norm(x))  # (numpy's division: x = 0 gives inf or nan, as np.linalg.norm did, not an exception)
 
 
+#: the unit round-off of the extended precision of the refinement (2⁻⁶⁴ for x86-64's 80-bit long double; where
+#: long double is double, refinement cannot go below double precision and its estimate says so)
+EXTENDED_EPS = float(np.finfo(np.longdouble).eps)
+#: at most this many steps of iterative refinement
+REFINEMENT_STEPS = 10
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """The outcome of :func:`refine`: ``x`` (the refined solution, double), ``steps`` taken, ``correction``
+    ‖d‖/‖x‖ of the last correction (the error of the iterate it was computed from: :func:`refine`),
+    ``entries`` the estimated error from the precision of the matrix entries, ``error`` the sum of both
+    and of the final rounding to double (the precision part of the error estimate), ``contracted``:
+    whether the first correction was accepted and the corrections then decreased (the LU contracts:
+    rounding sensitivity ≲ ½); they stop at the floor that the extended precision's residuals and
+    entries leave, about s·u_ext/ε."""
+
+    x: np.ndarray
+    steps: int
+    correction: float
+    entries: float
+    error: float
+    contracted: bool
+
+
+def refine(lu, A: sp.csr_matrix, b: np.ndarray, x: np.ndarray, *,
+           exact_entries: sp.csr_matrix | None, sensitivity: float) -> Refinement:
+    """Iterative refinement of A x = b with residuals in extended precision (docs/maths.md §9.2).
+
+    ``A`` (double, the matrix ``lu`` factors), ``exact_entries``: A's entries computed in long double
+    (the same formulas, :meth:`FokkerPlanckOperator.block_entries`) or None when only the double
+    values exist.  Each step computes r = b - A_ext x in long double with x kept in long double and
+    adds d = LU⁻¹ r.  The LU contracts the error by about the rounding sensitivity s per step (the
+    error of d as an approximation of A⁻¹ r), so while s < ½ the iterates converge to the solution of
+    A_ext x = b, and ‖d‖ estimates the error of the iterate it corrects.
+
+    The error left is then that of the entries themselves: A_ext - A_exact.  The long-double
+    assembly performs the double assembly's operations at the unit u_ext instead of ε, so its
+    entry errors are those of the double assembly, E = A - A_ext (known to u_ext), scaled by
+    u_ext/ε; their effect on x is estimated as in :func:`rounding_sensitivity`, with
+    δ = (u_ext/ε) s∘(|E||x|) (row sums of |E||x|, which bound Σ_j E_ij x_j whatever its signs).
+    Without long-double entries the entries are known to double precision only: that part is
+    the rounding sensitivity s itself (16 ε |A||x|, as for the LU's own backward error).
+    """
+    ld = np.longdouble
+    Al = A.astype(ld) if exact_entries is None else exact_entries
+    bl = b.astype(ld)
+    xl = x.astype(ld)
+    nx = _norm(x)
+    steps, last, first = 0, math.inf, math.inf
+    while steps < REFINEMENT_STEPS:
+        r = bl - Al @ xl
+        d = lu.solve(np.asarray(r, dtype=float))
+        nu = _norm(d) / nx
+        if not math.isfinite(nu) or nu > 0.5 * last:
+            last = nu  # (the error estimate of the current iterate)
+            break  # no contraction: the LU's solves are too inaccurate (s ≳ ½), or d is round-off
+        xl += d
+        steps += 1
+        first = nu if steps == 1 else first
+        last = nu
+        if nu <= 4.0 * EXTENDED_EPS:
+            break
+    contracted = steps >= 2 and last <= 0.5 * first or last <= 64.0 * EXTENDED_EPS
+    xr = np.asarray(xl, dtype=float)
+    if exact_entries is None:
+        entries = sensitivity
+    else:
+        E = abs(A.astype(ld) - exact_entries)
+        size = np.asarray(E @ np.abs(xl), dtype=float) * (EXTENDED_EPS / np.finfo(float).eps)
+        entries = _response(lu.solve, size, xr)
+    eps = float(np.finfo(float).eps)
+    error = last + entries + eps
+    # without contraction the iterates are no better than the LU's own solve: its sensitivity bounds them too
+    return Refinement(x=xr, steps=steps, correction=last, entries=entries,
+                      error=error if contracted else max(error, sensitivity), contracted=contracted)
+
+
 #: degrees above lmax that the truncation-error estimate brings in
-TRUNCATION_PROBE_DEGREES = 2
+TRUNCATION_PROBE_DEGREES = 4
 
 
-def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
-    """Estimate ‖x_{L+2} - x_L‖/‖x_L‖: one block Gauss–Seidel step towards the steady state at
-    two more degrees.  The degrees above L driven by x_L, y = -G_hh⁻¹ G_hl x, feed back into the
-    kept ones as δ = -𝓛_L⁻¹ G_lh y (``solve`` applies 𝓛_L⁻¹ with the mass row, which G_lh leaves 0).
+def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve, *,
+                     degrees: np.ndarray | None = None, lmax: int = 0) -> float:
+    """Estimate ‖x_∞ - x_L‖/‖x_L‖ from one block Gauss–Seidel step towards the steady state at
+    :data:`TRUNCATION_PROBE_DEGREES` = 4 more degrees.  The degrees above L driven by x_L,
+    y = -G_hh⁻¹ G_hl x, feed back into the kept ones as δ = -𝓛_L⁻¹ G_lh y (``solve`` applies 𝓛_L⁻¹
+    with the mass row, which G_lh leaves 0): e₄ = ‖(δ, y)‖/‖x‖ estimates ‖x_{L+4} - x_L‖/‖x_L‖.
+
+    The degrees beyond L + 4 add to it.  With spectral (geometric) convergence each pair of degrees
+    carries q times the previous one, q = ‖y₃₄‖/‖y₁₂‖ (y's parts of degree L + 3, L + 4 and L + 1,
+    L + 2; ``degrees``: the degree of each of y's coordinates, ``lmax`` = L), so the rest sums to
+    ‖y₃₄‖ q/(1 - q) (docs/calibration-steady.md: with two degrees and no rest the estimate was
+    0.8 of the truth where the coefficients decay slowly); q ≥ 1 (no decay yet) gives inf.
+    Without ``degrees``: e₄ alone.
 
     Where the drift is strong against the noise (high Péclet number), that feedback makes the
     truncation error far larger than the spectral tail of x itself (450× in a case found by
@@ -176,14 +268,20 @@ def truncation_error(Ghh: sp.spmatrix, Ghl, Glh, x: np.ndarray, solve) -> float:
         solve_hh = spla.splu(sp.csc_matrix(Ghh), permc_spec="COLAMD").solve
     except RuntimeError:
         return math.inf
-    return _truncation(solve_hh, Ghl, Glh, x, solve)
+    return _truncation(solve_hh, Ghl, Glh, x, solve, degrees, lmax)
 
 
-def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve) -> float:
+def _truncation(solve_hh, Ghl, Glh, x: np.ndarray, solve, degrees: np.ndarray | None = None,
+                lmax: int = 0) -> float:
     """:func:`truncation_error` from ``solve_hh`` (applies G_hh⁻¹)."""
     y = -solve_hh(Ghl @ x)
     delta = solve(-(Glh @ y))
-    est = math.sqrt(float((delta**2).sum() + (y**2).sum())) / _norm(x)
+    nx = _norm(x)
+    est = math.sqrt(float((delta**2).sum() + (y**2).sum())) / nx
+    if degrees is not None and est > 0:
+        near, far = _norm(y[degrees <= lmax + 2]), _norm(y[degrees > lmax + 2])
+        q = far / near if near > 0 else (0.0 if far == 0 else math.inf)
+        est = est + far / nx * q / (1.0 - q) if q < 1.0 else math.inf
     return est if math.isfinite(est) else math.inf
 
 
@@ -220,8 +318,47 @@ def _symmetry_labels(l: np.ndarray, m: np.ndarray, part: np.ndarray) -> tuple[np
     return (*parity_labels(l, m, part), m)
 
 
-def _block_of(labels, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | None:
-    """Where every label that the entries (rows, cols) respect equals that of index 0; None if everywhere."""
+#: the generator of the rotations about e₃ (R(φ) = exp(φJ))
+_J3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+def axially_symmetric(model, poly) -> bool:
+    """Whether 𝓛 commutes with every rotation about e₃, read off the model exactly (as
+    :func:`fokker_planck.operators.parity_symmetries` for the π-rotations): then the Galerkin matrix
+    couples only equal orders m (a rotation by φ multiplies the pair (cos mφ', sin mφ') by a
+    rotation of angle mφ, and distinct m are distinct characters of the circle group).
+
+    By the proof of :func:`~fokker_planck.operators.parity_symmetries`, 𝓛 commutes with R(φ) = exp(φJ) for all φ when ω is
+    equivariant and S is invariant; differentiating at φ = 0, with ω_j = w0_j + W1_ja Π_a +
+    W2_jab Π_a Π_b: J w0 = 0, [J, W1] = 0, [J, S] = 0 and the symmetrised part in (a, b) of
+    J_jk W2_kab + J_ac W2_jcb + J_bc W2_jac vanishes.  J has entries 0 and ±1, so each is a
+    sum of at most six of the coefficients with signs, tested == 0: a false "no" only costs
+    speed; a sum that rounds to 0 although its terms differ is a model whose asymmetry is below
+    the coefficients' own rounding (treated as exact, a perturbation of ω of relative size ε, not
+    of the matrix entries).  ``poly``: :meth:`Model.omega_polynomial`; None (a non-quadratic h): False."""
+    if poly is None:
+        return False
+    w0, W1, W2 = (np.asarray(a, dtype=float) for a in poly)
+    S = model.noise.covariance
+    J = _J3
+    d2 = (np.einsum("jk,kab->jab", J, W2) + np.einsum("ac,jcb->jab", J, W2)
+          + np.einsum("bc,jac->jab", J, W2))
+    return bool(not np.any(J @ w0) and not np.any(J @ W1 - W1 @ J) and not np.any(J @ S - S @ J)
+                and not np.any(d2 + d2.transpose(0, 2, 1)))
+
+
+#: couplings below this many units of round-off, times the largest entry and the entries per row, are taken to be
+#: the round-off of the assembly of a general h when symmetry labels are read off the matrix (:func:`_respected`)
+LABEL_ROUNDOFF_UNITS = 1e3
+
+
+def _block_of(labels, rows: np.ndarray, cols: np.ndarray,
+              vals: np.ndarray | None = None) -> np.ndarray | None:
+    """Where every label that the entries (rows, cols) respect equals that of index 0; None if everywhere.
+    With ``vals``, entries at round-off (:func:`_respected`) do not count."""
+    if vals is not None:
+        big = np.abs(vals) > _roundoff_level(rows, vals)
+        rows, cols = rows[big], cols[big]
     keep = np.ones(labels[0].size, dtype=bool)
     for label in labels:
         if np.array_equal(label[rows], label[cols]):
@@ -229,17 +366,36 @@ def _block_of(labels, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | None:
     return None if keep.all() else np.flatnonzero(keep)
 
 
+def _roundoff_level(rows: np.ndarray, vals: np.ndarray) -> float:
+    """:data:`LABEL_ROUNDOFF_UNITS` · k · ε · max |A| (k the most entries of a row).
+
+    Why it is safe.  Where the exact operator has a symmetry, an entry of the assembled matrix that
+    couples two labels is the rounding of a sum that is exactly 0: of at most k' products, each at
+    most max |A| · g in size (g the growth of the monomial products of a general h, a few units), so
+    it is below k' g ε max |A|, far below this level (k' ≤ k here, and 10³ covers g).  The level is
+    machine independent to a factor 1 ± 10⁻¹³ (ε and max |A|), so no round-off entry decides the
+    pattern.  A true coupling below it is dropped from the factored block, but not from the residual
+    ‖𝓛x‖, which is computed with every entry: were the dropped couplings to matter, the residual
+    would show it (they move the solution by at most ‖A⁻¹‖ times the same residual)."""
+    if not vals.size:
+        return 0.0
+    k = int(np.bincount(rows).max())
+    return LABEL_ROUNDOFF_UNITS * k * float(np.finfo(float).eps) * float(np.abs(vals).max())
+
+
 def symmetry_block(matrix: sp.csr_matrix, lmax: int) -> np.ndarray | None:
     """Indices of the block of B₀ when ``matrix`` respects one of the symmetry labels below, else None.
 
     Labels of the real basis function (l, m, part): its sign under the rotation by π about
     e₃ ((-1)^m), about e₁ ((-1)^(l+m+part)), about e₂ (the product), and its order m
-    (rotations about e₃).  A label is respected when every stored entry joins two equal
-    labels; the block is where every respected label equals that of B₀ (l = m = 0).
+    (rotations about e₃).  A label is respected when every stored entry above round-off
+    (:func:`_roundoff_level`, relative to the largest) joins two equal labels; the block is where
+    every respected label equals that of B₀ (l = m = 0).  (The solver reads the symmetries of a
+    quadratic h off the model instead: :func:`axially_symmetric`, :func:`~fokker_planck.operators.parity_symmetries`.)
     """
     G = sp.csr_matrix(matrix)
     rows = np.repeat(np.arange(G.shape[0]), np.diff(G.indptr))
-    return _block_of(_symmetry_labels(*SpectralLayout(lmax).arrays), rows, G.indices)
+    return _block_of(_symmetry_labels(*SpectralLayout(lmax).arrays), rows, G.indices, G.data)
 
 
 class _Coupling:
@@ -274,7 +430,8 @@ class _System:
     ``lu``: the factor of A = 𝓛 + e₀e₀ᵀ on them (``solve``); ``A``: A as a sparse matrix where it
     exists (the full system); ``abs_times(v)``: |A| v; ``residual(x)``: ‖𝓛x‖ over the working
     coordinates (x on them); ``truncation(x, solve)``: :func:`truncation_error`; ``nnz`` and
-    ``lu_nnz``: the stored entries of 𝓛 among the working coordinates and of the factors."""
+    ``lu_nnz``: the stored entries of 𝓛 among the working coordinates and of the factors;
+    ``csr()``: A (the matrix factored) as a csr matrix, for :func:`refine`."""
 
     index: np.ndarray
     sub: np.ndarray
@@ -285,14 +442,15 @@ class _System:
     truncation: object
     nnz: int
     lu_nnz: int
+    csr: object
 
 
 def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _System:
-    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree K = L + 2.
+    """The system on all coefficients of degree ≤ L, from the assembled generator GK at degree K = L + 4.
 
     The blocks are read off its entries (no sparse slicing): lo, the degrees ≤ L, in increasing
     order (both layouts are m-major, cosine then sine), so the L-layout index of lo[i] is i.  The
-    symmetry block of B₀ (:func:`symmetry_block`, from the stored entries) is factored when the
+    symmetry block of B₀ (of a general h: from the entries above round-off, :func:`_roundoff_level`) is factored when the
     noise has rank ≥ 2."""
     L = operator.lmax
     n, nK = operator.size, GK.shape[0]
@@ -307,8 +465,12 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     rl, cl = to_low[rows], to_low[cols]
     in_low = (rl >= 0) & (cl >= 0)
     block = None
-    if operator.model.noise.rank >= 2:
-        block = _block_of(_symmetry_labels(*SpectralLayout(L).arrays), rl[in_low], cl[in_low])
+    # a quadratic h on this path has no symmetry that the labels see (one about e₃, of any angle, includes
+    # the π-rotation, which would have taken the parity path); a general h's is read off the entries
+    # above round-off (_roundoff_level)
+    if operator.model.noise.rank >= 2 and operator.omega_poly is None:
+        labels = _symmetry_labels(*SpectralLayout(L).arrays)
+        block = _block_of(labels, rl[in_low], cl[in_low], vals[in_low])
     kept = np.arange(n) if block is None else block
     position = np.full(nK, -1)
     position[lo[kept]] = np.arange(kept.size)
@@ -324,8 +486,11 @@ def _full_system(operator: FokkerPlanckOperator, GK: sp.csr_matrix, K: int) -> _
     to_high[hi] = np.arange(hi.size)
     Ghh = _submatrix(rows, cols, vals, to_high, hi.size)
     return _System(index=np.arange(n), sub=kept, lu=lu, A=A, abs_times=lambda v: abs(A) @ v, residual=residual,
-                   truncation=lambda x, solve: truncation_error(Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve),
-                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz))
+                   truncation=lambda x, solve: truncation_error(
+                       Ghh, _Coupling(GK, hi, lo), _Coupling(GK, lo, hi), x, solve,
+                       degrees=layout_K.arrays[0][hi], lmax=L),
+                   nnz=int(np.count_nonzero(in_low)), lu_nnz=int(lu.L.nnz + lu.U.nnz),
+                   csr=lambda: sp.csr_matrix(A))
 
 
 class _Entries:
@@ -450,13 +615,13 @@ class _SuperLUFactor:
 
 def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, block_K: np.ndarray) -> _System:
     """The system on the parity block of B₀ (:attr:`FokkerPlanckOperator.parity_block` of the
-    generator at degree L + 2, ``ext``), assembled for that block alone (module docstring).
+    generator at degree L + 4, ``ext``), assembled for that block alone (module docstring).
 
     The block's basis functions are numbered degrees ≤ L first (both in increasing layout order),
     so its generator G_b (duplicates summed, round-off of cancellations dropped) has the blocks
-    [[G_ll, G_lh], [G_hl, G_hh]] and A = G_ll + e₀e₀ᵀ.  Within the block, the stored entries may
-    respect the order m too (a model symmetric about e₃): then only the block of B₀'s m is
-    factored (:func:`_block_of`).  The factors: :func:`_factor`."""
+    [[G_ll, G_lh], [G_hl, G_hh]] and A = G_ll + e₀e₀ᵀ.  When the model is symmetric about e₃
+    (:func:`axially_symmetric`) the block couples equal orders only, and only B₀'s order, m = 0,
+    is factored.  The factors: :func:`_factor`."""
     L = operator.lmax
     lK = ext.basis.l[block_K]
     low = lK <= L
@@ -466,10 +631,9 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
     l, m, part = (a[:nl] for a in lab)
     index = SpectralLayout(L).index(l, m, part)  # the working coordinates in the layout of degree L
     Gll, Glh, Ghl, Ghh = _generator_blocks(ext, order, lab, nl)
-    # the labels of _symmetry_labels that can still cut the block: the parities it does not fix (those it fixes are constant on it), and m
-    fixed_all = all(ext.parity_respected)  # (then no parity label is free: none computed)
-    free = [] if fixed_all else [label for label, fixed in zip(parity_labels(l, m, part), ext.parity_respected) if not fixed]
-    sub = _block_of([*free, m], Gll.rows, Gll.cols)
+    # within the block, the order m when the model is symmetric about e₃ (read off the model, not the entries)
+    axial = axially_symmetric(operator.model, operator.omega_poly)
+    sub = np.flatnonzero(m == m[0]) if axial else None
     if sub is None:
         sub = np.arange(nl)
         r, c, v = Gll.rows, Gll.cols, Gll.vals
@@ -489,10 +653,53 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
         if nb == nl:
             return 0.0
         lu_hh = _factor(Ghh, *(a[nl:] for a in lab))
-        return math.inf if lu_hh is None else _truncation(lu_hh.solve, Ghl, Glh, x, solve)
+        if lu_hh is None:
+            return math.inf
+        return _truncation(lu_hh.solve, Ghl, Glh, x, solve, lab[0][nl:], L)
 
     return _System(index=index, sub=sub, lu=lu, A=None, abs_times=A.abs_times, residual=lambda x: _norm(Gll @ x),
-                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz)
+                   truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz,
+                   csr=lambda: sp.csr_matrix((A.vals, (A.rows, A.cols)), shape=A.shape))
+
+
+#: refine when the rounding sensitivity of the plain LU solve exceeds this fraction of the tolerance, or
+#: REFINE_FLOOR: below it the sensitivity (16 ε perturbations, ~100× the LU's own error) is itself the estimate,
+#: above it the refined estimate is the tighter one (docs/calibration-steady.md)
+REFINE_ABOVE = 0.1
+REFINE_FLOOR = 1e-12
+_EXTENDED_NAME = ("double" if EXTENDED_EPS >= np.finfo(float).eps
+                  else f"long-double (unit {EXTENDED_EPS:.2g})")
+
+
+def _extended_entries(operator: FokkerPlanckOperator, system: _System) -> sp.csr_matrix | None:
+    """A = 𝓛 + e₀e₀ᵀ on the factored unknowns with entries in long double
+    (:meth:`FokkerPlanckOperator.block_entries`), or None when only double values exist (a general h)
+    or long double is double."""
+    if not operator.extended_precision_entries or EXTENDED_EPS >= np.finfo(float).eps:
+        return None
+    r, c, v = operator.block_entries(system.index[system.sub], dtype=np.longdouble)
+    m = system.sub.size
+    vals = np.concatenate([v, [np.longdouble(1)]])
+    ij = (np.concatenate([r, [0]]), np.concatenate([c, [0]]))
+    return sp.csr_matrix((vals, ij), shape=(m, m), dtype=np.longdouble)
+
+
+def _precision_message(sensitivity: float, refined: Refinement | None, rtol: float) -> str:
+    """Why the precision part of the error estimate exceeds ``rtol``."""
+    head = (f"ill-conditioned: rounding errors of double precision move the LU solution by {sensitivity:.2g} "
+            "(relative; metastable states: the relaxation between wells is too slow for the arithmetic to fix "
+            "their populations)")
+    if refined is None:
+        return head
+    if not refined.contracted:
+        return (head + f"; iterative refinement with {_EXTENDED_NAME} residuals did not contract "
+                f"(last correction {refined.correction:.2g}): the generator's condition number is beyond "
+                f"1/eps of double precision, so its LU cannot reach rtol; the error is estimated at "
+                f"{refined.error:.2g}: lower the barrier, or accept a looser rtol")
+    return (head + f"; {refined.steps} step(s) of refinement with {_EXTENDED_NAME} residuals and entries "
+            f"reach an error estimated at {refined.error:.2g} (of it {refined.entries:.2g} from the precision "
+            "of the matrix entries), the floor that this precision leaves (about the sensitivity times its "
+            f"unit / eps), above rtol {rtol:g}: accept a looser rtol")
 
 
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
@@ -507,7 +714,7 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
     rtol = real("rtol", rtol, minimum=0.0, strict=True)
     t0 = time.perf_counter()
     basis = operator.basis
-    # the generator at two more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
+    # the generator at four more degrees: its restriction is 𝓛 (nested Galerkin matrices), the rest
     # couples to the degrees that the truncation drops (the estimate of the truncation error below)
     L = operator.lmax
     ext = operator.extended(TRUNCATION_PROBE_DEGREES)
@@ -523,6 +730,13 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         raise SolverError(_singular_message(operator))
     if operator.model.noise.rank < 2 and _has_second_zero_eigenvalue(lu, system.A):
         raise SolverError(_singular_message(operator))
+    sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
+    precision, steps, refined = sensitivity, 0, None
+    if sensitivity > min(REFINE_ABOVE * rtol, REFINE_FLOOR):  # refine (docs/maths.md §9.2)
+        refined = refine(lu, system.csr(), rhs, xw[sub], sensitivity=sensitivity,
+                         exact_entries=_extended_entries(operator, system))
+        xw[sub] = refined.x
+        precision, steps = refined.error, refined.steps
     x = np.zeros(n)
     x[system.index] = xw
     res = system.residual(xw) / _norm(xw)  # ‖𝓛P‖/‖P‖ in L²(dA)
@@ -539,17 +753,17 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         Pe = exact(basis.points)
         err = float(np.abs(P - Pe).max() / np.abs(Pe).max())
     resolution = check_resolution(x, operator.lmax, tol=rtol, density_grid=P, what="steady state")
-    sensitivity = _sensitivity(lu.solve, system.abs_times(np.abs(xw[sub])), xw[sub])
+    estimate = truncation + precision
     problems = []
     if not (np.isfinite(res) and res < rtol):
         problems.append(f"residual {res:.3g} above rtol {rtol:g}")
     if not truncation <= rtol:
         problems.append(f"truncation error estimated at {truncation:.2g} > {rtol:g} (the degrees above lmax {L} still feed back; raise lmax or use lmax = \"auto\")")
-    if not sensitivity <= rtol:
-        problems.append(
-            f"ill-conditioned: rounding errors of the size of the arithmetic's move the solution by {sensitivity:.2g} (relative), "
-            "more than the tolerance (metastable states: the relaxation between wells is too slow for double precision to fix their populations)"
-        )
+    if not precision <= rtol:
+        problems.append(_precision_message(sensitivity, refined, rtol))
+    elif truncation <= rtol and not estimate <= rtol:
+        problems.append(f"estimated error {estimate:.2g} (truncation {truncation:.2g} + precision "
+                        f"{precision:.2g}) > {rtol:g}")
     if not resolution.resolved:
         problems.append(resolution.message)
     if err is not None and not err <= EXACT_LAW_SLACK * rtol:
@@ -571,8 +785,11 @@ def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e
         tolerance=rtol,
         wall_time_s=wall,
         counters={"unknowns": operator.size, "factored_unknowns": int(sub.size), "matrix_nnz": system.nnz,
-                  "lu_nnz": system.lu_nnz, "rounding_sensitivity": sensitivity, "truncation_error": truncation},
-        message="sparse LU of the generator with the mass constraint; "
-        + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, truncation error {truncation:.2g} and rounding sensitivity {sensitivity:.2g} within {rtol:g}"
+                  "lu_nnz": system.lu_nnz, "rounding_sensitivity": sensitivity, "truncation_error": truncation,
+                  "precision_error": precision, "refinement_steps": steps, "error_estimate": estimate},
+        message="sparse LU of the generator with the mass constraint"
+        + (f" and {steps} step(s) of refinement with {_EXTENDED_NAME} residuals" if refined else "") + "; "
+        + (f"residual {res:.2g}, spectral tail {resolution.tail:.2g}, estimated error {estimate:.2g} "
+           f"(truncation {truncation:.2g}, precision {precision:.2g}) within {rtol:g}"
            if converged else "; ".join(problems)),
     )
