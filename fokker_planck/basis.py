@@ -16,6 +16,7 @@ import numpy as np
 from .arguments import integer, real
 from .conventions import MIN_NLAT, SHTNS_GRID_FLAGS, SHTNS_NORM, shtns
 from .errors import InvalidParameterError, InvalidTypeError
+from .threads import thread_count
 
 __all__ = ["SpectralLayout", "SphereBasis", "real_harmonics", "fft_size"]
 
@@ -175,8 +176,9 @@ class SphereBasis:
     @cached_property
     def _sh(self):
         """The SHTns transform, planned on first use (synthesis, analysis): planning costs
-        far more than anything else this class does, and a direct solve never needs it."""
-        sh = shtns.sht(self.lmax, self.lmax, 1, SHTNS_NORM)
+        far more than anything else this class does, and a direct solve never needs it.
+        Its OpenMP threads are the package's (:func:`~fokker_planck.threads.thread_count`)."""
+        sh = shtns.sht(self.lmax, self.lmax, 1, SHTNS_NORM, nthreads=thread_count())
         sh.set_grid(self.nlat, self.nphi, SHTNS_GRID_FLAGS)
         if (sh.nlat, sh.nphi) != (self.nlat, self.nphi):
             raise AssertionError(f"SHTns changed the grid {(self.nlat, self.nphi)} to {(sh.nlat, sh.nphi)}")

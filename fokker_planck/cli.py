@@ -26,6 +26,7 @@ from typing import Sequence
 from .errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, CaseError, FokkerPlanckError, SolverError
 from .options import OUTPUT_MARKER as MARKER
 from .options import schema_text
+from .threads import THREADS_ENV, limited, parse_threads, set_threads, thread_count
 
 __all__ = ["main"]
 
@@ -205,9 +206,12 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Noise and dissipation on coadjoint orbits: spectral Fokker-Planck solves, Monte Carlo, validation.",
                 epilog="\n\n".join(EXAMPLES.values()) + "\n\n" + EXIT_TEXT + "\n\ncase-file keys (section, key, expected, default):\n" + schema_text(),
                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    threads_help = f"threads of BLAS, LAPACK and SHTns (default: ${THREADS_ENV}, else 1; docs/guide.md, Threads)"
+    p.add_argument("--threads", default=argparse.SUPPRESS, metavar="N", help=threads_help)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     common = _Parser(add_help=False)
     common.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    common.add_argument("--threads", default=argparse.SUPPRESS, metavar="N", help=threads_help)
 
     s = sub.add_parser("solve", parents=[common], help="evolve a density (or solve for the steady state)", epilog=EXAMPLES["solve"] + "\n\n" + EXIT_TEXT, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case")
@@ -329,9 +333,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.print_help()
                 return EXIT_BAD_INPUT
             args.argv = [PROG, *argv]
+            if hasattr(args, "threads"):
+                set_threads(parse_threads(args.threads, source="--threads"))
+            thread_count()  # a bad $FOKKER_PLANCK_THREADS is refused before any work
             from . import commands  # the numerics, imported only to run a command
 
-            result = getattr(commands, f"cmd_{args.func}")(args)
+            with limited():
+                result = getattr(commands, f"cmd_{args.func}")(args)
         except (UsageError, CaseError) as exc:
             return _error(f"error: {exc}", EXIT_BAD_INPUT)
         except SolverError as exc:

@@ -47,6 +47,7 @@ from .options import OBSERVABLE_NAMES
 from .resolution import Resolution, check_resolution
 from .steady import steady_state
 from .timestepping import get_scheme
+from .threads import limit_threads
 
 __all__ = ["EvolutionResult", "evolve", "observables", "OBSERVABLE_NAMES", "STABILITY_SLACK", "steps_for"]
 
@@ -182,6 +183,7 @@ def _reference_steady_state(operator: FokkerPlanckOperator, *, required: bool, t
     return None, None
 
 
+@limit_threads
 def evolve(
     operator: FokkerPlanckOperator,
     x0: np.ndarray,

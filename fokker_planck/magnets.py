@@ -90,6 +90,7 @@ import scipy.sparse.linalg as spla
 from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import Dissipation, FunctionHamiltonian, Model, Noise, QuadraticHamiltonian
+from .threads import limit_threads
 
 __all__ = [
     "ELECTRON_GYROMAGNETIC_RATIO",
@@ -635,6 +636,7 @@ class MagnetProblem:
                f"residual {res:.2g}, tail {st.resolution.tail:.2g}, truncation error {st.counters['truncation_error']:.2g}")
         return st, x, ok, msg if ok else "NOT CONVERGED: " + msg
 
+    @limit_threads
     def magnetisation(self) -> MagnetisationResult:
         """⟨m⟩ = ∫ m P∞ dA from the steady state, with the Gibbs law's value for comparison."""
         t0 = time.perf_counter()
@@ -659,6 +661,7 @@ class MagnetProblem:
         return FokkerPlanckOperator(Model(hamiltonian=h1, noise=model.noise, dissipation=model.dissipation, radius=c),
                                     lmax=self.problem.operator.lmax).drift_matrix
 
+    @limit_threads
     def periodic_state(self, *, amplitude: float, frequency: float, direction=None, sine_direction=None,
                        harmonics: int | Literal["auto"] = "auto", points: int = 256) -> PeriodicStateResult:
         """The periodic state of Brown's equation under B(t) = B₀ + B₁(e cos ωt + e′ sin ωt): B₀ the magnet's field,
@@ -918,6 +921,7 @@ class MagnetProblem:
             cache[key] = _Correlation(self, e)
         return cache[key]
 
+    @limit_threads
     def relaxation(self, *, direction=None, k: int = 4) -> RelaxationResult:
         """λ₁…λ_k, 1/|Re λ₁|, τ_int and τ_ef of m·``direction`` (default: the field's direction, else the
         uniaxial axis, else e₃); module docstring.  ``k = 0`` skips the spectrum (its certified selection by
@@ -953,6 +957,7 @@ class MagnetProblem:
             message=("tau_int by a direct solve" + (f" with {cor.p} slow mode(s) split off" if cor.p else "") + ", tau_ef from the generator")
             if ok else "NOT CONVERGED: " + "; ".join(problems))
 
+    @limit_threads
     def susceptibility(self, frequencies, *, direction=None, method: Literal["reduced", "fdt", "direct"] = "reduced", checks: int = 2) -> SusceptibilityResult:
         """χ(ω) at angular frequencies ω [rad/s] (n,) ≥ 0 of m·``direction`` to a probe field along it.
 
@@ -1111,6 +1116,7 @@ def gibbs_magnetisation(magnet: Magnet, fields, *, tol: float = 1e-10, max_nodes
         prev = cur
 
 
+@limit_threads
 def magnetisation_curve(magnet: Magnet, fields, *, method: Literal["gibbs", "steady"] = "gibbs", checks: int = 3,
                         lmax: int | Literal["auto"] = "auto", tol: float = 1e-10) -> MagnetisationCurveResult:
     """⟨m⟩ of ``magnet`` (its own field ignored) in each applied field B (n, 3) [T].

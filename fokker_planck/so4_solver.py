@@ -50,6 +50,7 @@ from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .product_basis import ProductBasis
 from .so4_operator import SO4Operator, gibbs_coefficients
+from .threads import limit_threads
 
 __all__ = [
     "KroneckerSumPreconditioner",
@@ -334,6 +335,7 @@ def _solve_mass_one(operator: SO4Operator, red: _Reduced, *, atol_rel: float, re
     return np.concatenate([[x00], y]), ok, it
 
 
+@limit_threads
 def so4_steady_state(operator: SO4Operator, *, tol: float = 1e-10, exact: bool = True, truncation: bool = True,
                      restart: int = 60, maxiter: int = 20) -> SO4SteadyStateResult:
     """Solve 𝓛P = 0, ∫P dA₊dA₋ = 1 by preconditioned GMRES on the reduced system (module docstring).
@@ -442,6 +444,7 @@ class SO4SpectrumResult:
 SELECTION_MARGIN = 0.1
 
 
+@limit_threads
 def so4_relaxation_spectrum(operator: SO4Operator, *, k: int = 4, tol: float = 1e-8, coarse_lmax: int = 3,
                             extra: int = 2) -> SO4SpectrumResult:
     """The ``k`` nonzero eigenvalues of 𝓛 of largest real part, by shift-invert Arnoldi at 0 on the deflated 𝓛'.
@@ -560,6 +563,7 @@ class SO4EvolutionResult:
     message: str = ""
 
 
+@limit_threads
 def so4_evolve(operator: SO4Operator, x0, *, t_final: float, dt: float, save_every: int = 1, krylov_tol: float = 1e-12,
                restart: int = 40, maxiter: int = 20) -> SO4EvolutionResult:
     """Integrate ∂x/∂t = 𝓛x from ``x0`` (size,) to ``t_final`` with SDIRK3 steps of ``dt`` (module docstring).

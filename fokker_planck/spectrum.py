@@ -85,6 +85,7 @@ from .basis import SpectralLayout, SphereBasis
 from .errors import InvalidParameterError, SolverError
 from .operators import FokkerPlanckOperator, rotation_generators
 from .resolution import Resolution, check_resolution
+from .threads import limit_threads
 
 __all__ = ["SpectrumResult", "relaxation_spectrum", "COARSE_LMAX"]
 
@@ -129,6 +130,7 @@ class SpectrumResult:
     eigenvectors: np.ndarray = field(repr=False)
 
 
+@limit_threads
 def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12) -> SpectrumResult:
     """The ``k`` nonzero eigenvalues of 𝓛 with the largest real parts (the slowest decays).
 

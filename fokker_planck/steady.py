@@ -51,6 +51,7 @@ from .basis import SpectralLayout
 from .errors import SolverError
 from .operators import FokkerPlanckOperator, parity_labels
 from .resolution import Resolution, check_resolution
+from .threads import limit_threads
 
 __all__ = ["SteadyStateResult", "steady_state", "factor_deflated", "rounding_sensitivity", "symmetry_block", "truncation_error"]
 
@@ -495,6 +496,7 @@ def _parity_system(operator: FokkerPlanckOperator, ext: FokkerPlanckOperator, bl
                    truncation=truncation, nnz=int(Gll.vals.size), lu_nnz=lu.nnz)
 
 
+@limit_threads
 def steady_state(operator: FokkerPlanckOperator, *, exact=None, rtol: float = 1e-10) -> SteadyStateResult:
     """Solve 𝓛P = 0 with ∫P dA = 1 by one sparse LU of the bordered generator (module docstring).
 
