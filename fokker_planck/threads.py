@@ -34,7 +34,8 @@ THREADS_ENV = "FOKKER_PLANCK_THREADS"
 DEFAULT_THREADS = 1
 
 _F = TypeVar("_F", bound=Callable)
-_chosen: int | None = None  # set_threads
+_chosen: int | None = None  # set_threads ...
+_env_before: str | None = None  # ... and the variable it replaced
 _lock = threading.RLock()
 _depth = 0  # nesting of limited() (in any thread): the pools are limited while it is > 0
 _limiters: list = []  # threadpoolctl limiters of the current outermost scope, restored at its end
@@ -57,13 +58,22 @@ def parse_threads(text, *, source: str = THREADS_ENV) -> int:
 
 def set_threads(n: int | None) -> None:
     """Use ``n`` threads from now on in this process and the processes it starts (``None``:
-    back to ``FOKKER_PLANCK_THREADS`` or the default).  SHTns plans made before keep theirs."""
-    global _chosen
+    back to the ``FOKKER_PLANCK_THREADS`` of before, or the default).  SHTns plans made
+    before keep theirs."""
+    global _chosen, _env_before
     if n is None:
+        if _chosen is not None:
+            if _env_before is None:
+                os.environ.pop(THREADS_ENV, None)
+            else:
+                os.environ[THREADS_ENV] = _env_before
         _chosen = None
         return
-    _chosen = parse_threads(n, source="threads")
-    os.environ[THREADS_ENV] = str(_chosen)  # worker processes (sweeps, executors) follow
+    n = parse_threads(n, source="threads")
+    if _chosen is None:
+        _env_before = os.environ.get(THREADS_ENV)
+    _chosen = n
+    os.environ[THREADS_ENV] = str(n)  # worker processes (sweeps, executors) follow
 
 
 def thread_count() -> int:
