@@ -5,9 +5,9 @@
 * steady state at lmax 24 (390,625 unknowns): wall time (≤ 120 s);
 * one slowest-mode computation (k = 4) at lmax 16: wall time (≤ 30 s).
 
-Each timed case runs in a fresh interpreter (its peak resident memory is that process's), with
-OPENBLAS_NUM_THREADS=1 (one core: the machine is shared, and threaded LAPACK on small dense
-matrices stalls under load).  The model: the SO(4) rigid body J = diag(1, 1.5, 2.5, 4) (coupled
+Each timed case runs in a fresh interpreter (its peak resident memory is that process's), in the
+environment a user has: the package chooses its own thread counts (fokker_planck.threads), so
+no thread variable is set here.  The model: the SO(4) rigid body J = diag(1, 1.5, 2.5, 4) (coupled
 Π₊·BΠ₋), radii (3, 2.4), isotropic noise σ = 0.8, Casimir dissipation θ = 0.6: β = 2θ/σ² = 1.875.
 Prints the figures and writes validation/results/bench_so4.json.
 Run:  .venv/bin/python validation/bench_so4.py
@@ -16,7 +16,6 @@ Run:  .venv/bin/python validation/bench_so4.py
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -55,9 +54,8 @@ print(json.dumps(out, default=float))
 
 
 def run(case: str, L: int) -> dict:
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     code = WORKER.format(moments=MOMENTS, sigma=SIGMA, theta=THETA, radii=RADII)
-    out = subprocess.run([sys.executable, "-c", code, case, str(L)], capture_output=True, text=True, env=env, check=True).stdout
+    out = subprocess.run([sys.executable, "-c", code, case, str(L)], capture_output=True, text=True, check=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
@@ -67,7 +65,9 @@ def main() -> None:
     from fokker_planck.files import write_json
     from fokker_planck.provenance import provenance
 
-    report: dict = {"provenance": provenance(), "threads": 1,
+    from fokker_planck.threads import thread_count
+
+    report: dict = {"provenance": provenance(), "threads": thread_count(),
                     "model": {"moments": MOMENTS, "radii": list(RADII), "sigma": SIGMA, "theta": THETA, "beta": 2 * THETA / SIGMA**2}}
     conv = [run("steady-nocheck", L) for L in range(4, 25, 2)]
     Ls = np.array([c["lmax"] for c in conv])
