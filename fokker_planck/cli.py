@@ -206,7 +206,8 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Noise and dissipation on coadjoint orbits: spectral Fokker-Planck solves, Monte Carlo, validation.",
                 epilog="\n\n".join(EXAMPLES.values()) + "\n\n" + EXIT_TEXT + "\n\ncase-file keys (section, key, expected, default):\n" + schema_text(),
                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    threads_help = f"threads of BLAS, LAPACK and SHTns (default: ${THREADS_ENV}, else 1; docs/guide.md, Threads)"
+    threads_help = (f"threads of BLAS, LAPACK and SHTns (default: ${THREADS_ENV}, else 1; "
+                    "docs/guide.md, Threads)")
     p.add_argument("--threads", default=argparse.SUPPRESS, metavar="N", help=threads_help)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     common = _Parser(add_help=False)

@@ -1,4 +1,4 @@
-"""How many threads the package's numerics use: the one place of the policy (docs/guide.md, Threads).
+"""How many threads the package's numerics use, decided in one place (docs/guide.md, Threads).
 
 SHTns (OpenMP) and OpenBLAS start one thread per core by default.  The package's dense work
 (eigensolves, the SO(4) direct solve, band LU, small products in loops) and its transforms are
@@ -26,7 +26,10 @@ from typing import Callable, Iterator, TypeVar
 
 from .errors import InvalidParameterError
 
-__all__ = ["DEFAULT_THREADS", "THREADS_ENV", "limit_threads", "limited", "parse_threads", "set_threads", "thread_count"]
+__all__ = [
+    "DEFAULT_THREADS", "THREADS_ENV", "limit_threads", "limited", "parse_threads", "set_threads",
+    "thread_count",
+]
 
 #: the environment variable of the override (a positive integer)
 THREADS_ENV = "FOKKER_PLANCK_THREADS"
@@ -51,8 +54,8 @@ def parse_threads(text, *, source: str = THREADS_ENV) -> int:
     except ValueError:
         n = 0
     if n < 1:
-        raise InvalidParameterError(f"{source}={text!r}: expected a positive integer, the threads of BLAS, LAPACK "
-                                    f"and SHTns (default {DEFAULT_THREADS})")
+        raise InvalidParameterError(f"{source}={text!r}: expected a positive integer, the threads "
+                                    f"of BLAS, LAPACK and SHTns (default {DEFAULT_THREADS})")
     return n
 
 

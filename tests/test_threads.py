@@ -62,7 +62,8 @@ def test_a_bad_variable_is_refused_in_one_line_naming_it_and_what_was_expected(m
 def test_the_command_line_refuses_a_bad_variable_or_option_with_status_2_and_one_line():
     base = [sys.executable, "-m", "fokker_planck.cli", "spectrum", PAPER, "--lmax", "4", "--k", "1"]
     env = {**os.environ, threads.THREADS_ENV: "many"}
-    for argv, kw, name in ((base, {"env": env}, threads.THREADS_ENV), ([*base, "--threads", "0"], {}, "--threads")):
+    bad = ((base, {"env": env}, threads.THREADS_ENV), ([*base, "--threads", "0"], {}, "--threads"))
+    for argv, kw, name in bad:
         p = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=120, **kw)
         assert p.returncode == 2, p.stderr
         lines = p.stderr.strip().splitlines()
@@ -80,7 +81,9 @@ def test_the_threads_option_sets_the_count_and_the_pools_the_command_runs_with(m
 
     skip_unless_pools_take_two()
     monkeypatch.setattr(commands, "cmd_spectrum", fake_spectrum)
-    argv = ["--threads", "2", "spectrum", PAPER] if where == "global" else ["spectrum", PAPER, "--threads", "2"]
+    argv = ["spectrum", PAPER, "--threads", "2"]
+    if where == "global":
+        argv = ["--threads", "2", "spectrum", PAPER]
     with threadpool_limits(limits=1):
         assert cli.main(argv) == 0
     assert seen == {"count": 2, "pools": {2}}
