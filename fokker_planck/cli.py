@@ -26,7 +26,7 @@ from typing import Sequence
 from .errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, CaseError, FokkerPlanckError, SolverError
 from .options import OUTPUT_MARKER as MARKER
 from .options import schema_text
-from .threads import THREADS_ENV, limited, parse_threads, set_threads, thread_count
+from .threads import THREADS_ENV, claim_process, limited, parse_threads, set_threads, thread_count
 
 __all__ = ["main"]
 
@@ -337,6 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if hasattr(args, "threads"):
                 set_threads(parse_threads(args.threads, source="--threads"))
             thread_count()  # a bad $FOKKER_PLANCK_THREADS is refused before any work
+            claim_process()
             from . import commands  # the numerics, imported only to run a command
 
             with limited():

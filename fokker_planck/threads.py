@@ -27,8 +27,8 @@ from typing import Callable, Iterator, TypeVar
 from .errors import InvalidParameterError
 
 __all__ = [
-    "DEFAULT_THREADS", "THREADS_ENV", "limit_threads", "limited", "parse_threads", "set_threads",
-    "thread_count",
+    "DEFAULT_THREADS", "THREADS_ENV", "claim_process", "limit_threads", "limited", "parse_threads",
+    "set_threads", "thread_count",
 ]
 
 #: the environment variable of the override (a positive integer)
@@ -86,6 +86,17 @@ def thread_count() -> int:
         return _chosen
     text = os.environ.get(THREADS_ENV, "")
     return parse_threads(text) if text.strip() else DEFAULT_THREADS
+
+
+def claim_process() -> None:
+    """For a process the package owns (the command line), before numpy is imported: pools
+    sized to :func:`thread_count` from the start (unless OPENBLAS_NUM_THREADS / OMP_NUM_THREADS
+    are set), so OpenBLAS does not start, and spin, threads that the limits leave idle.
+    Does nothing once numpy is loaded (the package called from a program of yours)."""
+    if "numpy" in sys.modules:
+        return
+    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        os.environ.setdefault(variable, str(thread_count()))
 
 
 def _pools():

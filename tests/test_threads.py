@@ -132,3 +132,26 @@ def test_shtns_is_planned_with_the_policy_s_thread_count(monkeypatch):
     b = SphereBasis(lmax=4)
     assert b.synthesis(b.analysis(b.points[..., 2])).shape == (b.nlat, b.nphi)
     assert planned == [2]
+
+
+POOLS_AFTER_CLAIM = """
+from fokker_planck import threads
+threads.claim_process()
+import numpy
+from threadpoolctl import threadpool_info
+print(sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}))
+"""
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: every pool has one thread anyway")
+@pytest.mark.parametrize("user, expected", [(None, "[1]"), ("2", "[2]")])
+def test_the_command_line_process_sizes_the_blas_pool_at_start_unless_the_user_did(user, expected):
+    pools = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+    env = {k: v for k, v in os.environ.items() if k not in pools}
+    env[threads.THREADS_ENV] = "1"
+    if user is not None:
+        env["OPENBLAS_NUM_THREADS"] = user
+    p = subprocess.run([sys.executable, "-c", POOLS_AFTER_CLAIM], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == expected
