@@ -85,6 +85,7 @@ from .basis import SpectralLayout, SphereBasis
 from .errors import InvalidParameterError, SolverError
 from .operators import FokkerPlanckOperator, rotation_generators
 from .resolution import Resolution, check_resolution
+from .threads import limit_threads
 
 __all__ = ["SpectrumResult", "relaxation_spectrum", "COARSE_LMAX"]
 
@@ -131,6 +132,7 @@ class SpectrumResult:
     reference_lmax: int | None = None
 
 
+@limit_threads
 def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: float = 1e-12,
                         lmax_cap: int | None = None) -> SpectrumResult:
     """The ``k`` nonzero eigenvalues of 𝓛 with the largest real parts (the slowest decays).
