@@ -42,7 +42,9 @@ EXIT_TEXT = f"""exit status:
   {EXIT_NOT_TRUSTED}    numerical failure (nothing is written) or a result that is not converged
        (written, with converged = false in summary.json); one line on stderr says
        what and what to try
-  {EXIT_INTERRUPTED}  interrupted (Ctrl-C); what was finished is kept
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C or SIGTERM); what was finished is kept, marked
+       "complete": false; an earlier complete result is never replaced by it (the
+       partial one is put beside it, as DIR.interrupted-<time>)
   {EXIT_BROKEN_PIPE}  standard output closed early (e.g. piped into head); nothing printed
 
 --out DIR is created for the run; an existing DIR is replaced only with --force and only
@@ -313,6 +315,39 @@ def _stdout_gone(exc: OSError) -> int:
     return _error(f"error: cannot write to standard output: {exc.strerror or exc}", EXIT_BAD_INPUT)
 
 
+class _Signals:
+    """SIGTERM (a batch scheduler ending a job, ``kill``) handled as Ctrl-C while a command runs:
+    KeyboardInterrupt, so finished work is kept; :attr:`terminated` says which signal came."""
+
+    def __init__(self) -> None:
+        self.terminated = False
+        self._old = None
+
+    def _handle(self, signum, frame):
+        self.terminated = True
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGTERM, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGTERM, self._old)
+        return False
+
+    def message(self, note: str = "") -> str:
+        """The one line of an interrupted run (``note``: where its result went, when it says)."""
+        how = "terminated (SIGTERM)" if self.terminated else "interrupted"
+        return f"{how}; files already written are complete" + (f"; {note}" if note else "")
+
+
 def _os_message(exc: OSError) -> str:
     where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
     return f"{where}: {exc.strerror}" if where and exc.strerror else str(exc)
@@ -321,6 +356,11 @@ def _os_message(exc: OSError) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (:data:`EXIT_TEXT`)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    with _Signals() as signals:
+        return _main(argv, signals)
+
+
+def _main(argv: list[str], signals: _Signals) -> int:
     parser = _parser()
     try:
         try:
@@ -338,8 +378,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _error(f"numerical failure: {exc}", EXIT_NOT_TRUSTED)
         except FokkerPlanckError as exc:
             return _error(f"error: {exc}", EXIT_BAD_INPUT)
-        except KeyboardInterrupt:
-            return _error("interrupted; files already written are complete", EXIT_INTERRUPTED)
+        except KeyboardInterrupt as exc:
+            return _error(signals.message("; ".join(getattr(exc, "__notes__", ()))), EXIT_INTERRUPTED)
         except MemoryError:
             return _error("error: out of memory; use a smaller lmax, fewer particles or a smaller block", EXIT_BAD_INPUT)
         except OSError as exc:
@@ -348,6 +388,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(exc.code or 0)
         status = int(result.pop("_status", EXIT_OK))
         warnings = result.pop("_warnings", [])
+        if status == EXIT_INTERRUPTED:  # a command that kept its finished part and returned
+            warnings.insert(0, signals.message(result.pop("_note", "")))
         if result.get("converged") is False and status == EXIT_OK:  # whatever command: a result not converged is not trusted
             status = EXIT_NOT_TRUSTED
             warnings.append(f"NOT CONVERGED: {result.get('message', 'the result is not converged')}")
@@ -359,7 +401,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(json.dumps(jsonable(result), indent=2))
             elif text:
                 print(text)
-            sys.stdout.flush()
+            if sys.stdout is not None:  # (None when the shell closed it: print wrote nothing)
+                sys.stdout.flush()
         except OSError as exc:
             raise _StdoutGone(exc) from None
     except _StdoutGone as gone:

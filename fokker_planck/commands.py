@@ -502,13 +502,15 @@ def cmd_sample(args) -> dict:
     }
     _magnet_si(case, summary, "sample")
     with out as d:
+        if r.interrupted:
+            out.interrupted()
         times = sorted(r.snapshots)
         snaps = np.stack([r.snapshots[t] for t in times]) if times else np.zeros((0,) + r.final.shape)
         write_npz(d / "samples.npz", points=r.final, time=r.t_end, seed=r.seed, dt=r.dt, scheme=r.scheme,
                   coordinates=np.array(case.system.orbit.coordinate_names), snapshot_times=np.array(times, dtype=float), snapshots=snaps,
                   format_version=1)
         write_json(d / "summary.json", summary)
-    lines = [f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out.target / 'samples.npz'}"]
+    lines = [f"{case.name}: {r.message}; {r.particle_steps_per_s / 1e6:.1f} M particle-steps/s; wrote {out.path / 'samples.npz'}"]
     if drive_info is not None:
         lines.append(f"driven by the AC field ({drive_info['polarisation']}): B1 = {drive_info['amplitude_T']:g} T, omega = {drive_info['angular_frequency_rad_per_s']:g} rad/s "
                      f"(period {drive.period:.6g} tau_N); {summary['time_averages']['description']}")
@@ -520,7 +522,7 @@ def cmd_sample(args) -> dict:
     summary["_text"] = "\n".join(lines)
     _magnet_si(case, summary, "sample")
     if r.interrupted:
-        summary["_status"] = EXIT_INTERRUPTED
+        summary["_status"], summary["_note"] = EXIT_INTERRUPTED, out.note
     return summary
 
 
@@ -545,6 +547,9 @@ def cmd_validate(args) -> dict:
     cases = [_case(c, args) for c in args.cases]
     for c in cases:  # refused up front: a case a strategy cannot honour (an AC field outside kind "magnet-ac")
         strategy_for(c)
+        if args.lmax is not None and not c.kind.spectral:  # as solve and sample refuse an option that does not apply
+            raise UsageError(f"--lmax {args.lmax}: does not apply to {c.source} (kind = {c['system']['kind']!r} has no spectral solver; "
+                             "its validation runs the sampler only)")
     out = _output(args, args.cases)
     with out as d:
         report = validate_cases(cases, out=d, mode="full" if args.full else "quick", progress=not args.json)

@@ -38,11 +38,14 @@ EXECUTORS = ("local", "serial", "dask")
 DASK_EXTRA = 'pip install "fokker_planck[dask]" (or pip install "dask[distributed]")'
 
 
-def _ignore_sigint() -> None:
-    """Initializer of worker processes: Ctrl-C is the parent's to handle."""
+def worker_signals() -> None:
+    """Initializer of worker processes: Ctrl-C is the parent's to handle, and SIGTERM ends the
+    worker (a worker forked from the command line would inherit its SIGTERM handler, and a pool
+    could no longer end its workers)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 class SerialExecutor(Executor):
@@ -80,7 +83,7 @@ class LocalExecutor(ProcessPoolExecutor):
     :meth:`stop` to end them at once."""
 
     def __init__(self, workers: int) -> None:
-        super().__init__(max_workers=workers, initializer=_ignore_sigint)
+        super().__init__(max_workers=workers, initializer=worker_signals)
         self.workers = workers
 
     def stop(self) -> None:

@@ -9,16 +9,24 @@ directory, and the previous result stays whole until the new one is complete.  E
 directory it makes holds a marker file :data:`MARKER` (the command, the times, the files
 written); only a marked directory whose every file is listed in its marker is ever
 replaced, and only when asked (``force``).  Nothing this package did not write is deleted.
+
+A run interrupted (Ctrl-C, SIGTERM) keeps what it finished, marked ``"complete": false``; it
+never takes the place of a complete earlier result: that stays, and the partial result is put
+beside it as ``DIR.interrupted-<UTC time>``.  A hidden sibling left by a run that was killed
+outright (its marker names the host and the process, which is gone) is removed by the next run
+into the same directory.
 """
 
 from __future__ import annotations
 
 import datetime
+import glob
 import io
 import json
 import math
 import os
 import shutil
+import socket
 import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -28,7 +36,8 @@ import numpy as np
 from .errors import InvalidParameterError
 from .options import OUTPUT_MARKER as MARKER
 
-__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files", "foreign_files"]
+__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files", "foreign_files",
+           "mark_complete", "remove_stale_siblings"]
 
 #: the file that marks a directory as written by fokker-planck (JSON: command, times, files)
 
@@ -103,7 +112,41 @@ def _read_marker(d: Path) -> dict | None:
 
 def _write_marker(d: Path, command: Sequence[str], started: str, *, complete: bool) -> None:
     write_json(d / MARKER, {"tool": "fokker-planck", "command": list(command), "started": started, "finished": _now(),
-                            "complete": complete, "files": _files_under(d)})
+                            "complete": complete, "host": socket.gethostname(), "pid": os.getpid(), "files": _files_under(d)})
+
+
+def _gone(marker: dict) -> bool:
+    """Whether the process that wrote ``marker`` ran on this host and has ended (False when unsure)."""
+    pid = marker.get("pid")
+    if marker.get("host") != socket.gethostname() or isinstance(pid, bool) or not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # alive, another user's
+        return False
+    return pid == os.getpid()  # (a marker of this very process is no leftover)
+
+
+def remove_stale_siblings(target: Path) -> list[Path]:
+    """Remove the hidden siblings ``.NAME.fokker-planck-new-*`` of ``target`` that a run of this
+    tool on this host left when it was killed (its marker's process is gone); returns them.
+    A sibling without such a marker, or of a run still alive or on another host, stays."""
+    target = Path(os.path.abspath(target))
+    removed = []
+    try:
+        siblings = list(target.parent.glob(f".{glob.escape(target.name)}.fokker-planck-new-*"))
+    except OSError:
+        return removed
+    for p in siblings:
+        if p.is_symlink() or not p.is_dir():
+            continue
+        marker = _read_marker(p)
+        if marker is not None and marker.get("complete") is False and _gone(marker):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
 
 
 def _umask() -> int:
@@ -123,6 +166,14 @@ def record_files(d: Path, files: Iterable[Path]) -> None:
         write_json(d / MARKER, marker)
 
 
+def mark_complete(d: Path, complete: bool) -> None:
+    """Set ``"complete"`` in the marker of ``d``, a directory this tool wrote and fills in place (a sweep)."""
+    marker = _read_marker(Path(d))
+    if marker is not None and marker.get("complete") is not complete:
+        marker.update(complete=complete, finished=_now())
+        write_json(Path(d) / MARKER, marker)
+
+
 def foreign_files(d: Path, files: Iterable[Path]) -> list[Path]:
     """Those of ``files`` (paths in ``d``) that exist but that this tool did not write into ``d``."""
     d = Path(d)
@@ -138,7 +189,10 @@ class OutputDirectory:
     checks the target at once (nothing is touched); ``with out as d:`` creates the hidden
     sibling ``d`` to write into.  On success (or Ctrl-C, keeping what was finished) ``d``
     is renamed to ``target``; on any other error ``d`` and the parent directories this run
-    created are removed and ``target`` is left as it was.
+    created are removed and ``target`` is left as it was.  A run that stops early without an
+    exception (a sampler that keeps its finished streams) says so with :meth:`interrupted`.
+    An interrupted run is marked ``"complete": false`` and never replaces a complete result:
+    it is put beside it instead (:attr:`aside`, said in :attr:`note`).
 
     A target may be a new path, an empty directory, or, with ``force``, a directory this
     tool wrote (marked, every entry listed in its marker, holding none of ``inputs``).
@@ -156,7 +210,17 @@ class OutputDirectory:
         self.label = label
         self.path: Path | None = None
         self._created: list[Path] = []
+        self._interrupted = False
+        #: where an interrupted run's partial result went when a complete one was kept (else None)
+        self.aside: Path | None = None
+        #: one clause for the user about :attr:`aside` ("" when there is nothing to say)
+        self.note = ""
         self.check()
+
+    def interrupted(self) -> None:
+        """The run was interrupted but ends normally (what it finished is written): the result is
+        marked incomplete and does not replace a complete one (class docstring)."""
+        self._interrupted = True
 
     def _refuse(self, why: str) -> None:
         raise InvalidParameterError(f"{self.label} {str(self.target)!r}: {why}")
@@ -198,6 +262,7 @@ class OutputDirectory:
         for p in reversed(missing):
             p.mkdir()
             self._created.append(p)
+        remove_stale_siblings(self._abs)
         try:
             # a fresh name (mkdtemp never reuses an existing path), so nothing of anyone else's is ever discarded
             self.path = Path(tempfile.mkdtemp(prefix=f".{self._abs.name}.fokker-planck-new-", dir=parent))
@@ -211,17 +276,39 @@ class OutputDirectory:
     def __exit__(self, exc_type, exc, tb) -> bool:
         if exc_type is None or (issubclass(exc_type, KeyboardInterrupt) and _files_under(self.path)):
             try:
-                self._commit(complete=exc_type is None)
+                self._commit(complete=exc_type is None and not self._interrupted)
             except BaseException:
                 self._discard()
                 raise
+            if exc is not None and self.note:
+                exc.add_note(self.note)  # for the command line's one line
         else:
             self._discard()
         return False
 
+    def _put_aside(self) -> None:
+        """Rename the partial result to a new visible sibling of the target, named for the time."""
+        t = self._abs
+        stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        for n in range(1, 1000):
+            aside = t.with_name(f"{t.name}.interrupted-{stamp}" + ("" if n == 1 else f"-{n}"))
+            if not (aside.exists() or aside.is_symlink()):
+                break
+                try:
+                    os.mkdir(aside)  # the name is ours now (mkdir fails on an existing path)
+                except FileExistsError:
+                    continue
+                break
+        os.rename(self.path, aside)  # onto the empty directory just made
+        self.path = self.aside = self.target.parent / aside.name if self.target.name else aside  # as the user named the target
+        self.note = f"the earlier complete result in {str(self.target)!r} is kept; this run's partial result is in {str(self.aside)!r}"
+
     def _commit(self, *, complete: bool) -> None:
         _write_marker(self.path, self.command, self.started, complete=complete)
         t = self._abs
+        if not complete and t.is_dir() and (_read_marker(t) or {}).get("complete") is True:
+            self._put_aside()
+            return
         if t.is_dir() and any(t.iterdir()):
             self.check()  # the target may have changed during the run
             old = Path(tempfile.mkdtemp(prefix=f".{t.name}.fokker-planck-old-", dir=t.parent))

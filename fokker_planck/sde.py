@@ -48,6 +48,7 @@ import numpy as np
 
 from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
+from .executors import worker_signals as _worker_signals
 from .model import HeavyTop, Model
 from .orbits import ORBIT_RTOL as _ORBIT_RTOL
 from .orbits import Sphere
@@ -605,6 +606,13 @@ class SampleResult:
     interrupted: bool
     message: str
 
+    def whole(self) -> "SampleResult":
+        """This result, or KeyboardInterrupt when it was interrupted: for a caller that needs
+        every particle (a validation check, a sweep's point) and keeps only whole results."""
+        if self.interrupted:
+            raise KeyboardInterrupt
+        return self
+
 
 def so3_kernel_args(system: Model) -> tuple:
     """(A, b, K, σ) of the so(3) kernels: ω = -g + K(g × Π), g = AΠ + b (:meth:`Model.omega_coefficients`)."""
@@ -688,15 +696,9 @@ class _GrowthMonitor:
                               "the run was stopped rather than continued with that step") from None
 
 
-def _ignore_sigint() -> None:
-    """Initializer of worker processes: Ctrl-C is the parent's to handle."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 class _SigintDeferred:
-    """A block Ctrl-C cannot cut in two: SIGINT inside it is held and raised as KeyboardInterrupt at its end.
+    """A block Ctrl-C cannot cut in two: SIGINT inside it is held and raised as KeyboardInterrupt at its end
+    (as is SIGTERM when a Python handler has it: the command line's, handing it on at the end).
 
     Absorbing a finished batch (copying its states, merging its accumulators, counting it) must happen
     wholly or not at all; an interrupt between the merge and the count made the interrupt handler merge
@@ -708,22 +710,28 @@ class _SigintDeferred:
         import signal
         import threading
 
-        self._caught = False
-        self._old = None
+        self._caught = None
+        self._old = {}
         if threading.current_thread() is threading.main_thread():
             def hold(signum, frame):
-                self._caught = True
+                self._caught = self._caught or signum
 
-            self._old = signal.signal(signal.SIGINT, hold)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                if sig == signal.SIGINT or callable(signal.getsignal(sig)):
+                    self._old[sig] = signal.signal(sig, hold)
         return self
 
     def __exit__(self, *exc) -> bool:
         import signal
 
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        if self._caught and exc[0] is None:
-            raise KeyboardInterrupt
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        if self._caught is not None and exc[0] is None:
+            old = self._old[self._caught]
+            if callable(old):
+                old(self._caught, None)  # the handler the signal would have met (SIGINT's raises KeyboardInterrupt)
+            if old != signal.SIG_IGN:
+                raise KeyboardInterrupt
         return False
 
 
@@ -1005,7 +1013,7 @@ def sample(
         else:
             batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
             # workers ignore SIGINT: the parent alone decides, keeps the finished batches and stops the rest
-            ex = executor or ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+            ex = executor or ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
             futs, absorbed = [], 0
             try:
                 for b in batches:  # one by one: an executor that runs a task at submit (serial) keeps the finished prefix

@@ -198,7 +198,7 @@ def _run_sample(case: Case) -> dict:
     feats = StateObservables(case.system)
     r = sample(case.system, particles=mc["particles"], dt=mc["dt"], t_end=case.mc_t_end, seed=mc["seed"], scheme=mc["scheme"], initial=_initial(case),
                record_every=case["validation"]["record_every"], block=mc["block"], keep_final=False,
-               accumulators=[partial(TimeAverage, feats, t_start=case.burn_in, name="observables")])
+               accumulators=[partial(TimeAverage, feats, t_start=case.burn_in, name="observables")]).whole()
     acc = r.accumulators[0]
     se = np.sqrt(np.maximum(np.diag(acc.cov), 0.0))
     out: dict[str, Any] = {}
@@ -570,7 +570,7 @@ def run_sweep(
     identity is resumed, one of other settings is refused unless ``force`` (replaced).
     Ctrl-C stops the run, keeps the finished points and returns ``interrupted=True``."""
     from .executors import get_executor, stop_executor
-    from .files import OutputDirectory, atomic_write_bytes, foreign_files, record_files, write_json
+    from .files import OutputDirectory, atomic_write_bytes, foreign_files, mark_complete, record_files, write_json
     from .provenance import provenance
 
     t0 = time.perf_counter()
@@ -608,6 +608,7 @@ def run_sweep(
     atomic_write_bytes(table, (_line(plan.columns) + "".join(_line(done[i]) for i in sorted(done))).encode())
     todo = [i for i in range(plan.size) if i not in done]
     skipped = len(done)
+    mark_complete(target, not todo)  # filled in place: complete only once every point is in the table
 
     own = isinstance(executor, str)
     if own:
@@ -677,6 +678,7 @@ def run_sweep(
                     fut.cancel()
 
     complete = len(done) == plan.size
+    mark_complete(target, complete)
     fig_path = None
     if complete:
         atomic_write_bytes(table, (_line(plan.columns) + "".join(_line(done[i]) for i in sorted(done))).encode())

@@ -238,6 +238,14 @@ class _InterruptAt:
         return RUNS["lyapunov"].function(case)
 
 
+def _complete(d: Path) -> bool:
+    import json
+
+    from fokker_planck.files import MARKER
+
+    return json.loads((d / MARKER).read_text())["complete"]
+
+
 def test_interrupted_sweep_resumes_to_the_one_shot_table(serial_sweep, tmp_path):
     plan, ref = serial_sweep
     k = 2
@@ -247,12 +255,13 @@ def test_interrupted_sweep_resumes_to_the_one_shot_table(serial_sweep, tmp_path)
     r1 = run_sweep(plan_sweep(_case(), GRID, run=flaky), out, executor="serial", progress=False)
     assert r1.interrupted and (r1.done, r1.computed) == (k, k) and r1.figure is None
     assert [int(x["point"]) for x in read_table(out / "sweep.csv")[1]] == [0, 1]
+    assert _complete(out) is False
     with (out / "sweep.csv").open("a") as fh:  # a write cut short by a crash: dropped on resume
         fh.write("3,1.0,0.6,0.1")
     r2 = run_sweep(plan, out, executor="serial", progress=False)
     assert not r2.interrupted and (r2.skipped, r2.computed, r2.done) == (k, 4 - k, 4)
     assert _numbers(r2) == _numbers(ref)
-    assert (out / "sweep.csv").read_text().count("\n") == 5 and r2.figure is not None
+    assert (out / "sweep.csv").read_text().count("\n") == 5 and r2.figure is not None and _complete(out) is True
     r3 = run_sweep(plan, out, executor="serial", progress=False)
     assert (r3.computed, r3.skipped) == (0, 4)
 

@@ -81,8 +81,8 @@ def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", pro
     """Validate each case, then write ``report.json`` and ``report.html`` (with the figures,
     unless ``figures`` is False) to ``out``; returns the report (its ``summary`` first).
 
-    ``progress``: False (silent), True (a line on stderr as each case starts, and its verdict
-    as it finishes), or a callable ``progress(index, total, row)`` called as each case
+    ``progress``: False (silent), True (a line on stderr per case: its name as it starts, its
+    verdict appended as it finishes), or a callable ``progress(index, total, row)`` called as each case
     finishes with its row of the report's summary (:func:`~.report.case_summary`: case,
     verdict, checks passed, smallest p-value, wall time).  A case's verdict as it finishes is
     under Holm over the statistical checks of the cases so far; the final verdicts, over all
@@ -96,8 +96,8 @@ def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", pro
     results = []
     tags = figure_tags([c.name for c in cases])
     for i, (case, tag) in enumerate(zip(cases, tags)):
-        if progress is True:
-            print(f"[{i + 1}/{len(cases)}] {case.name} ({mode}) ...", flush=True, file=sys.stderr)
+        if progress is True:  # the line is finished by the verdict (or by the one line of an error)
+            print(f"[{i + 1}/{len(cases)}] {case.name} ({mode}) ... ", end="", flush=True, file=sys.stderr)
         results.append(validate_case(case, mode=mode, out=out if figures else None, tag=tag))
         _report_wide_holm(results)
         write_report(out, results, mode, made_by)  # after every case: finished work is never lost
@@ -107,6 +107,6 @@ def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", pro
         elif progress:
             p = "—" if row["smallest_p_value"] is None else f"{row['smallest_p_value']:.2g}"
             claims = "".join(f"; claim {v}" for v in row["claims"].values())
-            print(f"[{i + 1}/{len(cases)}] {row['case']}: {row['verdict']} ({row['checks_passed']} checks pass, smallest p = {p}{claims}) "
+            print(f"{row['verdict']} ({row['checks_passed']} checks pass, smallest p = {p}{claims}) "
                   f"in {duration_text(row['wall_time_s'])}", flush=True, file=sys.stderr)
     return write_report(out, results, mode, made_by)

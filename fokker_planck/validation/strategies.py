@@ -55,7 +55,8 @@ from ..cases import Case
 from ..errors import InvalidParameterError
 from ..model import HeavyTop, Model
 from ..problem import FokkerPlanckProblem
-from ..sde import TimeAverage, VonMisesFisherInitial, sample
+from ..sde import TimeAverage, VonMisesFisherInitial
+from ..sde import sample as _sample
 from ..statistics import BinGrid, Check, ks_energy, moment_features
 from ..systems import SYSTEMS
 from ..observables import ProductHarmonicFeatures
@@ -67,6 +68,11 @@ from .checks import (
 )
 from .figures import case_figures, momentum_figure, so4_figures
 from .references import Reference, backward_means, exact_reference, heavy_top_gamma_laws
+
+
+def sample(*args, **kw):
+    """:func:`fokker_planck.sde.sample`, whole: a check is never made on an interrupted run's part."""
+    return _sample(*args, **kw).whole()
 
 __all__ = ["Outcome", "Strategy", "STRATEGIES", "strategy_for"]
 
