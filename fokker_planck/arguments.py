@@ -8,7 +8,7 @@ import numpy as np
 
 from .errors import InvalidParameterError, InvalidTypeError
 
-__all__ = ["real", "integer", "finite_array"]
+__all__ = ["real", "integer", "float_array", "finite_array", "function"]
 
 
 def real(name: str, value, *, minimum: float | None = None, strict: bool = False) -> float:
@@ -32,12 +32,26 @@ def integer(name: str, value, *, minimum: int | None = None) -> int:
     return int(value)
 
 
-def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    """A float array of finite values, optionally of a given shape."""
+def float_array(name: str, value) -> np.ndarray:
+    """``value`` as a float array (any shape and values); a string or what is not numbers is refused."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidTypeError(f"{name} must be an array of real numbers, got {value!r}")
     try:
-        arr = np.asarray(value, dtype=float)
+        return np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InvalidTypeError(f"{name} must be an array of real numbers, got {value!r}") from exc
+
+
+def function(name: str, value, *, optional: bool = False):
+    """A callable (or None when ``optional``)."""
+    if not (callable(value) or (optional and value is None)):
+        raise InvalidTypeError(f"{name} must be a function{' or None' if optional else ''}, got {value!r}")
+    return value
+
+
+def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """A float array of finite values, optionally of a given shape."""
+    arr = float_array(name, value)
     if shape is not None and arr.shape != shape:
         raise InvalidTypeError(f"{name} must have shape {shape}, got shape {arr.shape}: {value!r}")
     # (a few numbers, as for vectors and 3 × 3 matrices: plain Python, cheaper than numpy's first calls in a fresh process)

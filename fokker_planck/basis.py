@@ -13,7 +13,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from .arguments import integer, real
+from .arguments import float_array, integer, real
 from .conventions import MIN_NLAT, SHTNS_GRID_FLAGS, SHTNS_NORM, shtns
 from .errors import InvalidParameterError, InvalidTypeError
 
@@ -201,10 +201,10 @@ class SphereBasis:
         z = np.asarray(z)
         return np.concatenate([z.real * self._scale, -SQRT2 * z.imag[self._pos]])
 
-    def check_coefficients(self, x) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
+    def check_coefficients(self, x, *, name: str = "coefficients") -> np.ndarray:
+        x = float_array(name, x)
         if x.shape != (self.size,):
-            raise InvalidTypeError(f"coefficients must have shape ({self.size},) for lmax={self.lmax}, got {x.shape}")
+            raise InvalidTypeError(f"{name} must have shape ({self.size},) for lmax={self.lmax}, got {x.shape}")
         return x
 
     # -- transforms -----------------------------------------------------------
@@ -387,8 +387,8 @@ def real_harmonics(*, lmax: int, points: np.ndarray) -> np.ndarray:
     Built from the stable recurrences for normalised associated Legendre functions.
     """
     lmax = int(lmax)
-    P = np.asarray(points, dtype=float)
-    if P.shape[-1] != 3:
+    P = float_array("points", points)
+    if P.ndim == 0 or P.shape[-1] != 3:
         raise InvalidTypeError(f"points must have shape (..., 3), got {P.shape}")
     r = np.linalg.norm(P, axis=-1)
     if np.any(r == 0) or not np.all(np.isfinite(r)):

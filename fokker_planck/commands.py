@@ -483,6 +483,7 @@ def cmd_sample(args) -> dict:
         executor_info = {"name": choice["name"], "workers": ex.workers} | ({"scheduler": ex.address} if choice["name"] == "dask" else {})
     acc = r.accumulators[0] if averaging else None
     averages = {}
+    window = (burn_in, r.t_end) if acc is None or acc.first_time is None else (acc.first_time, acc.last_time)
     if acc is not None and acc.particles >= 2:
         se = np.sqrt(np.maximum(np.diag(acc.cov), 0.0))
         ess = acc.effective_sample_size
@@ -491,10 +492,11 @@ def cmd_sample(args) -> dict:
     summary = {
         "case": case.name, "particles": r.particles_done, "steps": r.steps, "dt": r.dt, "time": r.t_end, "seed": r.seed, "scheme": r.scheme,
         "interrupted": r.interrupted, "wall_time_s": r.wall_time_s, "particle_steps_per_s": r.particle_steps_per_s, "message": r.message,
-        "time_averages": {"from_time": burn_in, "to_time": r.t_end, "record_every_steps": case["validation"]["record_every"],
+        "time_averages": {"from_time": window[0], "to_time": window[1], "burn_in": burn_in, "record_every_steps": case["validation"]["record_every"],
+                          "states_per_path": acc.observations if acc is not None else 0,
                           "particles": acc.particles if acc is not None else 0, "observables": averages,
-                          "note": "" if averaging else f"none: the burn-in {case.origin('monte-carlo', 'burn_in')} is not before t_end = {r.t_end:g}",
-                          "description": _averages_description(drive, burn_in, r.t_end)},
+                          "note": _averages_note(case, acc, burn_in, r.t_end, r.dt),
+                          "description": _averages_description(drive, *window)},
         "drive": drive_info,
         "snapshot_times": sorted(r.snapshots),
         "parameters": run_parameters(case, command="sample"), "system": case.system.describe(), "provenance": provenance(),
@@ -514,16 +516,32 @@ def cmd_sample(args) -> dict:
     if drive_info is not None:
         lines.append(f"driven by the AC field ({drive_info['polarisation']}): B1 = {drive_info['amplitude_T']:g} T, omega = {drive_info['angular_frequency_rad_per_s']:g} rad/s "
                      f"(period {drive.period:.6g} tau_N); {summary['time_averages']['description']}")
-    if not averaging:
+    if not averages:
         lines.append(f"no time averages: {summary['time_averages']['note']}")
-    elif averages:
-        lines.append(f"time averages over t in [{burn_in:g}, {r.t_end:g}] ({acc.particles} particles; ± one standard error; ESS):")
+    else:
+        lines.append(f"time averages over t in [{window[0]:g}, {window[1]:g}] ({acc.particles} particles, {acc.observations} state(s) per path; "
+                     f"± one standard error; ESS){': ' + summary['time_averages']['note'] if summary['time_averages']['note'] else ''}:")
         lines += [f"  {name:<16} {v['mean']:+.6f} ± {v['standard_error']:.2g}   ESS {v['effective_sample_size']:.3g}" for name, v in averages.items()]
     summary["_text"] = "\n".join(lines)
     _magnet_si(case, summary, "sample")
     if r.interrupted:
         summary["_status"], summary["_note"] = EXIT_INTERRUPTED, out.note
     return summary
+
+
+def _averages_note(case: Case, acc, burn_in: float, t_end: float, dt: float) -> str:
+    """What is wrong with (or missing from) the time averages of ``sample`` ("" when nothing)."""
+    if acc is None:
+        return f"none: the burn-in {case.origin('monte-carlo', 'burn_in')} is not before t_end = {t_end:g}"
+    if acc.particles == 0:
+        return "none: the run was interrupted before any path finished"
+    if acc.particles < 2:
+        return f"none: one particle gives no standard error; expected {case.origin('monte-carlo', 'particles')} >= 2"
+    if acc.observations < 2:
+        after = round((t_end - burn_in) / dt)
+        return (f"one state per path (at t = {acc.last_time:g}), not a time average: {case.origin('validation', 'record_every')} "
+                f"is more than the {after} step(s) after the burn-in at t = {burn_in:g}; expected a smaller record_every")
+    return ""
 
 
 def _averages_description(drive, t0: float, t1: float) -> str:
@@ -578,6 +596,37 @@ def _load_npz(path: Path, keys: Sequence[str]) -> dict:
         raise UsageError(f"{path}: cannot read it as a solution file ({type(exc).__name__}: {exc}); expected a file written by 'fokker-planck solve'") from None
 
 
+def _check_format_version(path: Path, version) -> None:
+    """Refuse a solution file of another layout (a later version of the tool, or not ours)."""
+    if version is not None and not (np.ndim(version) == 0 and np.issubdtype(np.asarray(version).dtype, np.integer)
+                                    and int(version) == SOLUTION_FORMAT_VERSION):
+        raise UsageError(f"{path}: format_version = {np.asarray(version).tolist()!r}; expected {SOLUTION_FORMAT_VERSION}, the layout this version of "
+                         "fokker-planck reads (was it written by another version?)")
+
+
+def _check_density_file(path: Path, z: dict) -> None:
+    """Refuse a density file whose numbers cannot be a density on its sphere: a radius that is not
+    positive, points off that sphere, area weights that are not positive or do not sum to its area,
+    a density that is not finite (a figure of it would be garbage or a traceback)."""
+    try:
+        radius, pts = float(z["radius"]), np.asarray(z["points"], dtype=float).reshape(-1, 3)
+        w, dens = np.asarray(z["weights"], dtype=float).ravel(), np.asarray(z["density"], dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{path}: radius, points, weights or density are not numbers of the expected shapes ({exc})") from None
+    why = None
+    if not (math.isfinite(radius) and radius > 0):
+        why = f"radius = {radius:g} is not positive"
+    elif not (np.isfinite(pts).all() and np.allclose(np.linalg.norm(pts, axis=1), radius, rtol=1e-9, atol=0)):
+        why = f"the points are not on the sphere of radius {radius:g}"
+    elif not (w.size == dens.size == pts.shape[0] and np.isfinite(w).all() and (w > 0).all()
+              and math.isclose(float(w.sum()), 4 * math.pi * radius**2, rel_tol=1e-9)):
+        why = f"the area weights are not {pts.shape[0]} positive numbers summing to the sphere's area 4 pi c^2 = {4 * math.pi * radius**2:.6g}"
+    elif not np.isfinite(dens).all():
+        why = f"the density has {int(np.sum(~np.isfinite(dens)))} non-finite value(s) (NaN or inf) of {dens.size}"
+    if why is not None:
+        raise UsageError(f"{path}: {why}; expected a file written by 'fokker-planck solve'")
+
+
 def _load_observables(path: Path) -> dict[str, np.ndarray]:
     """The columns of observables.csv, or a one-line error if it is not the file 'solve' writes."""
     try:
@@ -598,12 +647,15 @@ def _so3_figures(d: Path, *, snapshots: bool, formats: Sequence[str] = ("png",),
     figure per snapshots/t=*.npz.  Returns the files written."""
     from .plotting import figure_paths, solution_figures
 
-    z = _load_npz(d / "solution.npz", ("points", "density", "nlat", "nphi", "time"))
+    keys = ("points", "weights", "density", "radius", "time")
+    z = _load_npz(d / "solution.npz", keys + ("nlat", "nphi"))
+    _check_density_file(d / "solution.npz", z)
     try:
         nlat, nphi = int(z["nlat"]), int(z["nphi"])
         grids = [(z["points"].reshape(nlat, nphi, 3), z["density"].reshape(nlat, nphi), d / "density.png", float(z["time"]))]
         for snap in sorted((d / "snapshots").glob("t=*.npz")) if snapshots and (d / "snapshots").is_dir() else []:
-            s = _load_npz(snap, ("points", "density", "time"))
+            s = _load_npz(snap, keys)
+            _check_density_file(snap, s)
             grids.append((s["points"].reshape(nlat, nphi, 3), s["density"].reshape(nlat, nphi), snap.with_suffix(".png"), float(s["time"])))
     except (TypeError, ValueError) as exc:
         raise UsageError(f"{d}: the solution files do not fit their grid ({exc}); expected the output of 'fokker-planck solve'") from None
@@ -634,8 +686,10 @@ def cmd_plot(args) -> dict:
     try:
         with np.load(sol, allow_pickle=False) as probe:
             orbit = str(probe["orbit"]) if "orbit" in probe.files else "sphere"
+            version = probe["format_version"][()] if "format_version" in probe.files else None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise UsageError(f"{sol}: cannot read it as a solution file ({type(exc).__name__}: {exc}); expected a file written by 'fokker-planck solve'") from None
+    _check_format_version(sol, version)
     if orbit == "sphere-pair":
         from .so4_commands import figure_from_solution
 

@@ -40,7 +40,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from .arguments import real
+from .arguments import float_array, function, real
 from .errors import InvalidParameterError, SolverError
 from .operators import FokkerPlanckOperator
 from .options import OBSERVABLE_NAMES
@@ -210,7 +210,8 @@ def evolve(
     Raises :class:`~fokker_planck.errors.SolverError` when the run blows up (NaN, or the χ²
     distance to the invariant law grows: module docstring).
     """
-    x = operator.basis.check_coefficients(x0).copy()
+    x = operator.basis.check_coefficients(x0, name="x0").copy()
+    function("callback", callback, optional=True)
     if not np.all(np.isfinite(x)):
         raise InvalidParameterError("initial coefficients must be finite")
     t_end = real("t_end", t_end, minimum=0.0, strict=True)
@@ -224,7 +225,7 @@ def evolve(
             out = np.unique(np.append(np.arange(1, 51) * max(1, n_end // 50), n_end)) * float(dt)
             out = out[out <= t_end * (1 + 1e-12)]
     else:
-        out = np.asarray(output_times, dtype=float).ravel()
+        out = float_array("output_times", output_times).ravel()
         if out.size == 0 or not np.all(np.isfinite(out)) or np.any(np.diff(out) <= 0) or out[0] <= 0 or out[-1] > t_end * (1 + 1e-12):
             raise InvalidParameterError(f"output_times must be increasing values in (0, t_end={t_end}], got {out.tolist()[:8]}")
         if out[-1] < t_end:

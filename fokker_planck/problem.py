@@ -183,7 +183,7 @@ class FokkerPlanckProblem:
         """Evolve a density (coefficients (size,), mass 1) to ``t_end``; see
         :func:`fokker_planck.evolution.evolve` for the keywords.  The exact density is
         supplied when known, and ``tol`` is the problem's."""
-        x0 = check_density_coefficients(self.basis, x0)
+        x0 = check_density_coefficients(self.basis, x0, name="x0")
         kwargs.setdefault("exact", self.exact)
         kwargs.setdefault("tol", self.tol)
         return evolve(self.operator, x0, t_end=t_end, **kwargs)

@@ -30,7 +30,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .arguments import finite_array, integer, real
+from .arguments import finite_array, float_array, integer, real
 from .basis import SphereBasis, real_harmonics
 from .errors import InvalidParameterError, InvalidTypeError
 from .resolution import TAIL_DEGREES
@@ -56,10 +56,10 @@ class ProductBasis:
         self.l = self.spheres[0].l
 
     # -- layout --------------------------------------------------------------------
-    def check_coefficients(self, x) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
+    def check_coefficients(self, x, *, name: str = "coefficients") -> np.ndarray:
+        x = float_array(name, x)
         if x.shape != (self.size,):
-            raise InvalidTypeError(f"product coefficients must have shape ({self.size},) for lmax={self.lmax}, got {x.shape}")
+            raise InvalidTypeError(f"{name} (product) must have shape ({self.size},) for lmax={self.lmax}, got {x.shape}")
         return x
 
     def matrix_form(self, x) -> np.ndarray:

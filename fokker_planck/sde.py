@@ -467,6 +467,9 @@ class TimeAverage:
     covariance of that mean (the spread of the independent particles' averages / N, so the
     autocorrelation along each path is accounted for); ``effective_sample_size`` (F,) the
     number of independent draws the estimate is worth, Var(one draw) / Var(mean).
+    ``first_time``, ``last_time`` and ``observations``: the window actually averaged over (the
+    first and last recorded times at or after ``t_start``) and the states per path in it (None,
+    None, 0 before any).
     """
 
     def __init__(self, features: Callable[[np.ndarray], np.ndarray], *, t_start: float = 0.0, name: str = "time-average") -> None:
@@ -481,6 +484,9 @@ class TimeAverage:
         self._n_obs = 0
         self._chunk_sum = None
         self._chunk_count = 0
+        self.first_time: float | None = None
+        self.last_time: float | None = None
+        self.observations = 0
 
     def start_chunk(self, n: int) -> None:
         self._chunk_sum = None
@@ -489,9 +495,13 @@ class TimeAverage:
     def observe(self, states: np.ndarray, t: float) -> None:
         if t < self.t_start - 1e-12:
             return
-        self._add(np.asarray(self.features(states), dtype=float))
+        self._add(np.asarray(self.features(states), dtype=float), t)
 
-    def _add(self, f: np.ndarray) -> None:
+    def _add(self, f: np.ndarray, t: float) -> None:
+        if self.first_time is None or t < self.first_time:  # every path is recorded at the same times
+            self.first_time = float(t)
+        if self.last_time is None or t > self.last_time:
+            self.last_time, self.observations = float(t), self._chunk_count + 1
         if f.ndim == 1:
             f = f[:, None]
         self._chunk_sum = f.copy() if self._chunk_sum is None else self._chunk_sum + f
@@ -517,6 +527,8 @@ class TimeAverage:
                 setattr(self, name, theirs.copy() if mine is None else mine + theirs)
         self._n_particles += other._n_particles
         self._n_obs += other._n_obs
+        if self.first_time is None:
+            self.first_time, self.last_time, self.observations = other.first_time, other.last_time, other.observations
 
     @property
     def particles(self) -> int:
@@ -566,7 +578,7 @@ class HarmonicAverage(TimeAverage):
         parts = [f]
         for k in range(1, self.harmonic_count + 1):
             parts += [2.0 * math.cos(k * self.frequency * t) * f, 2.0 * math.sin(k * self.frequency * t) * f]
-        self._add(np.concatenate(parts, axis=1))
+        self._add(np.concatenate(parts, axis=1), t)
 
     def harmonics(self) -> np.ndarray:
         """f_k = (C_k - i S_k)/2 (k ≥ 1) and f₀, complex (K + 1, F), from the means C_k, S_k of 2cos·f, 2sin·f."""
@@ -938,10 +950,11 @@ def sample(
             f"record_every = {record_every} gives {nsteps // record_every} observations per particle over {nsteps} steps, more than "
             f"{MAX_RECORDS}; expected record_every >= {-(-nsteps // MAX_RECORDS)}"
         )
+    snapshot_times = finite_array("snapshot_times", snapshot_times).ravel().tolist()
     for t in snapshot_times:
-        k = round(float(t) / dt)
         if not (0 < float(t) <= t_end * (1 + 1e-12)):
             raise InvalidParameterError(f"snapshot time {t} is outside (0, t_end = {t_end}]")
+        k = round(float(t) / dt)
         if abs(k * dt - float(t)) > 1e-9 * max(float(t), dt):
             raise InvalidParameterError(f"snapshots: time {t} is not a whole number of steps dt = {dt:g}; expected a multiple of dt")
     snap_steps = sorted({int(round(float(t) / dt)) for t in snapshot_times})
