@@ -62,6 +62,37 @@ def _problem(case: Case):
         raise CaseError(f"{case.origin('solver', 'lmax')}: too large for this machine (out of memory); use a smaller lmax") from None
 
 
+def law_failure(case: Case, exc: FokkerPlanckError) -> FokkerPlanckError:
+    """``exc``, a failure of the exact Gibbs law exp(-βh)/Z (its message names beta), blamed on the
+    case keys that set β and h: a magnet's own SI keys (a magnet case never sets β), else [noise]
+    sigma and [dissipation] theta.  The same class (a SolverError stays a numerical failure)."""
+    text = str(exc)
+    if "beta" not in text:
+        return exc
+    magnet = case.magnet
+    if magnet is not None:  # its law is exp(-E/kT): E/kT from the magnet's own keys
+        given = case.raw.get("system") or {}
+        keys = ", ".join(k for k in ("k1", "k2", "tensor", "volume", "saturation_magnetisation", "field", "temperature") if k in given)
+        why = "its peak is too narrow for the cubature of its normaliser" if "out of reach" in text else text.split("; expected")[0]
+        return SolverError(f"{case.source}: the magnet's Gibbs law exp(-E/kT) is out of reach ({why}): anisotropy energy K V/kT = "
+                           f"{magnet.anisotropy_kT:.4g}, Zeeman energy mu|B|/kT = {magnet.zeeman_kT:.4g}; expected smaller "
+                           f"energies against kT: change [system] {keys}")
+    else:
+        keys = [("noise", "sigma"), ("dissipation", "theta")]
+        text = text.replace("beta", "beta = 2 theta / sigma^2", 1) if case.system.dissipation.form != "noise-matched" else text
+    blamed = case.blame(type(exc)(text), *keys)
+    return SolverError(str(blamed)) if isinstance(exc, SolverError) else blamed
+
+
+def _exact_law(case: Case, problem) -> None:
+    """Build the exact invariant law now, before any output, its failure blamed by :func:`law_failure`."""
+    try:
+        if problem.exact is not None:
+            problem.exact.describe()  # (its normaliser: the cubature is where a law out of reach fails)
+    except FokkerPlanckError as exc:
+        raise law_failure(case, exc) from None
+
+
 def _static_only(case: Case, command: str) -> None:
     """Refuse (status 2) a magnet case with an AC field in a command that cannot honour a drive: it would run the static field."""
     if case["system"]["kind"] == "magnet":
@@ -111,6 +142,10 @@ def _record_times(case: Case) -> np.ndarray:
     this tool picks are put on the step grid, a snapshot (or t_end) off it is refused."""
     tsec, solver = case["time"], case["solver"]
     t_end, snaps = tsec["t_end"], list(tsec["snapshots"])
+    late = [s for s in snaps if s > t_end * (1 + 1e-12)]
+    if late:
+        raise CaseError(f"{case.origin('time', 'snapshots')}: snapshot t = {late[0]:g} is after {case.origin('time', 't_end')}; "
+                        "expected snapshot times in (0, t_end]")
     records = np.linspace(0, t_end, tsec["outputs"] + 1)[1:]
     if solver["method"] == "exponential":
         return np.unique(np.concatenate([records, snaps]))
@@ -223,6 +258,7 @@ def cmd_solve(args) -> dict:
             + f"; <n+.n-> = {summary['observables']['mean_n_plus_dot_n_minus']:+.6f}; wrote {out.target}"
         )
         return summary
+    _exact_law(case, problem)
     if not args.direct:
         outs = _record_times(case)
         try:
@@ -466,7 +502,7 @@ def cmd_sample(args) -> dict:
     except SolverError:
         raise
     except FokkerPlanckError as exc:
-        raise case.blame(exc, *_MC_KEYS, ("time", "snapshots"), ("validation", "record_every"),
+        raise case.blame(exc, *_MC_KEYS, ("initial", "mean"), ("initial", "kappa"), ("time", "snapshots"), ("validation", "record_every"),
                          *((("system", "ac_angular_frequency"), ("system", "ac_amplitude")) if drive is not None else ())) from None
     except MemoryError:
         raise case.blame(MemoryError("out of memory; use fewer particles or a smaller block"), *_MC_KEYS) from None

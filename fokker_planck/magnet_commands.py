@@ -248,7 +248,7 @@ def _figures(d: Path, curve, chi, f_hz, name: str, periodic=None, moment: float 
 def cmd_magnet(args) -> dict:
     """``fokker-planck magnet``: a magnet case in SI units — ⟨m⟩, τ_N, the relaxation times, and on request the
     magnetisation curve (``--curve``) and χ(ω) with Debye and Cole–Cole figures (``--chi``)."""
-    from .commands import _case, _output
+    from .commands import _case, _output, law_failure
     from .magnets import MU_0, MagnetProblem, magnetisation_curve
 
     case = _case(args.case, args)
@@ -278,12 +278,20 @@ def cmd_magnet(args) -> dict:
     solver = case["solver"]
     try:
         P = MagnetProblem(magnet, lmax=solver["lmax"], tol=solver["tol"])
+    except SolverError as exc:
+        raise law_failure(case, exc) from None
+    except FokkerPlanckError as exc:
+        raise case.blame(exc, ("solver", "lmax"), ("solver", "tol")) from None
+    try:
+        mag = P.magnetisation()
+    except FokkerPlanckError as exc:
+        raise law_failure(case, exc) from None
+    try:
+        rel = P.relaxation(k=args.k, direction=probe)
     except SolverError:
         raise
     except FokkerPlanckError as exc:
-        raise case.blame(exc, ("solver", "lmax"), ("solver", "tol")) from None
-    mag = P.magnetisation()
-    rel = P.relaxation(k=args.k, direction=probe)
+        raise UsageError(f"--k {args.k}: {exc}") from None
     problems = [f"<m>: {mag.message}"] if not mag.converged else []
     if not rel.converged:
         problems.append(f"relaxation: {rel.message}")

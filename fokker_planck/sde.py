@@ -358,10 +358,11 @@ def von_mises_fisher_sample(rng: np.random.Generator, n: int, *, mean, kappa: fl
     at u = 0 is the end point w = -1).
     """
     mu = finite_array("mean", mean, (3,))
-    nrm = float(np.linalg.norm(mu))
-    if not 0 < nrm < math.inf:
+    scale = float(np.max(np.abs(mu)))  # a direction: scaled first, so that neither 1e300 nor 1e-320 over- or underflows
+    if scale == 0:
         raise InvalidParameterError(f"mean must be a finite non-zero 3-vector, got {mu.tolist()}")
-    mu = mu / nrm
+    mu = mu / scale
+    mu = mu / float(np.linalg.norm(mu))
     kappa = real("kappa", kappa, minimum=0.0)
     u = rng.random(n)
     if kappa == 0:
