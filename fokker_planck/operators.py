@@ -34,7 +34,7 @@ import scipy.sparse as sp
 
 from .arguments import integer
 from .basis import SpectralLayout, SphereBasis
-from .errors import InvalidParameterError, InvalidTypeError
+from .errors import InvalidParameterError, InvalidTypeError, SolverError
 from .model import Model
 from .resources import available_memory_bytes, require_memory
 
@@ -671,9 +671,11 @@ class FokkerPlanckOperator:
     def drift_matrix(self) -> sp.csr_matrix:
         """-Σ_j L_j M_{ω_j}, the transport and dissipative drift."""
         poly = self.omega_poly
-        if poly is None:
-            return self._general_drift_matrix()
-        return _quadratic_drift_matrix(self.lmax, self.model.radius, *poly)
+        A = self._general_drift_matrix() if poly is None else _quadratic_drift_matrix(self.lmax, self.model.radius, *poly)
+        if not np.isfinite(A.data).all():
+            raise SolverError("the drift of the generator is not finite: the rotation rate omega(Pi) (grad h, with the dissipation) "
+                              "is NaN or overflows on the sphere; check the Hamiltonian and the size of the rates")
+        return A
 
     def _general_drift_matrix(self) -> sp.csr_matrix:
         """-Σ_j L_j M_{ω_j} for a polynomial ω of any degree d (a non-quadratic h), assembled exactly.
@@ -715,6 +717,22 @@ class FokkerPlanckOperator:
         out.data[np.abs(out.data) < GENERAL_PRUNE * max(1.0, np.abs(out.data).max(initial=0.0))] = 0.0
         out.eliminate_zeros()
         return out
+
+    def numerical_degeneracy(self) -> str | None:
+        """Why the generator can be singular in double precision although its noise spans (a cause
+        for the message of a singular solve; None when there is none of these): diffusion that
+        underflows to zero, or drift rates beyond 1/(64ε) times the diffusion's, which the diffusion
+        then no longer moves.  (A drift that is not finite is refused by :attr:`drift_matrix`.)"""
+        drift, diffusion = self.drift_matrix, self.diffusion_matrix
+        a = float(np.max(np.abs(drift.data), initial=0.0))
+        d = float(np.max(np.abs(diffusion.data), initial=0.0))
+        if d == 0.0:
+            return (f"the diffusion underflows to 0 in double precision (noise covariance up to {float(np.max(np.abs(self.model.noise.covariance))):.3g}): "
+                    "noise this weak is no noise to the solver")
+        if a > d / (64 * np.finfo(float).eps):
+            return (f"the drift rates (up to {a:.3g} in the generator) exceed the diffusion ({d:.3g}) by more than 1/(64 eps) = "
+                    f"{1 / (64 * np.finfo(float).eps):.3g}: in double precision the noise is lost against them; rescale the model")
+        return None
 
     @cached_property
     def matrix(self) -> sp.csr_matrix:

@@ -82,7 +82,18 @@ class SO4Problem:
         self.basis = self.operator.basis
         self.lmax = self.operator.lmax
 
+    def _refuse_not_unique(self, what: str) -> None:
+        """SolverError (before any solve) when the noise vectors generate less than so(3) ⊕ so(3):
+        the law then depends on the start (docs/maths.md §14, "Uniform law")."""
+        dim = self.model.noise.lie_algebra_dimension
+        if dim < 6:
+            raise SolverError(
+                f"{what}: the noise vectors generate a Lie algebra of dimension {dim} < 6 (so(3) + so(3)): the diffusion does not move "
+                "the two spheres independently, it conserves a quantity (noise on Pi_1 only: n+ . n-), and the invariant law is not "
+                "unique; give noise vectors whose brackets span so(3) + so(3), or evolve from an initial law instead")
+
     def _auto_operator(self):
+        self._refuse_not_unique("lmax = 'auto' (chosen by steady states)")
         cap = min(AUTO_MAX, max_so4_lmax_for_memory())
         L, tries = AUTO_START, []
         while True:
@@ -139,12 +150,14 @@ class SO4Problem:
     def steady_state(self) -> SO4SteadyStateResult:
         """P∞ by preconditioned GMRES (:func:`fokker_planck.so4_solver.so4_steady_state`), cached."""
         if self._steady is None:
+            self._refuse_not_unique("steady state")
             self._steady = self._guarded("steady state", lambda: so4_steady_state(self.operator, tol=self.tol))
         return self._steady
 
     def spectrum(self, *, k: int = 4, tol: float | None = None) -> SO4SpectrumResult:
         """The ``k`` slowest relaxation rates (:func:`fokker_planck.so4_solver.so4_relaxation_spectrum`);
         ``tol`` defaults to 1e-8 (the inner solves bound what is reachable)."""
+        self._refuse_not_unique("relaxation spectrum")
         return self._guarded("relaxation spectrum", lambda: so4_relaxation_spectrum(self.operator, k=k, tol=1e-8 if tol is None else tol))
 
     def evolve(self, x0, *, t_end: float, dt: float, save_every: int = 1, time_error: bool = True) -> SO4EvolutionResult:

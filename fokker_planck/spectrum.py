@@ -210,6 +210,9 @@ def _factor(A: sp.spmatrix, operator: FokkerPlanckOperator):
 
 
 def _degenerate_message(operator: FokkerPlanckOperator, what: str) -> str:
+    cause = operator.numerical_degeneracy()
+    if cause is not None:
+        return f"{what}: {cause}"
     rank = operator.model.noise.rank
     if rank < 2:
         return (f"{what}: degenerate noise of rank {rank} leaves conserved quantities or fixed points, so the invariant law is not unique "

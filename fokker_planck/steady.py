@@ -98,6 +98,9 @@ class SteadyStateResult:
 
 def _singular_message(operator: FokkerPlanckOperator) -> str:
     noise = operator.model.noise
+    cause = operator.numerical_degeneracy()
+    if cause is not None:
+        return f"the generator is singular to working precision at lmax {operator.lmax}: {cause}"
     return (
         f"the generator has more than one zero eigenvalue at lmax {operator.lmax}: the invariant law is not unique "
         f"(noise of rank {noise.rank}"
