@@ -137,3 +137,73 @@ def test_validate_refuses_lmax_for_a_case_without_a_spectral_solver(tmp_path, ca
     line = _one_line(capsys)
     assert "--lmax auto: does not apply" in line and "heavy-top" in line
     assert not (tmp_path / "v").exists()
+
+
+# -- messages that name the real cause ------------------------------------------------------------------
+def _magnet_case(tmp_path, volume: float, lmax: int = 16) -> str:
+    text = (CASES / "magnet-uniaxial.toml").read_text().replace("volume = 1.2e-24", f"volume = {volume!r}").replace('lmax = "auto"', f"lmax = {lmax}")
+    p = tmp_path / "magnet.toml"
+    p.write_text(text)
+    return str(p)
+
+
+def test_a_magnet_whose_law_is_out_of_reach_is_told_its_own_keys(tmp_path, capsys):
+    case = _magnet_case(tmp_path, 1.2e-19)  # K V / kT ~ 3e5
+    assert main(["magnet", case, "--out", str(tmp_path / "m"), "--no-plot"]) == 3
+    line = _one_line(capsys)
+    assert "K V/kT = 3.187e+05" in line and "[system] k1, volume" in line and "temperature" in line
+    assert "beta" not in line and not (tmp_path / "m").exists()
+
+
+def test_magnet_k_beyond_the_basis_is_blamed_on_k(tmp_path, capsys):
+    case = _magnet_case(tmp_path, 1.2e-24)
+    assert main(["magnet", case, "--out", str(tmp_path / "m"), "--no-plot", "--k", "100000"]) == 2
+    assert _one_line(capsys).startswith("fokker-planck: error: --k 100000: ")
+
+
+def test_noise_so_weak_that_beta_overflows_names_sigma(tmp_path, capsys):
+    case = _write(tmp_path, "[solver]\nlmax = 8\n")
+    assert main(["solve", case, "--direct", "--no-plot", "--out", str(tmp_path / "o"), "--sigma", "1e-160"]) == 2
+    line = _one_line(capsys)
+    assert "--sigma 1e-160" in line and "[dissipation] theta = 0.5" in line and "beta = 2 theta / sigma^2" in line
+
+
+def test_a_bad_initial_mean_in_sample_is_blamed_on_initial_mean(tmp_path, capsys):
+    init = '[initial]\nkind = "von-mises-fisher"\nmean = {m}\nkappa = 5.0\n[monte-carlo]\nparticles = 8\ndt = 0.1\nt_end = 1.0\nburn_in = 0.5\n'
+    case = _write(tmp_path, init.format(m="[0.0, 0.0, 0.0]"))
+    assert main(["sample", case, "--out", str(tmp_path / "a")]) == 2
+    line = _one_line(capsys)
+    assert "[initial] mean = [0.0, 0.0, 0.0]" in line and "[monte-carlo]" not in line
+    huge = _write(tmp_path, init.format(m="[1e300, 1e300, 0.0]"), "huge.toml")  # a direction: no overflow, no warning
+    assert main(["sample", huge, "--out", str(tmp_path / "b")]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_a_snapshot_after_t_end_names_the_snapshots_and_the_value(tmp_path, capsys):
+    case = _write(tmp_path, "[solver]\nlmax = 8\n[time]\nt_end = 1.0\nsnapshots = [0.5, 2.0]\n")
+    assert main(["solve", case, "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    line = _one_line(capsys)
+    assert "[time] snapshots = [0.5, 2.0]" in line and "t = 2 is after" in line and "[time] t_end = 1.0" in line
+
+
+@pytest.mark.parametrize("model, words", [
+    (lambda: fp.Model(hamiltonian=fp.rigid_body([1e-300, 1, 1]), noise=fp.Noise.isotropic(0.5)), "drift rates"),
+    (lambda: fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(1e-300)), "diffusion underflows to 0"),
+    (lambda: fp.Model(hamiltonian=fp.FunctionHamiltonian(lambda P: np.full(P.shape[:-1], np.nan), lambda P: np.full(P.shape, np.nan), degree=2),
+                      noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(theta=0.5)), "drift of the generator is not finite"),
+], ids=["rates-1e300", "sigma-1e-300", "nan-hamiltonian"])
+def test_a_singular_generator_names_its_numerical_cause(model, words):
+    with pytest.raises(SolverError, match=words) as info:
+        fp.FokkerPlanckProblem(model(), lmax=8).steady_state()
+    assert "not unique" not in str(info.value)
+
+
+def test_so4_noise_on_the_first_block_only_is_refused_before_solving():
+    body = fp.SO4Model(hamiltonian=fp.so4_rigid_body([0.5, 1, 2, 4]), noise=fp.SO4Noise(vectors=0.5 * np.eye(6)[:3]),
+                       dissipation=fp.Dissipation(theta=0.5))
+    p = fp.FokkerPlanckProblem(body, lmax=4)
+    for call in (p.steady_state, lambda: p.spectrum(k=2)):
+        with pytest.raises(SolverError, match="Lie algebra of dimension 3 < 6.*not unique"):
+            call()
+    with pytest.raises(SolverError, match="dimension 3 < 6"):
+        fp.FokkerPlanckProblem(body, lmax="auto")
