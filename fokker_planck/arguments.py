@@ -33,7 +33,7 @@ def integer(name: str, value, *, minimum: int | None = None) -> int:
 
 
 def float_array(name: str, value) -> np.ndarray:
-    """``value`` as a float array (any shape and values); a string or what is not numbers is refused."""
+    """``value`` as a float array (any shape and values); a string or anything not numbers is refused."""
     if isinstance(value, (str, bytes)):
         raise InvalidTypeError(f"{name} must be an array of real numbers, got {value!r}")
     try:
@@ -45,7 +45,8 @@ def float_array(name: str, value) -> np.ndarray:
 def function(name: str, value, *, optional: bool = False):
     """A callable (or None when ``optional``)."""
     if not (callable(value) or (optional and value is None)):
-        raise InvalidTypeError(f"{name} must be a function{' or None' if optional else ''}, got {value!r}")
+        what = "a function or None" if optional else "a function"
+        raise InvalidTypeError(f"{name} must be {what}, got {value!r}")
     return value
 
 

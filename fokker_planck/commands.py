@@ -72,20 +72,22 @@ def law_failure(case: Case, exc: FokkerPlanckError) -> FokkerPlanckError:
     magnet = case.magnet
     if magnet is not None:  # its law is exp(-E/kT): E/kT from the magnet's own keys
         given = case.raw.get("system") or {}
-        keys = ", ".join(k for k in ("k1", "k2", "tensor", "volume", "saturation_magnetisation", "field", "temperature") if k in given)
-        why = "its peak is too narrow for the cubature of its normaliser" if "out of reach" in text else text.split("; expected")[0]
-        return SolverError(f"{case.source}: the magnet's Gibbs law exp(-E/kT) is out of reach ({why}): anisotropy energy K V/kT = "
-                           f"{magnet.anisotropy_kT:.4g}, Zeeman energy mu|B|/kT = {magnet.zeeman_kT:.4g}; expected smaller "
-                           f"energies against kT: change [system] {keys}")
-    else:
-        keys = [("noise", "sigma"), ("dissipation", "theta")]
-        text = text.replace("beta", "beta = 2 theta / sigma^2", 1) if case.system.dissipation.form != "noise-matched" else text
-    blamed = case.blame(type(exc)(text), *keys)
+        names = ("k1", "k2", "tensor", "volume", "saturation_magnetisation", "field", "temperature")
+        keys = ", ".join(k for k in names if k in given)
+        why = ("its peak is too narrow for the cubature of its normaliser" if "out of reach" in text
+               else text.split("; expected")[0])
+        return SolverError(
+            f"{case.source}: the magnet's Gibbs law exp(-E/kT) is out of reach ({why}): anisotropy "
+            f"energy K V/kT = {magnet.anisotropy_kT:.4g}, Zeeman energy mu|B|/kT = "
+            f"{magnet.zeeman_kT:.4g}; expected smaller energies against kT: change [system] {keys}")
+    if case.system.dissipation.form != "noise-matched":
+        text = text.replace("beta", "beta = 2 theta / sigma^2", 1)
+    blamed = case.blame(type(exc)(text), ("noise", "sigma"), ("dissipation", "theta"))
     return SolverError(str(blamed)) if isinstance(exc, SolverError) else blamed
 
 
 def _exact_law(case: Case, problem) -> None:
-    """Build the exact invariant law now, before any output, its failure blamed by :func:`law_failure`."""
+    """Build the exact invariant law now, before any output (failures: :func:`law_failure`)."""
     try:
         if problem.exact is not None:
             problem.exact.describe()  # (its normaliser: the cubature is where a law out of reach fails)
@@ -575,8 +577,9 @@ def _averages_note(case: Case, acc, burn_in: float, t_end: float, dt: float) -> 
         return f"none: one particle gives no standard error; expected {case.origin('monte-carlo', 'particles')} >= 2"
     if acc.observations < 2:
         after = round((t_end - burn_in) / dt)
-        return (f"one state per path (at t = {acc.last_time:g}), not a time average: {case.origin('validation', 'record_every')} "
-                f"is more than the {after} step(s) after the burn-in at t = {burn_in:g}; expected a smaller record_every")
+        return (f"one state per path (at t = {acc.last_time:g}), not a time average: "
+                f"{case.origin('validation', 'record_every')} is more than the {after} step(s) after the "
+                f"burn-in at t = {burn_in:g}; expected a smaller record_every")
     return ""
 
 
@@ -634,10 +637,10 @@ def _load_npz(path: Path, keys: Sequence[str]) -> dict:
 
 def _check_format_version(path: Path, version) -> None:
     """Refuse a solution file of another layout (a later version of the tool, or not ours)."""
-    if version is not None and not (np.ndim(version) == 0 and np.issubdtype(np.asarray(version).dtype, np.integer)
-                                    and int(version) == SOLUTION_FORMAT_VERSION):
-        raise UsageError(f"{path}: format_version = {np.asarray(version).tolist()!r}; expected {SOLUTION_FORMAT_VERSION}, the layout this version of "
-                         "fokker-planck reads (was it written by another version?)")
+    v = np.asarray(version)
+    if version is not None and not (v.ndim == 0 and np.issubdtype(v.dtype, np.integer) and int(v) == SOLUTION_FORMAT_VERSION):
+        raise UsageError(f"{path}: format_version = {v.tolist()!r}; expected {SOLUTION_FORMAT_VERSION}, the layout "
+                         "this version of fokker-planck reads (was it written by another version?)")
 
 
 def _check_density_file(path: Path, z: dict) -> None:
@@ -646,17 +649,19 @@ def _check_density_file(path: Path, z: dict) -> None:
     a density that is not finite (a figure of it would be garbage or a traceback)."""
     try:
         radius, pts = float(z["radius"]), np.asarray(z["points"], dtype=float).reshape(-1, 3)
-        w, dens = np.asarray(z["weights"], dtype=float).ravel(), np.asarray(z["density"], dtype=float).ravel()
+        w, dens = (np.asarray(z[k], dtype=float).ravel() for k in ("weights", "density"))
     except (TypeError, ValueError) as exc:
-        raise UsageError(f"{path}: radius, points, weights or density are not numbers of the expected shapes ({exc})") from None
+        raise UsageError(f"{path}: radius, points, weights or density are not numbers of the "
+                         f"expected shapes ({exc})") from None
+    area = 4 * math.pi * radius**2
     why = None
     if not (math.isfinite(radius) and radius > 0):
         why = f"radius = {radius:g} is not positive"
     elif not (np.isfinite(pts).all() and np.allclose(np.linalg.norm(pts, axis=1), radius, rtol=1e-9, atol=0)):
         why = f"the points are not on the sphere of radius {radius:g}"
     elif not (w.size == dens.size == pts.shape[0] and np.isfinite(w).all() and (w > 0).all()
-              and math.isclose(float(w.sum()), 4 * math.pi * radius**2, rel_tol=1e-9)):
-        why = f"the area weights are not {pts.shape[0]} positive numbers summing to the sphere's area 4 pi c^2 = {4 * math.pi * radius**2:.6g}"
+              and math.isclose(float(w.sum()), area, rel_tol=1e-9)):
+        why = f"the area weights are not {pts.shape[0]} positive numbers summing to the sphere's area 4 pi c^2 = {area:.6g}"
     elif not np.isfinite(dens).all():
         why = f"the density has {int(np.sum(~np.isfinite(dens)))} non-finite value(s) (NaN or inf) of {dens.size}"
     if why is not None:

@@ -36,8 +36,8 @@ import numpy as np
 from .errors import InvalidParameterError
 from .options import OUTPUT_MARKER as MARKER
 
-__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files", "foreign_files",
-           "mark_complete", "remove_stale_siblings"]
+__all__ = ["atomic_write_bytes", "write_json", "write_npz", "jsonable", "MARKER", "OutputDirectory", "record_files",
+           "foreign_files", "mark_complete", "remove_stale_siblings"]
 
 #: the file that marks a directory as written by fokker-planck (JSON: command, times, files)
 
@@ -112,13 +112,14 @@ def _read_marker(d: Path) -> dict | None:
 
 def _write_marker(d: Path, command: Sequence[str], started: str, *, complete: bool) -> None:
     write_json(d / MARKER, {"tool": "fokker-planck", "command": list(command), "started": started, "finished": _now(),
-                            "complete": complete, "host": socket.gethostname(), "pid": os.getpid(), "files": _files_under(d)})
+                            "complete": complete, "host": socket.gethostname(), "pid": os.getpid(),
+                            "files": _files_under(d)})
 
 
 def _gone(marker: dict) -> bool:
     """Whether the process that wrote ``marker`` ran on this host and has ended (False when unsure)."""
     pid = marker.get("pid")
-    if marker.get("host") != socket.gethostname() or isinstance(pid, bool) or not isinstance(pid, int) or pid <= 0:
+    if marker.get("host") != socket.gethostname() or type(pid) is not int or pid <= 0:
         return False
     try:
         os.kill(pid, 0)
@@ -167,7 +168,7 @@ def record_files(d: Path, files: Iterable[Path]) -> None:
 
 
 def mark_complete(d: Path, complete: bool) -> None:
-    """Set ``"complete"`` in the marker of ``d``, a directory this tool wrote and fills in place (a sweep)."""
+    """Set ``"complete"`` in the marker of ``d``, a directory this tool wrote and fills in place (sweep)."""
     marker = _read_marker(Path(d))
     if marker is not None and marker.get("complete") is not complete:
         marker.update(complete=complete, finished=_now())
@@ -292,16 +293,15 @@ class OutputDirectory:
         stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         for n in range(1, 1000):
             aside = t.with_name(f"{t.name}.interrupted-{stamp}" + ("" if n == 1 else f"-{n}"))
-            if not (aside.exists() or aside.is_symlink()):
-                break
-                try:
-                    os.mkdir(aside)  # the name is ours now (mkdir fails on an existing path)
-                except FileExistsError:
-                    continue
-                break
+            try:
+                os.mkdir(aside)  # the name is ours now (mkdir fails on any existing path, a symlink too)
+            except FileExistsError:
+                continue
+            break
         os.rename(self.path, aside)  # onto the empty directory just made
-        self.path = self.aside = self.target.parent / aside.name if self.target.name else aside  # as the user named the target
-        self.note = f"the earlier complete result in {str(self.target)!r} is kept; this run's partial result is in {str(self.aside)!r}"
+        self.path = self.aside = self.target.parent / aside.name if self.target.name else aside  # as the user named it
+        self.note = (f"the earlier complete result in {str(self.target)!r} is kept; this run's partial result "
+                     f"is in {str(self.aside)!r}")
 
     def _commit(self, *, complete: bool) -> None:
         _write_marker(self.path, self.command, self.started, complete=complete)

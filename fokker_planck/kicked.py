@@ -331,12 +331,14 @@ def _advance(system: KickedRigidBody, P, V, logs, kicks, tangent):
     h = system.period / system.substeps
     a = np.ascontiguousarray(system.flow_sign / system.inertia)  # f is linear in A = I⁻¹: -f is A → -A
     _periods(P, V, logs, kicks, system.substeps, h, a, float(system.theta), np.ascontiguousarray(system.rotation), float(system.radius), tangent)
-    if not (np.isfinite(P).all() and (not tangent or (np.isfinite(V).all() and np.isfinite(logs).all()))):
+    finite = np.isfinite(P).all() and (not tangent or (np.isfinite(V).all() and np.isfinite(logs).all()))
+    if not finite:
         c, amax = system.radius, float(np.max(np.abs(a)))
         rate = c * amax * (1.0 + system.theta * c)  # |Df| ~ |Ω| (1 + θ|Π|) on S²_c
-        raise SolverError(f"the kicked map produced non-finite states: RK4 with h = period / substeps = {system.period:g} / {system.substeps} "
-                          f"= {h:.3g} does not resolve the flow (its rate is about c·max(1/I)·(1 + θc) = {rate:.3g}, h·rate = {h * rate:.3g}; "
-                          "RK4 needs it below about 2.8); raise substeps or lower period or theta")
+        raise SolverError(f"the kicked map produced non-finite states: RK4 with h = period / substeps = "
+                          f"{system.period:g} / {system.substeps} = {h:.3g} does not resolve the flow (its rate "
+                          f"is about c·max(1/I)·(1 + θc) = {rate:.3g}, h·rate = {h * rate:.3g}; RK4 needs it "
+                          "below about 2.8); raise substeps or lower period or theta")
 
 
 @dataclass(frozen=True)

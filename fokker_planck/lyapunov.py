@@ -437,7 +437,8 @@ def exponent_sum_prediction(model: Model, *, lmax: int = 32, lmax_check: int | N
     from .problem import FokkerPlanckProblem
 
     if not isinstance(model, Model):
-        raise InvalidTypeError(f"model must be a Model (so(3), on a sphere: the prediction needs its spectral steady state), got {type(model).__name__}")
+        raise InvalidTypeError(f"model must be a Model (so(3), on a sphere: the prediction needs its spectral "
+                               f"steady state), got {type(model).__name__}")
     lmax = integer("lmax", lmax, minimum=4)
     lmax_check = math.ceil(0.75 * lmax) if lmax_check is None else integer("lmax_check", lmax_check, minimum=2)
     if lmax_check >= lmax:

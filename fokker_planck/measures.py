@@ -434,8 +434,9 @@ def von_mises_fisher_coefficients(basis: SphereBasis, *, mean, kappa: float, tol
     return x
 
 
-def check_density_coefficients(basis: SphereBasis, x, *, tol: float = MASS_TOLERANCE, name: str = "coefficients") -> np.ndarray:
-    """Validate user coefficients (the argument ``name``): right shape, finite, ∫ P dA = 1 within ``tol``."""
+def check_density_coefficients(basis: SphereBasis, x, *, tol: float = MASS_TOLERANCE,
+                               name: str = "coefficients") -> np.ndarray:
+    """Validate user coefficients (argument ``name``): right shape, finite, ∫ P dA = 1 within ``tol``."""
     x = basis.check_coefficients(x, name=name)
     if not np.all(np.isfinite(x)):
         raise InvalidParameterError("density coefficients must be finite")

@@ -673,8 +673,9 @@ class FokkerPlanckOperator:
         poly = self.omega_poly
         A = self._general_drift_matrix() if poly is None else _quadratic_drift_matrix(self.lmax, self.model.radius, *poly)
         if not np.isfinite(A.data).all():
-            raise SolverError("the drift of the generator is not finite: the rotation rate omega(Pi) (grad h, with the dissipation) "
-                              "is NaN or overflows on the sphere; check the Hamiltonian and the size of the rates")
+            raise SolverError("the drift of the generator is not finite: the rotation rate omega(Pi) (grad h, with "
+                              "the dissipation) is NaN or overflows on the sphere; check the Hamiltonian and the "
+                              "size of the rates")
         return A
 
     def _general_drift_matrix(self) -> sp.csr_matrix:
@@ -727,11 +728,14 @@ class FokkerPlanckOperator:
         a = float(np.max(np.abs(drift.data), initial=0.0))
         d = float(np.max(np.abs(diffusion.data), initial=0.0))
         if d == 0.0:
-            return (f"the diffusion underflows to 0 in double precision (noise covariance up to {float(np.max(np.abs(self.model.noise.covariance))):.3g}): "
-                    "noise this weak is no noise to the solver")
-        if a > d / (64 * np.finfo(float).eps):
-            return (f"the drift rates (up to {a:.3g} in the generator) exceed the diffusion ({d:.3g}) by more than 1/(64 eps) = "
-                    f"{1 / (64 * np.finfo(float).eps):.3g}: in double precision the noise is lost against them; rescale the model")
+            s = float(np.max(np.abs(self.model.noise.covariance)))
+            return (f"the diffusion underflows to 0 in double precision (noise covariance up to {s:.3g}): noise "
+                    "this weak is no noise to the solver")
+        bound = 1 / (64 * np.finfo(float).eps)
+        if a > d * bound:
+            return (f"the drift rates (up to {a:.3g} in the generator) exceed the diffusion ({d:.3g}) by more "
+                    f"than 1/(64 eps) = {bound:.3g}: in double precision the noise is lost against them; "
+                    "rescale the model")
         return None
 
     @cached_property

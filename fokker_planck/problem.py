@@ -123,11 +123,14 @@ class FokkerPlanckProblem:
             sens = r.counters.get("rounding_sensitivity")
             if r.resolution.tail <= self.tol and trunc <= self.tol and sens is not None and not sens <= self.tol:
                 # the degrees suffice and rounding errors are amplified beyond tol: more degrees do not cure that
-                raise SolverError(f"lmax = 'auto': lmax {L} resolves the degrees (spectral tail {r.resolution.tail:.2g}, truncation error "
-                                  f"{trunc:.2g} <= tol {self.tol:g}) but not the law ({r.resolution.message}): the solve is ill-conditioned "
-                                  f"(rounding sensitivity {sens:.2g}), which a higher degree does not cure; give lmax = {L} and a looser tol")
+                raise SolverError(
+                    f"lmax = 'auto': lmax {L} resolves the degrees (spectral tail {r.resolution.tail:.2g}, "
+                    f"truncation error {trunc:.2g} <= tol {self.tol:g}) but not the law ({r.resolution.message}): "
+                    f"the solve is ill-conditioned (rounding sensitivity {sens:.2g}), which a higher degree does "
+                    f"not cure; give lmax = {L} and a looser tol")
             if L >= cap:
-                why = (f"the solve is ill-conditioned (rounding sensitivity {sens:.2g} > tol)" if sens is not None and not sens <= self.tol
+                conditioning = sens is not None and not sens <= self.tol
+                why = (f"the solve is ill-conditioned (rounding sensitivity {sens:.2g} > tol)" if conditioning
                        else "the law is too peaked for this tolerance")
                 raise SolverError(f"lmax = 'auto': no degree up to {cap} resolves the steady state to tol = {self.tol:g} "
                                   f"(at lmax {L}: {r.resolution.message}); {why}")

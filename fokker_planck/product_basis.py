@@ -59,7 +59,7 @@ class ProductBasis:
     def check_coefficients(self, x, *, name: str = "coefficients") -> np.ndarray:
         x = float_array(name, x)
         if x.shape != (self.size,):
-            raise InvalidTypeError(f"{name} (product) must have shape ({self.size},) for lmax={self.lmax}, got {x.shape}")
+            raise InvalidTypeError(f"{name} must have shape ({self.size},) for lmax={self.lmax}, got {x.shape}")
         return x
 
     def matrix_form(self, x) -> np.ndarray:

@@ -88,9 +88,10 @@ class SO4Problem:
         dim = self.model.noise.lie_algebra_dimension
         if dim < 6:
             raise SolverError(
-                f"{what}: the noise vectors generate a Lie algebra of dimension {dim} < 6 (so(3) + so(3)): the diffusion does not move "
-                "the two spheres independently, it conserves a quantity (noise on Pi_1 only: n+ . n-), and the invariant law is not "
-                "unique; give noise vectors whose brackets span so(3) + so(3), or evolve from an initial law instead")
+                f"{what}: the noise vectors generate a Lie algebra of dimension {dim} < 6 (so(3) + so(3)): "
+                "the diffusion does not move the two spheres independently, it conserves a quantity (noise "
+                "on Pi_1 only: n+ . n-), and the invariant law is not unique; give noise vectors whose "
+                "brackets span so(3) + so(3), or evolve from an initial law instead")
 
     def _auto_operator(self):
         self._refuse_not_unique("lmax = 'auto' (chosen by steady states)")
