@@ -120,9 +120,20 @@ class FokkerPlanckProblem:
             if r.resolution.resolved and trunc <= self.tol:
                 self._steady = r  # the answer of steady_state() at the chosen degree: not solved twice
                 return op, tries
+            sens = r.counters.get("rounding_sensitivity")
+            if r.resolution.tail <= self.tol and trunc <= self.tol and sens is not None and not sens <= self.tol:
+                # the degrees suffice and rounding errors are amplified beyond tol: more degrees do not cure that
+                raise SolverError(
+                    f"lmax = 'auto': lmax {L} resolves the degrees (spectral tail {r.resolution.tail:.2g}, "
+                    f"truncation error {trunc:.2g} <= tol {self.tol:g}) but not the law ({r.resolution.message}): "
+                    f"the solve is ill-conditioned (rounding sensitivity {sens:.2g}), which a higher degree does "
+                    f"not cure; give lmax = {L} and a looser tol")
             if L >= cap:
+                conditioning = sens is not None and not sens <= self.tol
+                why = (f"the solve is ill-conditioned (rounding sensitivity {sens:.2g} > tol)" if conditioning
+                       else "the law is too peaked for this tolerance")
                 raise SolverError(f"lmax = 'auto': no degree up to {cap} resolves the steady state to tol = {self.tol:g} "
-                                  f"(at lmax {L}: {r.resolution.message}); the law is too peaked for this tolerance")
+                                  f"(at lmax {L}: {r.resolution.message}); {why}")
             L = _next_degree(L, [predict_lmax(r.coefficients, L, tol=self.tol)], cap)
 
     @cached_property
@@ -177,7 +188,7 @@ class FokkerPlanckProblem:
         """Evolve a density (coefficients (size,), mass 1) to ``t_end``; see
         :func:`fokker_planck.evolution.evolve` for the keywords.  The exact density is
         supplied when known, and ``tol`` is the problem's."""
-        x0 = check_density_coefficients(self.basis, x0)
+        x0 = check_density_coefficients(self.basis, x0, name="x0")
         kwargs.setdefault("exact", self.exact)
         kwargs.setdefault("tol", self.tol)
         return evolve(self.operator, x0, t_end=t_end, **kwargs)

@@ -48,6 +48,7 @@ import numpy as np
 
 from .arguments import finite_array, integer, real
 from .errors import InvalidParameterError, InvalidTypeError, SolverError
+from .executors import worker_signals as _worker_signals
 from .model import HeavyTop, Model
 from .options import DEFAULT_SDE_SCHEME
 from .orbits import ORBIT_RTOL as _ORBIT_RTOL
@@ -363,10 +364,11 @@ def von_mises_fisher_sample(rng: np.random.Generator, n: int, *, mean, kappa: fl
     at u = 0 is the end point w = -1).
     """
     mu = finite_array("mean", mean, (3,))
-    nrm = float(np.linalg.norm(mu))
-    if not 0 < nrm < math.inf:
+    scale = float(np.max(np.abs(mu)))  # a direction: scaled first, so that neither 1e300 nor 1e-320 over- or underflows
+    if scale == 0:
         raise InvalidParameterError(f"mean must be a finite non-zero 3-vector, got {mu.tolist()}")
-    mu = mu / nrm
+    mu = mu / scale
+    mu = mu / float(np.linalg.norm(mu))
     kappa = real("kappa", kappa, minimum=0.0)
     u = rng.random(n)
     if kappa == 0:
@@ -472,6 +474,9 @@ class TimeAverage:
     covariance of that mean (the spread of the independent particles' averages / N, so the
     autocorrelation along each path is accounted for); ``effective_sample_size`` (F,) the
     number of independent draws the estimate is worth, Var(one draw) / Var(mean).
+    ``first_time``, ``last_time`` and ``observations``: the window actually averaged over (the
+    first and last recorded times at or after ``t_start``) and the states per path in it (None,
+    None, 0 before any).
     """
 
     def __init__(self, features: Callable[[np.ndarray], np.ndarray], *, t_start: float = 0.0, name: str = "time-average") -> None:
@@ -486,6 +491,9 @@ class TimeAverage:
         self._n_obs = 0
         self._chunk_sum = None
         self._chunk_count = 0
+        self.first_time: float | None = None
+        self.last_time: float | None = None
+        self.observations = 0
 
     def start_chunk(self, n: int) -> None:
         self._chunk_sum = None
@@ -494,9 +502,13 @@ class TimeAverage:
     def observe(self, states: np.ndarray, t: float) -> None:
         if t < self.t_start - 1e-12:
             return
-        self._add(np.asarray(self.features(states), dtype=float))
+        self._add(np.asarray(self.features(states), dtype=float), t)
 
-    def _add(self, f: np.ndarray) -> None:
+    def _add(self, f: np.ndarray, t: float) -> None:
+        if self.first_time is None or t < self.first_time:  # every path is recorded at the same times
+            self.first_time = float(t)
+        if self.last_time is None or t > self.last_time:
+            self.last_time, self.observations = float(t), self._chunk_count + 1
         if f.ndim == 1:
             f = f[:, None]
         self._chunk_sum = f.copy() if self._chunk_sum is None else self._chunk_sum + f
@@ -522,6 +534,8 @@ class TimeAverage:
                 setattr(self, name, theirs.copy() if mine is None else mine + theirs)
         self._n_particles += other._n_particles
         self._n_obs += other._n_obs
+        if self.first_time is None:
+            self.first_time, self.last_time, self.observations = other.first_time, other.last_time, other.observations
 
     @property
     def particles(self) -> int:
@@ -571,7 +585,7 @@ class HarmonicAverage(TimeAverage):
         parts = [f]
         for k in range(1, self.harmonic_count + 1):
             parts += [2.0 * math.cos(k * self.frequency * t) * f, 2.0 * math.sin(k * self.frequency * t) * f]
-        self._add(np.concatenate(parts, axis=1))
+        self._add(np.concatenate(parts, axis=1), t)
 
     def harmonics(self) -> np.ndarray:
         """f_k = (C_k - i S_k)/2 (k ≥ 1) and f₀, complex (K + 1, F), from the means C_k, S_k of 2cos·f, 2sin·f."""
@@ -612,6 +626,13 @@ class SampleResult:
     message: str
     #: the processes of the run's own pool (1: this process); None when an ``executor`` ran it
     workers: int | None = None
+
+    def whole(self) -> "SampleResult":
+        """This result, or KeyboardInterrupt when it was interrupted: for a caller that needs
+        every particle (a validation check, a sweep's point) and keeps only whole results."""
+        if self.interrupted:
+            raise KeyboardInterrupt
+        return self
 
 
 def so3_kernel_args(system: Model) -> tuple:
@@ -696,15 +717,9 @@ class _GrowthMonitor:
                               "the run was stopped rather than continued with that step") from None
 
 
-def _ignore_sigint() -> None:
-    """Initializer of worker processes: Ctrl-C is the parent's to handle."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 class _SigintDeferred:
-    """A block Ctrl-C cannot cut in two: SIGINT inside it is held and raised as KeyboardInterrupt at its end.
+    """A block Ctrl-C cannot cut in two: SIGINT inside it is held and raised as KeyboardInterrupt at its end
+    (as is SIGTERM when a Python handler has it: the command line's, handing it on at the end).
 
     Absorbing a finished batch (copying its states, merging its accumulators, counting it) must happen
     wholly or not at all; an interrupt between the merge and the count made the interrupt handler merge
@@ -716,22 +731,28 @@ class _SigintDeferred:
         import signal
         import threading
 
-        self._caught = False
-        self._old = None
+        self._caught = None
+        self._old = {}
         if threading.current_thread() is threading.main_thread():
             def hold(signum, frame):
-                self._caught = True
+                self._caught = self._caught or signum
 
-            self._old = signal.signal(signal.SIGINT, hold)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                if sig == signal.SIGINT or callable(signal.getsignal(sig)):
+                    self._old[sig] = signal.signal(sig, hold)
         return self
 
     def __exit__(self, *exc) -> bool:
         import signal
 
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        if self._caught and exc[0] is None:
-            raise KeyboardInterrupt
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        if self._caught is not None and exc[0] is None:
+            old = self._old[self._caught]
+            if callable(old):
+                old(self._caught, None)  # the handler the signal would have met (SIGINT's raises KeyboardInterrupt)
+            if old != signal.SIG_IGN:
+                raise KeyboardInterrupt
         return False
 
 
@@ -952,10 +973,11 @@ def sample(
             f"record_every = {record_every} gives {nsteps // record_every} observations per particle over {nsteps} steps, more than "
             f"{MAX_RECORDS}; expected record_every >= {-(-nsteps // MAX_RECORDS)}"
         )
+    snapshot_times = finite_array("snapshot_times", snapshot_times).ravel().tolist()
     for t in snapshot_times:
-        k = round(float(t) / dt)
         if not (0 < float(t) <= t_end * (1 + 1e-12)):
             raise InvalidParameterError(f"snapshot time {t} is outside (0, t_end = {t_end}]")
+        k = round(float(t) / dt)
         if abs(k * dt - float(t)) > 1e-9 * max(float(t), dt):
             raise InvalidParameterError(f"snapshots: time {t} is not a whole number of steps dt = {dt:g}; expected a multiple of dt")
     snap_steps = sorted({int(round(float(t) / dt)) for t in snapshot_times})
@@ -1032,7 +1054,7 @@ def sample(
         else:
             batches = [list(range(b, min(n_streams, b + block))) for b in range(0, n_streams, block)]
             # workers ignore SIGINT: the parent alone decides, keeps the finished batches and stops the rest
-            ex = executor or ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+            ex = executor or ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
             futs, absorbed = [], 0
             try:
                 for b in batches:  # one by one: an executor that runs a task at submit (serial) keeps the finished prefix
