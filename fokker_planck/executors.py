@@ -27,8 +27,8 @@ from __future__ import annotations
 import logging
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
-from .errors import InvalidParameterError, InvalidTypeError
-from .resources import usable_cores
+from fokker_planck.errors import InvalidParameterError, InvalidTypeError
+from fokker_planck.resources import usable_cores
 
 __all__ = ["EXECUTORS", "get_executor", "SerialExecutor", "LocalExecutor", "DaskExecutor", "stop_executor", "DASK_EXTRA"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .errors import InvalidParameterError
+from fokker_planck.errors import InvalidParameterError
 
 __all__ = ["available_memory_bytes", "require_memory", "format_bytes", "usable_cores"]
 

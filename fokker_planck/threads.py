@@ -9,7 +9,7 @@ small: on a shared machine the extra threads wait for each other and the default
   else the environment variable ``FOKKER_PLANCK_THREADS``, else :data:`DEFAULT_THREADS`;
 * :func:`limited` / :func:`limit_threads` -- the BLAS/LAPACK and OpenMP pools limited to that
   number (threadpoolctl) while the package computes, the caller's limits restored after;
-* SHTns plans (:class:`~fokker_planck.basis.SphereBasis`) take ``nthreads = thread_count()``.
+* SHTns plans (:class:`~fokker_planck.geometry.harmonics.SphereBasis`) take ``nthreads = thread_count()``.
 
 numba runs no ``parallel=True`` kernel here, so its threading layer is never started.
 This module imports no numerics (the command line uses it before parsing a case).
@@ -24,7 +24,7 @@ import threading
 from contextlib import contextmanager
 from typing import Callable, Iterator, TypeVar
 
-from .errors import InvalidParameterError
+from fokker_planck.errors import InvalidParameterError
 
 __all__ = [
     "DEFAULT_THREADS", "THREADS_ENV", "claim_process", "limit_threads", "limited", "parse_threads",

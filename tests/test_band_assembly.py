@@ -14,8 +14,8 @@ import pytest
 import scipy.sparse as sp
 
 import fokker_planck as fp
-from fokker_planck import operators
-from fokker_planck.operators import _band_tables, _band_view, _bands_to_real, _to_real, rotation_generators
+from fokker_planck.spectral.sphere import operator as operators
+from fokker_planck.spectral.sphere.operator import _band_tables, _band_view, _bands_to_real, _to_real, rotation_generators
 
 EPS = np.finfo(float).eps
 

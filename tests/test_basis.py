@@ -9,8 +9,8 @@ import pytest
 import scipy.sparse as sp
 
 import fokker_planck as fp
-from fokker_planck.basis import SpectralLayout
-from fokker_planck.operators import coordinate_multipliers, rotation_generators
+from fokker_planck.geometry.harmonics import SpectralLayout
+from fokker_planck.spectral.sphere.operator import coordinate_multipliers, rotation_generators
 
 ROUND_OFF = 1e-13
 

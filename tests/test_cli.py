@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fokker_planck.cli import main
+from fokker_planck.cli.main import main
 
 PAPER = str(Path(__file__).resolve().parent.parent / "validation" / "cases" / "paper-rigid-body.toml")
 
@@ -119,7 +119,7 @@ def test_spectrum_and_sample(tmp_path, capsys):
 
 def test_interrupted_solve_keeps_written_snapshots(tmp_path, monkeypatch, capsys):
     """A Ctrl-C during the run: status 130, and the snapshots and rows already written are intact."""
-    import fokker_planck.cli as cli
+    import fokker_planck.cli.main as cli
 
     def interrupt_late(self, done, total):
         if done >= 1.0:
@@ -138,7 +138,7 @@ def test_interrupted_solve_keeps_written_snapshots(tmp_path, monkeypatch, capsys
 
 
 def test_command_line_overrides_win_over_the_mode_tables():
-    from fokker_planck.cases import apply_overrides, load_case
+    from fokker_planck.io.cases import apply_overrides, load_case
 
     case = apply_overrides(load_case(PAPER), {("monte-carlo", "particles"): 5000})
     assert case.with_mode("quick")["monte-carlo"]["particles"] == 5000

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-import fokker_planck.files as files
-import fokker_planck.problem as problem_module
-from fokker_planck.cli import main
+import fokker_planck.io.files as files
+import fokker_planck.spectral.sphere.problem as problem_module
+from fokker_planck.cli.main import main
 from fokker_planck.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, InvalidParameterError, SolverError
 MARKER = ".fokker-planck-output"  # the documented marker of an output directory
 
@@ -207,7 +207,7 @@ def test_atomic_write_removes_its_temporary_on_a_full_disk(tmp_path, monkeypatch
 def test_figure_save_removes_its_temporary_on_a_full_disk(tmp_path, monkeypatch):
     import matplotlib.figure
 
-    from fokker_planck.plotting import save
+    from fokker_planck.io.plotting import save
 
     def savefig(self, path, **kw):
         Path(path).write_bytes(b"\x89PNG half")
@@ -246,12 +246,12 @@ def test_output_under_a_file_or_without_permission_is_one_line(tmp_path, monkeyp
 
 
 def _cli(*argv, **kw):
-    return subprocess.run([sys.executable, "-m", "fokker_planck.cli", *argv], cwd=ROOT, capture_output=kw.pop("capture", True), text=True, timeout=120, **kw)
+    return subprocess.run([sys.executable, "-m", "fokker_planck.cli.main", *argv], cwd=ROOT, capture_output=kw.pop("capture", True), text=True, timeout=120, **kw)
 
 
 def test_stdout_on_a_full_device_is_one_line():
     with open("/dev/full", "w") as full:
-        r = subprocess.run([sys.executable, "-m", "fokker_planck.cli", "spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], cwd=ROOT,
+        r = subprocess.run([sys.executable, "-m", "fokker_planck.cli.main", "spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], cwd=ROOT,
                            stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
     assert r.returncode == EXIT_BAD_INPUT
     err = r.stderr.strip().splitlines()
@@ -260,7 +260,7 @@ def test_stdout_on_a_full_device_is_one_line():
 
 @pytest.mark.parametrize("argv", [["spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], ["solve", "--help"]])
 def test_a_closed_pipe_ends_quietly(argv):
-    p = subprocess.Popen([sys.executable, "-m", "fokker_planck.cli", *argv], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = subprocess.Popen([sys.executable, "-m", "fokker_planck.cli.main", *argv], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     p.stdout.close()  # like `| head -c 0`: the reader is gone before anything is written
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == (141 if argv[0] != "solve" else 0)  # argparse itself ignores a failed write of --help
@@ -315,7 +315,7 @@ def test_huge_sizes_are_refused_before_any_directory(tmp_path, monkeypatch, caps
     assert main(_solve(case, tmp_path / "o", "--lmax", "2000")) == EXIT_BAD_INPUT
     assert _one_line(capsys).startswith("fokker-planck: error: --lmax 2000: lmax = 2000 would need")
 
-    import fokker_planck.sde as sde
+    import fokker_planck.sampling.sde as sde
 
     def refuse(model, *, particles, dt, **kw):
         raise InvalidParameterError(f"particles = {particles} would need 24 TB")
@@ -395,7 +395,7 @@ def test_steady_evolution_that_hits_the_t_end_cap_exits_3(tmp_path, capsys):
 
 
 def test_resolution_goes_into_the_summary_when_the_result_has_one(tmp_path, monkeypatch, capsys):
-    from fokker_planck.resolution import check_resolution
+    from fokker_planck.geometry.resolution import check_resolution
 
     real = problem_module.FokkerPlanckProblem.steady_state
 
@@ -420,7 +420,7 @@ def test_help_documents_the_exit_statuses_and_force(capsys):
 
 
 def test_interrupt_keeps_what_was_finished_and_marks_it_incomplete(tmp_path, monkeypatch, capsys):
-    import fokker_planck.cli as cli
+    import fokker_planck.cli.main as cli
 
     def interrupt_late(self, done, total):
         if done >= 1.0:

@@ -11,8 +11,8 @@ import json
 import numpy as np
 import pytest
 
-from fokker_planck.cli import main
-from fokker_planck.compare import compare_runs
+from fokker_planck.cli.main import main
+from fokker_planck.validation.compare import compare_runs
 
 CASE = '[system]\nkind = "rigid-body"\ninertia = [1.0, 2.0, 3.0]\n[noise]\nsigma = 0.5\n[dissipation]\ntheta = 0.5\n[solver]\nlmax = 28\n'
 

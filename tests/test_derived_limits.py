@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.cli import main
+from fokker_planck.cli.main import main
 from fokker_planck.errors import EXIT_BAD_INPUT, EXIT_NOT_TRUSTED
 
 CASES = Path(__file__).resolve().parent.parent / "validation" / "cases"
@@ -26,7 +26,7 @@ def _one_line(capsys) -> str:
 def test_noise_whose_square_leaves_the_floats_is_refused_at_construction(sigma):
     with pytest.raises(fp.InvalidParameterError, match="noise sigma"):
         fp.Noise.isotropic(sigma)
-    from fokker_planck.so4 import SO4Noise
+    from fokker_planck.systems.so4 import SO4Noise
 
     with pytest.raises(fp.InvalidParameterError, match="noise sigma"):
         SO4Noise(vectors=sigma * np.eye(6))
@@ -69,7 +69,7 @@ def test_validation_with_too_few_particles_for_its_statistics_names_particles(tm
 @pytest.mark.parametrize("error", [np.linalg.LinAlgError("SVD did not converge"), ZeroDivisionError("float division by zero"),
                                    FloatingPointError("overflow"), OverflowError("math range error")])
 def test_a_numerical_failure_escaping_a_command_is_one_line_and_status_3(tmp_path, capsys, monkeypatch, error):
-    from fokker_planck import commands
+    from fokker_planck.cli import commands
 
     def fail(args):
         raise error

@@ -3,7 +3,7 @@ Gibbs normaliser.
 
 * the π-rotations about the axes that the model's coefficients leave invariant are exactly those
   under which the assembled Galerkin matrix couples no two basis functions of different sign (the
-  claim of :func:`fokker_planck.operators.parity_symmetries` is right and tight);
+  claim of :func:`fokker_planck.spectral.sphere.operator.parity_symmetries` is right and tight);
 * the parity-block solve equals the full bordered LU to round-off, with the same residual,
   truncation estimate and converged flag, on models with and without the symmetry; models that
   break it (oblique field, off-diagonal inertia, anisotropic noise) take the full path;
@@ -22,10 +22,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import fokker_planck as fp
-from fokker_planck import steady
+from fokker_planck.spectral.sphere import steady
 from fokker_planck.errors import InvalidTypeError
-from fokker_planck.measures import GibbsDensity, _polynomial_rule
-from fokker_planck.operators import parity_labels, parity_symmetries
+from fokker_planck.systems.laws import GibbsDensity, _polynomial_rule
+from fokker_planck.spectral.sphere.operator import parity_labels, parity_symmetries
 
 EPS = np.finfo(float).eps
 RB = fp.rigid_body([1, 2, 3])

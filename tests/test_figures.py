@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck import plotting
-from fokker_planck.statistics import BinGrid
+from fokker_planck.io import plotting
+from fokker_planck.validation.statistics import BinGrid
 from fokker_planck.validation import figures as vfig
 
 
@@ -129,7 +129,7 @@ def test_parameter_line():
 
 def test_solve_and_plot_draw_the_same_figures(tmp_path):
     """solve draws its figures from the files it wrote, with the function plot uses: the same bytes."""
-    from fokker_planck.cli import main
+    from fokker_planck.cli.main import main
 
     case = tmp_path / "case.toml"
     case.write_text('[system]\nkind = "rigid-body"\ninertia = [1.0, 2.0, 3.0]\n[dissipation]\ntheta = 0.5\n'
@@ -149,8 +149,8 @@ def test_so4_solve_and_plot_take_format_and_scale(tmp_path):
     not write in a format it was not asked for before."""
     import matplotlib.colors as mcolors
 
-    from fokker_planck import plotting as pl
-    from fokker_planck.cli import main
+    from fokker_planck.io import plotting as pl
+    from fokker_planck.cli.main import main
 
     case = tmp_path / "so4.toml"
     case.write_text('[system]\nkind = "so4-rigid-body"\nmoments = [0.5, 1.0, 2.0, 4.0]\nradii = [1.5, 1.0]\ncasimir = "C2"\n'

@@ -5,7 +5,7 @@
   also next to the threshold and at extreme scales; other noise still takes the SVD;
 * ``Noise.isotropic_sigma`` and the symmetry test of :class:`QuadraticHamiltonian` decide as
   ``np.allclose`` with rtol = 0, on both sides of their tolerances;
-* the rounding-sensitivity signs (:func:`fokker_planck.steady.random_signs`) are fixed, ±1,
+* the rounding-sensitivity signs (:func:`fokker_planck.spectral.sphere.steady.random_signs`) are fixed, ±1,
   balanced and uncorrelated between draws and neighbours (CLT bounds), and the sensitivity of a
   well-conditioned solve stays a few units of round-off, of the size the PCG64 signs gave;
 * ``QuadraticHamiltonian.value`` equals ½Π·AΠ + b·Π.
@@ -20,7 +20,7 @@ import pytest
 
 import fokker_planck as fp
 from fokker_planck.errors import InvalidParameterError
-from fokker_planck.steady import random_signs
+from fokker_planck.spectral.sphere.steady import random_signs
 
 
 def _svd_rank(v: np.ndarray) -> int:

@@ -19,9 +19,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import fokker_planck as fp
-from fokker_planck.basis import SpectralLayout, gauss_legendre_nodes
-from fokker_planck.operators import _restriction_matrix, coordinate_multipliers, rotation_generators
-from fokker_planck.steady import symmetry_block
+from fokker_planck.geometry.harmonics import SpectralLayout, gauss_legendre_nodes
+from fokker_planck.spectral.sphere.operator import _restriction_matrix, coordinate_multipliers, rotation_generators
+from fokker_planck.spectral.sphere.steady import symmetry_block
 
 EPS = np.finfo(float).eps
 
@@ -139,7 +139,7 @@ def test_symmetry_block_does_not_depend_on_round_off_entries():
 
 
 def test_axial_symmetry_is_read_off_the_model():
-    from fokker_planck.steady import axially_symmetric
+    from fokker_planck.spectral.sphere.steady import axially_symmetric
 
     def model(inertia, field=(0.0, 0.0, 0.0), noise=None):
         h = fp.rigid_body(inertia) if field is None else fp.QuadraticHamiltonian(matrix=np.diag(1.0 / np.asarray(inertia)), field=field)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.cli import main
+from fokker_planck.cli.main import main
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError, SolverError
 
 BODY = '[system]\nkind = "rigid-body"\ninertia = [1.0, 2.0, 3.0]\n[noise]\nsigma = 0.5\n[dissipation]\ntheta = 0.5\n'

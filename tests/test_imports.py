@@ -9,7 +9,7 @@ import sys
 import pytest
 
 import fokker_planck as fp
-from fokker_planck import options
+from fokker_planck import schema as options
 
 HEAVY = ("numpy", "scipy", "shtns", "numba", "matplotlib")
 
@@ -22,8 +22,8 @@ def _loaded_after(code: str) -> set[str]:
 
 @pytest.mark.parametrize("code", [
     "import fokker_planck",
-    "import fokker_planck.cli as c; c._parser().format_help()",
-    "from fokker_planck.options import SCHEMA, schema_text; schema_text()",
+    "import fokker_planck.cli.main as c; c._parser().format_help()",
+    "from fokker_planck.schema import SCHEMA, schema_text; schema_text()",
 ])
 def test_no_numerics_are_imported(code):
     assert _loaded_after(code) == set()
@@ -42,17 +42,17 @@ def test_every_public_name_resolves():
 
 
 def test_option_names_repeat_the_registries():
-    from fokker_planck.sde import SDE_SCHEMES
-    from fokker_planck.timestepping import SCHEMES
+    from fokker_planck.sampling.sde import SDE_SCHEMES
+    from fokker_planck.spectral.timestepping import SCHEMES
 
     assert set(options.TIME_SCHEME_NAMES) == set(SCHEMES)
     assert set(options.SDE_SCHEME_NAMES) == set(SDE_SCHEMES)
-    from fokker_planck.systems import SYSTEMS
+    from fokker_planck.systems.registry import SYSTEMS
     from fokker_planck.validation import STRATEGIES
 
     assert set(options.VALIDATION_KINDS) == set(STRATEGIES)
     assert all(s.name == k and s.systems and set(s.systems) <= set(SYSTEMS) for k, s in STRATEGIES.items())
-    from fokker_planck.evolution import observables
+    from fokker_planck.spectral.sphere.evolution import observables
 
     p = fp.FokkerPlanckProblem(fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5)), lmax=4)
     assert tuple(observables(p.operator, p.initial("uniform"), t=0.0)) == options.OBSERVABLE_NAMES

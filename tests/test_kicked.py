@@ -1,4 +1,4 @@
-"""The kicked rigid body (fokker_planck.kicked): exact kicks, the stroboscopic map's order in the
+"""The kicked rigid body (fokker_planck.dynamics.kicked): exact kicks, the stroboscopic map's order in the
 substep, the exponent at a stable fixed point against an independent finite-difference Jacobian,
 and the common-noise driver against the sampler's Lie–Trotter step."""
 
@@ -12,7 +12,7 @@ import scipy.linalg
 
 import fokker_planck as fp
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError
-from fokker_planck.kicked import (
+from fokker_planck.dynamics.kicked import (
     KickedRigidBody,
     common_noise_lie_trotter,
     kick_rotation,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fokker_planck.errors import InvalidParameterError
-from fokker_planck.kicked import KickedRigidBody, kick_rotation, kicked_map
+from fokker_planck.dynamics.kicked import KickedRigidBody, kick_rotation, kicked_map
 
 
 def test_flow_sign_reverses_the_field_and_is_checked():

@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
+from fokker_planck.sampling.sde import STREAM_SIZE
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError
-from fokker_planck.lyapunov import (
+from fokker_planck.dynamics.lyapunov import (
     compare_exponent_sum,
     drift_divergence,
     exponent_sum_prediction,
@@ -27,8 +28,8 @@ from fokker_planck.lyapunov import (
     lyapunov_exponents,
     tangent_basis,
 )
-from fokker_planck.measures import GibbsDensity
-from fokker_planck.sde import so3_kernel_args
+from fokker_planck.systems.laws import GibbsDensity
+from fokker_planck.sampling.sde import so3_kernel_args
 
 from .conftest import mc_seed
 
@@ -85,8 +86,8 @@ def one_step_derivative_error(system, scheme, X, V, dt, seed):
     """max |finite difference of the kernel's step along V - the kernel's tangent map of V| for states X
     (n, d) and directions V (n, d) (not tangent to the orbit: the maps are those of the ambient space).
     The three calls draw the same increments (same seed), and no Gram–Schmidt is done (every > 1)."""
-    from fokker_planck.lyapunov import _resolve_tangent_kernel
-    from fokker_planck.systems import system_kind
+    from fokker_planck.dynamics.lyapunov import _resolve_tangent_kernel
+    from fokker_planck.systems.registry import system_kind
 
     kind = system_kind(system)
     kernel = _resolve_tangent_kernel(kind, scheme)
@@ -134,8 +135,8 @@ def test_base_path_is_the_samplers_to_round_off(scheme):
 
 @pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
 def test_chunking_does_not_change_a_bit_and_orthonormalisation_only_round_off(scheme):
-    from fokker_planck.lyapunov import _resolve_tangent_kernel
-    from fokker_planck.systems import system_kind
+    from fokker_planck.dynamics.lyapunov import _resolve_tangent_kernel
+    from fokker_planck.systems.registry import system_kind
 
     model = rigid(0.5, 0.5)
     kernel = _resolve_tangent_kernel(system_kind(model), scheme)
@@ -156,7 +157,7 @@ def test_chunking_does_not_change_a_bit_and_orthonormalisation_only_round_off(sc
 
 
 def test_streams_split_and_combined_give_the_same_numbers():
-    from fokker_planck.lyapunov import combine_lyapunov_results
+    from fokker_planck.dynamics.lyapunov import combine_lyapunov_results
 
     model = rigid(0.5, 0.5)
     kw = dict(particles=2 * 4096 + 100, dt=0.1, t_end=2.0, burn_in=0.5, seed=5, keep_final=True)
@@ -368,7 +369,7 @@ def _paired_difference(system, *, particles, dt, t_end, burn_in, seed, scheme, r
     from functools import partial
 
     r = lyapunov_exponents(system, particles=particles, dt=dt, t_end=t_end, burn_in=burn_in, seed=seed, scheme=scheme)
-    assert particles <= fp.sde.STREAM_SIZE
+    assert particles <= STREAM_SIZE
     s = fp.sample(system, particles=particles, dt=dt, t_end=t_end, seed=seed, scheme=scheme, record_every=record_every,
                   snapshot_times=[burn_in], accumulators=[partial(_PerParticleAverage, partial(drift_divergence, system), t_start=burn_in)])
     d = r.per_particle.sum(axis=1) - s.accumulators[0].per_particle

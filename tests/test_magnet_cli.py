@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fokker_planck import magnets as mg
-from fokker_planck.cases import CaseError, load_case, parse_case
-from fokker_planck.cli import main
+from fokker_planck.magnets import problem as mg
+from fokker_planck.io.cases import CaseError, load_case, parse_case
+from fokker_planck.cli.main import main
 
 CASE = str(Path(__file__).resolve().parent.parent / "validation" / "cases" / "magnet-uniaxial.toml")
 

@@ -19,8 +19,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import fokker_planck as fp
-from fokker_planck import sde
-from fokker_planck.cases import CaseError, load_case, parse_case
+from fokker_planck.sampling import sde
+from fokker_planck.io.cases import CaseError, load_case, parse_case
 from fokker_planck.validation.checks import magnet_harmonics_check
 
 from .conftest import mc_seed
@@ -159,7 +159,7 @@ def _run(name, **mc):
     from fokker_planck.validation.strategies import strategy_for
 
     case = load_case(CASES / name).with_mode("quick")
-    from fokker_planck.cases import apply_overrides
+    from fokker_planck.io.cases import apply_overrides
 
     case = apply_overrides(case, {("monte-carlo", k): v for k, v in mc.items()})
     return strategy_for(case).run(case, None, "t")
@@ -189,7 +189,7 @@ def test_magnet_transient_agrees_and_a_wrong_curve_is_rejected():
     stat = [c for c in out.checks if c.kind == "statistical"]
     assert stat[0].p_value > 1e-3, stat[0].detail
     # the same Wald χ² from the info's means and covariance, against curves whose relaxation is 20 % too large / small
-    from fokker_planck.statistics import wald_chi2
+    from fokker_planck.validation.statistics import wald_chi2
 
     mean, cov, sol = (np.array(out.info[k]) for k in ("sampled_means", "covariance", "solver_means"))
     assert wald_chi2("same", mean - sol, cov).p_value == pytest.approx(stat[0].p_value, rel=1e-9)
@@ -203,7 +203,7 @@ def test_magnet_equilibrium_law_agrees_and_a_wrong_field_is_rejected():
     sampler against the exact Gibbs law exp(-E/kT) — and against the law of the same magnet in a field 20 % larger."""
     from functools import partial
 
-    from fokker_planck.statistics import BinGrid
+    from fokker_planck.validation.statistics import BinGrid
     from fokker_planck.validation.checks import compare_time_averages
     from fokker_planck.validation.references import exact_reference
     from fokker_planck.validation.strategies import _Moments
@@ -225,7 +225,7 @@ def test_rotating_field_turns_the_periodic_state_rigidly():
     """Easy axis and static field along z, B₁(x cos ωt + y sin ωt): the problem is symmetric under rotations about z
     combined with time shifts, so the periodic state is a rigid rotation: m_y,1 = -i m_x,1 and m_z,1 = 0 (Wald χ² of the
     four real conditions).  The opposite sense of rotation (m_y,1 = +i m_x,1: a sign error of the sin term) is rejected."""
-    from fokker_planck.statistics import wald_chi2
+    from fokker_planck.validation.statistics import wald_chi2
 
     case = parse_case({"system": BASE | {"field": [0.0, 0.0, 0.005]}})
     mapping = case.magnet.model()

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fokker_planck.cases import load_case
-from fokker_planck.cli import main
+from fokker_planck.io.cases import load_case
+from fokker_planck.cli.main import main
 
 CASE = str(Path(__file__).resolve().parent.parent / "validation" / "cases" / "magnet-uniaxial.toml")
 

@@ -13,9 +13,9 @@ import pytest
 import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 
-from fokker_planck import magnets as mg
+from fokker_planck.magnets import problem as mg
 from fokker_planck.errors import InvalidParameterError
-from fokker_planck.operators import rotation_generators
+from fokker_planck.spectral.sphere.operator import rotation_generators
 
 from .test_magnets import KT, uniaxial
 

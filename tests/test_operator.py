@@ -128,7 +128,7 @@ def test_rotation_rate_reproduces_the_stated_drift(rng):
 
 # -- a non-quadratic h: the couplings come from the model's symmetries, not from the fit's round-off ------------
 def _quartic_models():
-    from fokker_planck import magnets as mg
+    from fokker_planck.magnets import problem as mg
 
     kT = mg.BOLTZMANN * 300.0
     V = 3.0 * kT / 1e4  # a 3 kT cubic barrier with 1 kT of field
@@ -158,7 +158,7 @@ QUARTIC = _quartic_models()
 def test_general_drift_pattern_does_not_depend_on_an_ulp_of_the_fitting_grid(monkeypatch, name, shift):
     """ω of a non-quadratic h is fitted on a Gauss grid; moving every node by an ulp changes the fit's
     round-off, never which couplings the generator has (its symmetry sectors are read off them)."""
-    from fokker_planck import basis
+    from fokker_planck.geometry import harmonics as basis
 
     ref = fp.FokkerPlanckOperator(QUARTIC[name], lmax=10).matrix
     nodes = basis.gauss_legendre_nodes

@@ -3,7 +3,7 @@
 solution.npz and the snapshots carry the (l, m, part) index of every coefficient, the
 normalisation, the radius, the model and a format version: a reader with no access to this
 package rebuilds the density from them (scipy's harmonics, independent of SHTns and of
-fokker_planck.basis). summary.json lists only the parameters the run used.
+fokker_planck.geometry.harmonics). summary.json lists only the parameters the run used.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from scipy.special import sph_harm_y
 
-from fokker_planck.basis import SpectralLayout
-from fokker_planck.cases import load_case, parse_case
-from fokker_planck.cli import main
-from fokker_planck import commands
+from fokker_planck.geometry.harmonics import SpectralLayout
+from fokker_planck.io.cases import load_case, parse_case
+from fokker_planck.cli.main import main
+from fokker_planck.cli import commands
 
 CASES = Path(__file__).resolve().parent.parent / "validation" / "cases"
 PAPER = str(CASES / "paper-rigid-body.toml")

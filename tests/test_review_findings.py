@@ -19,14 +19,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import fokker_planck as fp
-from fokker_planck import magnets as mg
-from fokker_planck.cli import main
+from fokker_planck.magnets import problem as mg
+from fokker_planck.cli.main import main
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError
-from fokker_planck.measures import GibbsDensity, _polynomial_normaliser, exact_invariant_density
-from fokker_planck.model import Dissipation, Hamiltonian, Model, Noise, QuadraticHamiltonian, rigid_body
-from fokker_planck.operators import FokkerPlanckOperator, parity_symmetries
-from fokker_planck.sde import PeriodicDrive, sample
-from fokker_planck.steady import steady_state
+from fokker_planck.systems.laws import GibbsDensity, _polynomial_normaliser, exact_invariant_density
+from fokker_planck.systems.model import Dissipation, Hamiltonian, Model, Noise, QuadraticHamiltonian, rigid_body
+from fokker_planck.spectral.sphere.operator import FokkerPlanckOperator, parity_symmetries
+from fokker_planck.sampling.sde import PeriodicDrive, sample
+from fokker_planck.spectral.sphere.steady import steady_state
 
 from .test_magnets import KT, MS, T
 
@@ -323,7 +323,7 @@ def test_periodic_state_at_low_damping_converges_on_a_tiny_system():
 
 # -- grid values: Clenshaw (no SHTns) against direct evaluation, and SHTns' own accuracy ---------------------------
 def _grid_case(L: int = 64):
-    from fokker_planck.basis import SphereBasis
+    from fokker_planck.geometry.harmonics import SphereBasis
 
     b = SphereBasis(lmax=L, extra_degree=2)
     x = np.random.default_rng(0).normal(size=b.size) / (1.0 + b.l)
@@ -372,8 +372,8 @@ def test_a_steady_state_far_from_its_known_exact_law_is_not_converged():
     good = P.steady_state()
     assert good.converged and good.error_vs_exact <= 1e-13
     wrong = Model(hamiltonian=fp.rigid_body([1.0, 2.0, 3.3]), noise=Noise.isotropic(1.0), dissipation=Dissipation(theta=0.5))
-    from fokker_planck.measures import exact_invariant_density
-    from fokker_planck.steady import steady_state
+    from fokker_planck.systems.laws import exact_invariant_density
+    from fokker_planck.spectral.sphere.steady import steady_state
 
     r = steady_state(P.operator, exact=exact_invariant_density(wrong), rtol=1e-10)
     assert not r.converged and "exact invariant law differs" in r.message

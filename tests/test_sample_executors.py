@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fokker_planck.cli import main
-from fokker_planck.sde import STREAM_SIZE
+from fokker_planck.cli.main import main
+from fokker_planck.sampling.sde import STREAM_SIZE
 
 from .test_sweep import dask_cluster, needs_dask  # noqa: F401 - the module's LocalCluster of two workers (a fixture)
 
@@ -115,7 +115,7 @@ def _interrupted_run(case_file, out, monkeypatch):
     """``sample --executor local --workers 2`` with a Ctrl-C as soon as the first batch is absorbed
     (raised by the progress callback, which the parent calls after each batch); returns the
     status and the executors that were stopped (their stop(), not a wait for the other batches)."""
-    import fokker_planck.cli as cli
+    import fokker_planck.cli.main as cli
     import fokker_planck.executors as executors
 
     stopped = []

@@ -13,7 +13,7 @@ import pytest
 from scipy import stats
 
 import fokker_planck as fp
-from fokker_planck.sde import STREAM_SIZE
+from fokker_planck.sampling.sde import STREAM_SIZE
 
 from .conftest import mc_seed
 
@@ -219,7 +219,7 @@ def test_reproducible_from_seed_independent_of_blocks_and_workers():
 def test_default_workers_use_every_usable_core_with_the_bits_of_one(monkeypatch):
     """workers=None on a run long enough for a pool: every usable core (at most one per stream), in
     batches small enough to balance them, and the bits of one process (the streams are seeded alone)."""
-    from fokker_planck import sde
+    from fokker_planck.sampling import sde
     from fokker_planck.resources import usable_cores
 
     m = _paper()
@@ -232,7 +232,7 @@ def test_default_workers_use_every_usable_core_with_the_bits_of_one(monkeypatch)
 
 
 def test_every_sampling_entry_point_defaults_to_the_case_files_scheme():
-    from fokker_planck.options import SCHEMA
+    from fokker_planck.schema import SCHEMA
 
     m = _paper()
     expect = SCHEMA["monte-carlo"]["scheme"][1]

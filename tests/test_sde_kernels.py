@@ -21,7 +21,7 @@ import pytest
 from scipy.linalg import expm
 
 import fokker_planck as fp
-from fokker_planck import sde
+from fokker_planck.sampling import sde
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -100,7 +100,7 @@ def _ht_reference(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta, rng):
 
 @pytest.mark.parametrize("dt", [0.05, 1.0])  # at dt = 1 about a fifth of the angles take the exact fallback
 def test_strang_kernels_are_the_reference_step(dt):
-    from fokker_planck import sde_kernels as K
+    from fokker_planck.sampling.kernels import rotations as K
 
     n, steps = K.LANES + 37, 2  # a full block and a partial one
     rng0 = np.random.default_rng(4)
@@ -125,8 +125,8 @@ def test_strang_kernels_are_the_reference_step(dt):
 
 
 def test_importing_the_sampler_does_not_load_numba():
-    """issue 13: numba is imported when a kernel is first needed, not with fokker_planck.sde."""
-    code = ("import sys, fokker_planck.sde as s; assert s.get_sde_scheme('strang').weak_order == 2; "
+    """issue 13: numba is imported when a kernel is first needed, not with fokker_planck.sampling.sde."""
+    code = ("import sys, fokker_planck.sampling.sde as s; assert s.get_sde_scheme('strang').weak_order == 2; "
             "print(sorted(m for m in sys.modules if m == 'numba' or m.endswith('sde_kernels')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]", out

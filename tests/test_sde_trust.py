@@ -24,9 +24,9 @@ import pytest
 from scipy import stats
 
 import fokker_planck as fp
-from fokker_planck import sde
-from fokker_planck import sde_kernels as K
-from fokker_planck.cases import load_case
+from fokker_planck.sampling import sde
+from fokker_planck.sampling.kernels import rotations as K
+from fokker_planck.io.cases import load_case
 
 from .conftest import mc_seed
 

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from fokker_planck.cli import main
-from fokker_planck.files import MARKER, OutputDirectory
+from fokker_planck.cli.main import main
+from fokker_planck.io.files import MARKER, OutputDirectory
 
 #: how long a run may take to show it has started (a slow, loaded machine; numba compiles first)
 START_TIMEOUT = 120.0

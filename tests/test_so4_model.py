@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError
-from fokker_planck.model import Dissipation
-from fokker_planck.so4 import (
+from fokker_planck.systems.model import Dissipation
+from fokker_planck.systems.so4 import (
     SO4Hamiltonian, SO4Model, SO4Noise, matrix_from_vector, so4_rigid_body, split, unsplit, vector_from_matrix,
 )
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.orbits import SpherePair
-from fokker_planck.so4 import SO4Model, SO4Noise, so4_rigid_body
-from fokker_planck.so4_problem import SO4Problem
+from fokker_planck.geometry.orbits import SpherePair
+from fokker_planck.systems.so4 import SO4Model, SO4Noise, so4_rigid_body
+from fokker_planck.spectral.sphere_pair.problem import SO4Problem
 
 
 def _model(theta=0.6, radii=(1.5, 1.2)):

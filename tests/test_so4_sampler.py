@@ -1,4 +1,4 @@
-"""The SO(4) rigid body's sampler kernels (fokker_planck.so4_kernels): coefficients, the step
+"""The SO(4) rigid body's sampler kernels (fokker_planck.sampling.kernels.so4): coefficients, the step
 against a plain numpy reference, the radii over 10⁶ steps, invariant laws and weak orders.
 
 Monte Carlo checks are hypothesis tests: each particle's time average is one independent
@@ -18,8 +18,8 @@ from scipy import stats
 from scipy.linalg import expm
 
 from fokker_planck.errors import InvalidTypeError
-from fokker_planck.model import Dissipation
-from fokker_planck.so4 import SO4Hamiltonian, SO4Model, SO4Noise, so4_rigid_body
+from fokker_planck.systems.model import Dissipation
+from fokker_planck.systems.so4 import SO4Hamiltonian, SO4Model, SO4Noise, so4_rigid_body
 
 from .conftest import mc_seed
 
@@ -89,7 +89,7 @@ def time_averages(model: SO4Model, scheme: str, *, dt: float, Y0: np.ndarray, t_
                   feats, every: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Run ``scheme`` ("lie_trotter" or "strang") from Y0 (N, 6) for t_burn, then average
     feats(Y) every ``every`` steps over t_avg: (mean (F,), its standard error (F,)) across particles."""
-    from fokker_planck import so4_kernels as K
+    from fokker_planck.sampling.kernels import so4 as K
 
     kernel = getattr(K, f"so4_{scheme}")
     args = K.so4_kernel_args(model)
@@ -107,7 +107,7 @@ def time_averages(model: SO4Model, scheme: str, *, dt: float, Y0: np.ndarray, t_
 
 # -- coefficients ----------------------------------------------------------------------------
 def test_kernel_omega_is_the_models():
-    from fokker_planck import so4_kernels as K
+    from fokker_planck.sampling.kernels import so4 as K
 
     rng = np.random.default_rng(3)
     A = rng.normal(size=(6, 6))
@@ -145,7 +145,7 @@ def _rot(Y, Rp, Rm):
 
 
 def reference_step(model: SO4Model, scheme: str, Y: np.ndarray, nsteps: int, dt: float, sig: np.ndarray, rng) -> np.ndarray:
-    """The schemes of fokker_planck.so4_kernels written plainly: SO4Model.omega, the Cayley maps by
+    """The schemes of fokker_planck.sampling.kernels.so4 written plainly: SO4Model.omega, the Cayley maps by
     linear solves, the noise rotations by matrix exponentials (scipy), the random numbers drawn
     one at a time from ``rng`` in the order the kernels document (per particle: Lie–Trotter the k
     normals; Strang the order uniform, then the k normals).  ``sig`` (k, 6): split noise vectors."""
@@ -182,8 +182,8 @@ def reference_step(model: SO4Model, scheme: str, Y: np.ndarray, nsteps: int, dt:
 @pytest.mark.parametrize("dt", [0.05, 1.0])  # at dt = 1 most angles take the exact fallback of the series
 @pytest.mark.parametrize("scheme", ["lie_trotter", "strang"])
 def test_kernels_are_the_reference_step(scheme, dt):
-    from fokker_planck import so4_kernels as K
-    from fokker_planck.sde_kernels import LANES
+    from fokker_planck.sampling.kernels import so4 as K
+    from fokker_planck.sampling.kernels.rotations import LANES
 
     n, steps = LANES + 37, 2  # a full block and a partial one
     # (e₁, e₁) in (Π₁, Π₂) splits to (2e₁, 0): a noise vector that leaves Π₋ alone
@@ -206,7 +206,7 @@ def test_kernels_are_the_reference_step(scheme, dt):
 
 @pytest.mark.parametrize("scheme", ["lie_trotter", "strang"])
 def test_radii_are_kept_over_a_million_steps(scheme):
-    from fokker_planck import so4_kernels as K
+    from fokker_planck.sampling.kernels import so4 as K
 
     noise = SO4Noise(vectors=[[0.8, 0, 0, 0, 0.3, 0], [0, 0.4, 0, 0, 0, 0.5], [0.3, 0, 0.2, 0.3, 0, 0]])
     m = SO4Model(hamiltonian=so4_rigid_body(LAMBDA), noise=noise, dissipation=Dissipation(0.5), radii=(1.7, 0.6))
@@ -290,12 +290,12 @@ def test_weak_order_from_the_stationary_energy(scheme, dts):
     assert abs(slope - order) < 0.15 + 3 * spread, (slope, spread)
 
 
-# -- the sampler's dispatch (fokker_planck.systems) -------------------------------------------
+# -- the sampler's dispatch (fokker_planck.systems.registry) -------------------------------------------
 @pytest.mark.parametrize("scheme", ["lie-trotter", "strang"])
 def test_sample_runs_the_so4_kernels(scheme):
     """fp.sample on an SO4Model: stream 0's uniform start and steps are the kernel's, to the bit."""
     import fokker_planck as fp
-    from fokker_planck import so4_kernels as K
+    from fokker_planck.sampling.kernels import so4 as K
 
     m = gibbs_model()
     r = fp.sample(m, particles=300, dt=0.1, t_end=2.0, seed=9, scheme=scheme)

@@ -13,12 +13,12 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError, SolverError
-from fokker_planck.model import Dissipation
-from fokker_planck.operators import rotation_generators
-from fokker_planck.product_basis import ProductBasis
-from fokker_planck.so4 import SO4Hamiltonian, SO4Model, SO4Noise, so4_rigid_body
-from fokker_planck.so4_operator import SO4Operator, gibbs_coefficients, omega_polynomial
-from fokker_planck.so4_solver import so4_evolve, so4_relaxation_spectrum, so4_steady_state
+from fokker_planck.systems.model import Dissipation
+from fokker_planck.spectral.sphere.operator import rotation_generators
+from fokker_planck.geometry.product_harmonics import ProductBasis
+from fokker_planck.systems.so4 import SO4Hamiltonian, SO4Model, SO4Noise, so4_rigid_body
+from fokker_planck.spectral.sphere_pair.operator import SO4Operator, gibbs_coefficients, omega_polynomial
+from fokker_planck.spectral.sphere_pair.solver import so4_evolve, so4_relaxation_spectrum, so4_steady_state
 
 RNG = np.random.default_rng(20261218)
 MOMENTS = [1.0, 1.5, 2.5, 4.0]  # distinct λ's: h couples Π₊ and Π₋

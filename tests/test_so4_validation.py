@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.observables import ProductHarmonicFeatures
-from fokker_planck.orbits import SpherePair
-from fokker_planck.product_basis import ProductBasis
-from fokker_planck.sde import TimeAverage
-from fokker_planck.so4 import SO4Model, SO4Noise, so4_rigid_body
-from fokker_planck.so4_operator import gibbs_coefficients
+from fokker_planck.sampling.observables import ProductHarmonicFeatures
+from fokker_planck.geometry.orbits import SpherePair
+from fokker_planck.geometry.product_harmonics import ProductBasis
+from fokker_planck.sampling.sde import TimeAverage
+from fokker_planck.systems.so4 import SO4Model, SO4Noise, so4_rigid_body
+from fokker_planck.spectral.sphere_pair.operator import gibbs_coefficients
 from fokker_planck.validation.checks import FAMILY_ALPHA, product_moment_check
 from tests.conftest import mc_seed
 

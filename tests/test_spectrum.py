@@ -11,7 +11,7 @@ import pytest
 import scipy.linalg as sla
 
 import fokker_planck as fp
-import fokker_planck.spectrum as spectrum_module
+import fokker_planck.spectral.sphere.spectrum as spectrum_module
 from fokker_planck.errors import SolverError
 from tests.conftest import mc_seed
 

@@ -8,8 +8,8 @@ import pytest
 import scipy.linalg as sla
 
 import fokker_planck as fp
-import fokker_planck.magnets as M
-from fokker_planck.spectrum import commutes_with_rotations_about_e3
+import fokker_planck.magnets.problem as M
+from fokker_planck.spectral.sphere.spectrum import commutes_with_rotations_about_e3
 from tests.conftest import mc_seed
 
 

@@ -1,4 +1,4 @@
-"""Sizes of the tests of :mod:`fokker_planck.statistics`: under the null a test at level α
+"""Sizes of the tests of :mod:`fokker_planck.validation.statistics`: under the null a test at level α
 rejects with probability α.  Each is checked by simulating the null many times (fixed seeds)
 and a binomial test of the number of rejections."""
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from fokker_planck.statistics import PolynomialTrend, merge_cells, paired_mean_z, pearson_chi2
+from fokker_planck.validation.statistics import PolynomialTrend, merge_cells, paired_mean_z, pearson_chi2
 
 from .conftest import mc_seed
 

@@ -1,4 +1,4 @@
-"""Iterative refinement of the direct steady state with long-double residuals and entries (fokker_planck.steady.refine):
+"""Iterative refinement of the direct steady state with long-double residuals and entries (fokker_planck.spectral.sphere.steady.refine):
 where it lifts the precision limit of high barriers, where it reaches a floor, and where it cannot help.
 
 The magnets are uniaxial (easy axis e₃) with a 10 mT field at 30° to it; their law is Gibbs, so each error is
@@ -12,8 +12,8 @@ import pytest
 import scipy.sparse as sp
 
 import fokker_planck as fp
-from fokker_planck.basis import SpectralLayout
-from fokker_planck.magnets import Magnet, UniaxialAnisotropy
+from fokker_planck.geometry.harmonics import SpectralLayout
+from fokker_planck.magnets.problem import Magnet, UniaxialAnisotropy
 
 KT = 1.380649e-23 * 300.0
 LONG_DOUBLE_IS_EXTENDED = np.finfo(np.longdouble).eps < np.finfo(float).eps

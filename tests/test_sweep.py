@@ -1,4 +1,4 @@
-"""Sweeps and executors (fokker_planck.sweep, fokker_planck.executors): the grid and its errors,
+"""Sweeps and executors (fokker_planck.io.sweep, fokker_planck.executors): the grid and its errors,
 the same numbers to the bit on every executor (serial, local processes, a real Dask LocalCluster),
 resumption after an interrupt equal to a one-shot run, and everything shipped to workers pickles
 (validation with workers = 2 gives the numbers of workers = 1)."""
@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.cases import apply_overrides, load_case, parse_case
+from fokker_planck.sampling.sde import STREAM_SIZE
+from fokker_planck.io.cases import apply_overrides, load_case, parse_case
 from fokker_planck.errors import CaseError, InvalidParameterError
 from fokker_planck.executors import LocalExecutor, SerialExecutor, get_executor
-from fokker_planck.sweep import RUNS, SweepRun, parse_set, plan_sweep, point_seed, read_table, run_sweep
+from fokker_planck.io.sweep import RUNS, SweepRun, parse_set, plan_sweep, point_seed, read_table, run_sweep
 
 CASES = Path(__file__).resolve().parent.parent / "validation" / "cases"
 
@@ -145,7 +146,7 @@ def test_importing_the_package_imports_no_dask():
     import subprocess
     import sys
 
-    code = "import fokker_planck, fokker_planck.executors, fokker_planck.sweep, fokker_planck.cli, sys; print(any(m.startswith(('dask', 'distributed')) for m in sys.modules))"
+    code = "import fokker_planck, fokker_planck.executors, fokker_planck.io.sweep, fokker_planck.cli.main, sys; print(any(m.startswith(('dask', 'distributed')) for m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
 
 
@@ -199,7 +200,7 @@ def test_dask_local_cluster_gives_the_same_bits(serial_sweep, dask_cluster, tmp_
 def _sample_args():
     m = fp.Model(hamiltonian=fp.rigid_body([1.0, 2.0, 3.0]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(theta=0.5))
     acc = partial(fp.TimeAverage, fp.StateObservables(m), t_start=0.5, name="observables")
-    return m, dict(particles=3 * fp.sde.STREAM_SIZE + 100, dt=0.1, t_end=1.0, seed=5, block=1, accumulators=[acc])
+    return m, dict(particles=3 * STREAM_SIZE + 100, dt=0.1, t_end=1.0, seed=5, block=1, accumulators=[acc])
 
 
 def _same_sample(a, b):
@@ -241,7 +242,7 @@ class _InterruptAt:
 def _complete(d: Path) -> bool:
     import json
 
-    from fokker_planck.files import MARKER
+    from fokker_planck.io.files import MARKER
 
     return json.loads((d / MARKER).read_text())["complete"]
 
@@ -306,7 +307,7 @@ def _fail(case):
 
 # -- the command line ------------------------------------------------------------------------------
 def test_cli_sweep_steady_and_resume(tmp_path, capsys):
-    from fokker_planck.cli import main
+    from fokker_planck.cli.main import main
 
     out = tmp_path / "cli"
     argv = ["sweep", str(CASES / "paper-rigid-body.toml"), "--set", "noise.sigma=0.4,0.8", "--run", "steady", "--lmax", "28",
@@ -368,8 +369,8 @@ def test_magnet_sweep_reports_relaxation_times_in_seconds(tmp_path):
     """Over temperature the magnet's time unit τ_N changes from point to point, so model times are not
     comparable: a magnet sweep carries relaxation_time_s = (model time) × (the point's τ_N in seconds), and
     that column, not the model time, is what agrees with the magnet API's SI relaxation time."""
-    from fokker_planck import magnets as mg
-    from fokker_planck.cli import main
+    from fokker_planck.magnets import problem as mg
+    from fokker_planck.cli.main import main
 
     out = tmp_path / "msw"
     assert main(["sweep", str(CASES / "magnet-uniaxial.toml"), "--set", "system.temperature=250,350", "--run", "spectrum",

@@ -11,8 +11,14 @@ from pathlib import Path
 import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from fokker_planck import basis, cli, commands, threads
-from fokker_planck.basis import SphereBasis
+from fokker_planck import threads
+
+from fokker_planck.geometry import harmonics as basis
+
+from fokker_planck.cli import main as cli
+
+from fokker_planck.cli import commands
+from fokker_planck.geometry.harmonics import SphereBasis
 from fokker_planck.errors import InvalidParameterError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -60,7 +66,7 @@ def test_a_bad_variable_is_refused_in_one_line_naming_it_and_what_was_expected(m
 
 
 def test_the_command_line_refuses_a_bad_variable_or_option_with_status_2_and_one_line():
-    base = [sys.executable, "-m", "fokker_planck.cli", "spectrum", PAPER, "--lmax", "4", "--k", "1"]
+    base = [sys.executable, "-m", "fokker_planck.cli.main", "spectrum", PAPER, "--lmax", "4", "--k", "1"]
     env = {**os.environ, threads.THREADS_ENV: "many"}
     bad = ((base, {"env": env}, threads.THREADS_ENV), ([*base, "--threads", "0"], {}, "--threads"))
     for argv, kw, name in bad:

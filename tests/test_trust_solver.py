@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.measures import von_mises_fisher_degree_norms, von_mises_fisher_lmax
-from fokker_planck.resolution import check_resolution, degree_norms, predict_lmax, spectral_tail
+from fokker_planck.systems.laws import von_mises_fisher_degree_norms, von_mises_fisher_lmax
+from fokker_planck.geometry.resolution import check_resolution, degree_norms, predict_lmax, spectral_tail
 
 
 def magnet(K: float, *, theta: float = 1.0, sigma: float = 1.0, field=(0.0, 0.0, 0.0), radius: float = 1.0) -> fp.Model:

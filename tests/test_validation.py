@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 import fokker_planck as fp
-from fokker_planck.cases import apply_overrides, load_case
-from fokker_planck.sde import TimeAverage
-from fokker_planck.statistics import BinGrid, Check, holm, ks_energy, moment_features
+from fokker_planck.systems.model import LEVI_CIVITA
+from fokker_planck.io.cases import apply_overrides, load_case
+from fokker_planck.sampling.sde import TimeAverage
+from fokker_planck.validation.statistics import BinGrid, Check, holm, ks_energy, moment_features
 from fokker_planck.validation import Reference, compare_time_averages, rigid_body_uniform_energy_cdf, validate_case, validate_cases
 
 from .conftest import mc_seed
@@ -202,7 +203,7 @@ def test_figure_tags_are_unique():
 def test_saddle_window_check_has_power_where_ks_has_little():
     """Exact uniform samples pass the window test at the saddle energy; energies blurred by
     the window half-width w (the log spike smeared out) fail it, while KS barely notices."""
-    from fokker_planck.sde import uniform_on_sphere
+    from fokker_planck.sampling.sde import uniform_on_sphere
     from fokker_planck.validation import SADDLE_WINDOW, _energy_law_checks
 
     m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.0))
@@ -276,7 +277,7 @@ class _ItoMisread(fp.Model):
 
     def omega_polynomial(self):
         w0, W1, W2 = super().omega_polynomial()
-        eps = fp.model.LEVI_CIVITA
+        eps = LEVI_CIVITA
         return w0, W1, W2 - np.einsum("jab,bd->jad", eps, self.noise.covariance) / (2 * self.radius**2)
 
 

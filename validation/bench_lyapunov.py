@@ -1,6 +1,6 @@
 """Benchmark of the tangent-dynamics sampler (one core), and the exponent sum against the solver.
 
-Throughput (M particle-steps/s, best of 3) of :func:`fokker_planck.lyapunov.lyapunov_exponents`
+Throughput (M particle-steps/s, best of 3) of :func:`fokker_planck.dynamics.lyapunov.lyapunov_exponents`
 for the rigid body I = (1, 2, 3), c = 1, θ = σ = 0.5, dt = 0.1, both schemes, interleaved with
 the plain sampler's runs of the same size (so that the ratio is measured under the same load;
 target: ≥ 8 M particle-steps/s for the rigid body).  On a shared machine the wall-time figure
@@ -27,10 +27,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # measure this checkout's package, not whichever one is installed
 
 import fokker_planck as fp  # noqa: E402
-from fokker_planck.files import write_json  # noqa: E402
-from fokker_planck.lyapunov import compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents  # noqa: E402
-from fokker_planck.measures import GibbsDensity  # noqa: E402
-from fokker_planck.provenance import provenance  # noqa: E402
+from fokker_planck.io.files import write_json  # noqa: E402
+from fokker_planck.dynamics.lyapunov import compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents  # noqa: E402
+from fokker_planck.systems.laws import GibbsDensity  # noqa: E402
+from fokker_planck.io.provenance import provenance  # noqa: E402
 
 OUT = ROOT / "validation" / "results" / "benchmarks-lyapunov.json"
 SCHEMES = ("lie-trotter", "strang")

@@ -1,7 +1,7 @@
 """The weak order of the driven sampler, measured against the solver's periodic state (issue 11).
 
 A magnet at a low barrier under B(t) = B₁e cos ωt: the first harmonic m₁ of ⟨m·e⟩(t) from the sampler
-(:class:`~fokker_planck.sde.HarmonicAverage` over whole periods after a burn-in; CLT standard errors
+(:class:`~fokker_planck.sampling.sde.HarmonicAverage` over whole periods after a burn-in; CLT standard errors
 across paths) against the harmonic-balance periodic state (:meth:`MagnetProblem.periodic_state`, to 1e-10).
 The bias b(dt) = m₁(dt) - m₁ (complex) is projected on the direction of the bias at the largest step
 (signed, so noise does not inflate it as it does a modulus) and fitted as C dt^p by weighted least
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fokker_planck.magnets import Magnet, MagnetProblem, UniaxialAnisotropy
-from fokker_planck.sde import HarmonicAverage, PeriodicDrive, sample
-from fokker_planck.provenance import provenance
+from fokker_planck.magnets.problem import Magnet, MagnetProblem, UniaxialAnisotropy
+from fokker_planck.sampling.sde import HarmonicAverage, PeriodicDrive, sample
+from fokker_planck.io.provenance import provenance
 
 OUT = Path(__file__).resolve().parent / "results" / "magnet_sampler.json"
 

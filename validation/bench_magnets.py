@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import quad
 
-from fokker_planck import magnets as mg
-from fokker_planck.files import write_json
-from fokker_planck.provenance import provenance
+from fokker_planck.magnets import problem as mg
+from fokker_planck.io.files import write_json
+from fokker_planck.io.provenance import provenance
 
 OUT = Path(__file__).resolve().parent / "results" / "benchmarks-magnets.json"
 T, MS, K1 = 300.0, 4.8e5, 1e4

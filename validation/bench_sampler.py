@@ -28,8 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # measure this checkout's package, not whichever one is installed
 
 import fokker_planck as fp  # noqa: E402
-from fokker_planck.files import write_json  # noqa: E402
-from fokker_planck.provenance import provenance  # noqa: E402
+from fokker_planck.io.files import write_json  # noqa: E402
+from fokker_planck.io.provenance import provenance  # noqa: E402
 
 OUT = ROOT / "validation" / "results" / "benchmarks-sampler.json"
 SCHEMES = ("lie-trotter", "strang")

@@ -26,10 +26,10 @@ RADII, SIGMA, THETA, MOMENTS = (3.0, 2.4), 0.8, 0.6, [1.0, 1.5, 2.5, 4.0]
 WORKER = """
 import json, resource, sys, time
 import numpy as np
-from fokker_planck.model import Dissipation
-from fokker_planck.so4 import SO4Model, SO4Noise, so4_rigid_body
-from fokker_planck.so4_operator import SO4Operator
-from fokker_planck.so4_solver import so4_steady_state, so4_relaxation_spectrum
+from fokker_planck.systems.model import Dissipation
+from fokker_planck.systems.so4 import SO4Model, SO4Noise, so4_rigid_body
+from fokker_planck.spectral.sphere_pair.operator import SO4Operator
+from fokker_planck.spectral.sphere_pair.solver import so4_steady_state, so4_relaxation_spectrum
 case, L = sys.argv[1], int(sys.argv[2])
 m = SO4Model(hamiltonian=so4_rigid_body({moments}), noise=SO4Noise.isotropic({sigma}), dissipation=Dissipation(theta={theta}), radii={radii})
 t = time.perf_counter()
@@ -62,8 +62,8 @@ def run(case: str, L: int) -> dict:
 def main() -> None:
     import numpy as np
 
-    from fokker_planck.files import write_json
-    from fokker_planck.provenance import provenance
+    from fokker_planck.io.files import write_json
+    from fokker_planck.io.provenance import provenance
 
     from fokker_planck.threads import thread_count
 

@@ -1,4 +1,4 @@
-"""Benchmark of the SO(4) rigid body's sampler kernels (fokker_planck.so4_kernels), one core.
+"""Benchmark of the SO(4) rigid body's sampler kernels (fokker_planck.sampling.kernels.so4), one core.
 
 * Throughput (particle-steps/s) of Lie–Trotter and Strang through ``fp.sample`` (one worker),
   best of 3 with the schemes' repeats interleaved, for isotropic noise (k = 6 noise vectors)
@@ -27,11 +27,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # measure this checkout's package, not whichever one is installed
 
 import fokker_planck as fp  # noqa: E402
-from fokker_planck import so4_kernels as K  # noqa: E402
-from fokker_planck.files import write_json  # noqa: E402
-from fokker_planck.model import Dissipation  # noqa: E402
-from fokker_planck.provenance import provenance  # noqa: E402
-from fokker_planck.so4 import SO4Model, SO4Noise, so4_rigid_body  # noqa: E402
+from fokker_planck.sampling.kernels import so4 as K  # noqa: E402
+from fokker_planck.io.files import write_json  # noqa: E402
+from fokker_planck.systems.model import Dissipation  # noqa: E402
+from fokker_planck.io.provenance import provenance  # noqa: E402
+from fokker_planck.systems.so4 import SO4Model, SO4Noise, so4_rigid_body  # noqa: E402
 from tests.test_so4_sampler import (  # noqa: E402  (the tests' exact values and driver)
     LAMBDA, RADII, features, fitted_order, gibbs_expectation, gibbs_model, time_averages, uniform_states,
 )

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 import fokker_planck as fp
-from fokker_planck.files import write_json
-from fokker_planck.provenance import provenance
+from fokker_planck.io.files import write_json
+from fokker_planck.io.provenance import provenance
 
 OUT = Path(__file__).resolve().parent / "results" / "benchmarks-solver.json"
 

@@ -17,8 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # measure this checkout
 
-from fokker_planck.files import write_json  # noqa: E402
-from fokker_planck.provenance import provenance  # noqa: E402
+from fokker_planck.io.files import write_json  # noqa: E402
+from fokker_planck.io.provenance import provenance  # noqa: E402
 
 OUT = ROOT / "validation" / "results" / "benchmarks-startup.json"
 
@@ -35,7 +35,7 @@ def wall(argv: list[str], repeats: int = 9) -> float:
 
 def main() -> dict:
     py = sys.executable
-    cli = [py, "-c", "import sys; from fokker_planck.cli import main; sys.exit(main(['--help']))"]
+    cli = [py, "-c", "import sys; from fokker_planck.cli.main import main; sys.exit(main(['--help']))"]
     res = {"provenance": provenance()}
     # interleave so that load changes hit all three alike
     bare, imp, hlp = [], [], []

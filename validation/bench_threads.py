@@ -64,7 +64,7 @@ src, job, *rest = sys.argv[1:]
 sys.meta_path[:] = [f for f in sys.meta_path if not type(f).__module__.startswith("__editable__")]
 sys.path.insert(0, src)
 if job == "cli":
-    from fokker_planck.cli import main
+    from fokker_planck.cli.main import main
     status = main(rest)
     print("@@" + str(status))
     sys.exit(0)
@@ -128,8 +128,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
-    from fokker_planck.files import write_json
-    from fokker_planck.provenance import provenance
+    from fokker_planck.io.files import write_json
+    from fokker_planck.io.provenance import provenance
 
     trees = {"after": ROOT} | ({"before": args.before.resolve()} if args.before else {})
     # "two" (the package's override) is this tree's only: the earlier code ignores the variable

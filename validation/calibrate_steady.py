@@ -33,11 +33,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import fokker_planck as fp  # noqa: E402
-from fokker_planck.basis import SpectralLayout, SphereBasis  # noqa: E402
-from fokker_planck.cases import load_case  # noqa: E402
-from fokker_planck.magnets import CubicAnisotropy, Magnet, UniaxialAnisotropy  # noqa: E402
-from fokker_planck.problem import FokkerPlanckProblem  # noqa: E402
-from fokker_planck.steady import steady_state  # noqa: E402
+from fokker_planck.geometry.harmonics import SpectralLayout, SphereBasis  # noqa: E402
+from fokker_planck.io.cases import load_case  # noqa: E402
+from fokker_planck.magnets.problem import CubicAnisotropy, Magnet, UniaxialAnisotropy  # noqa: E402
+from fokker_planck.spectral.sphere.problem import FokkerPlanckProblem  # noqa: E402
+from fokker_planck.spectral.sphere.steady import steady_state  # noqa: E402
 
 OUT = ROOT / "validation" / "results" / "calibration-steady.json"
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
@@ -90,8 +90,8 @@ def sphere_models() -> dict:
 
 
 def so4_models() -> dict:
-    from fokker_planck.model import Dissipation
-    from fokker_planck.so4 import SO4Model, SO4Noise, so4_rigid_body
+    from fokker_planck.systems.model import Dissipation
+    from fokker_planck.systems.so4 import SO4Model, SO4Noise, so4_rigid_body
 
     return {
         "SO(4) Gibbs (case file)": load_case(ROOT / "validation/cases/so4-gibbs.toml").system,
@@ -142,8 +142,8 @@ def sphere_rows(name: str, model: fp.Model, ladder) -> list[dict]:
 
 
 def so4_rows(name: str, model, ladder) -> list[dict]:
-    from fokker_planck.so4_operator import SO4Operator
-    from fokker_planck.so4_solver import so4_steady_state
+    from fokker_planck.spectral.sphere_pair.operator import SO4Operator
+    from fokker_planck.spectral.sphere_pair.solver import so4_steady_state
 
     rows = []
     for L in ladder:

@@ -25,8 +25,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fokker_planck as fp  # noqa: E402
-from fokker_planck.cases import load_case  # noqa: E402
-from fokker_planck.plotting import plot_sphere_pair, save  # noqa: E402
+from fokker_planck.io.cases import load_case  # noqa: E402
+from fokker_planck.io.plotting import plot_sphere_pair, save  # noqa: E402
 
 RESULTS = ROOT / "validation" / "results"
 

@@ -1,4 +1,4 @@
-"""The paper's attractor figures (§5.3, §5.5, §6.5), reproduced with fokker_planck.kicked and lyapunov.
+"""The paper's attractor figures (§5.3, §5.5, §6.5), reproduced with fokker_planck.dynamics.kicked and lyapunov.
 
 Writes into validation/results/:
 * kicked-exponents.png  the top exponent of A⁺ and A⁻ of the kicked rigid body (I = (1, 2, 3),
@@ -33,7 +33,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fokker_planck as fp  # noqa: E402
-from fokker_planck.kicked import (  # noqa: E402
+from fokker_planck.dynamics.kicked import (  # noqa: E402
     KickedRigidBody,
     common_noise_heavy_top,
     common_noise_lie_trotter,

@@ -1,12 +1,12 @@
 """Invariant-measure validation: the spectral solver against the sampler against the exact law.
 
-:func:`validate_case` runs one case (a :class:`~fokker_planck.cases.Case`) in a mode
+:func:`validate_case` runs one case (a :class:`~fokker_planck.io.cases.Case`) in a mode
 ("quick" for the test suite, "full" for paper-size runs) by its strategy and returns its
 checks, Holm-controlled within the case; :func:`validate_cases` runs several and makes all
 statistical checks of the report one Holm family (the exit status is one decision, so its
 false-alarm rate is held at :data:`FAMILY_ALPHA`), then writes ``report.json``, a
 self-contained ``report.html`` and the PNG figures.  Statistics are those of
-:mod:`fokker_planck.statistics`.
+:mod:`fokker_planck.validation.statistics`.
 
 The package, by what each module owns:
   :mod:`.references`  exact and solver references (densities, laws of h, Γ-marginals);
@@ -25,14 +25,14 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from ..cases import Case
-from ..errors import InvalidParameterError
-from ..provenance import provenance
-from ..statistics import holm
-from .checks import FAMILY_ALPHA, SADDLE_WINDOW, SOLVER_TOL, _energy_law_checks, _uniform_limit_claim, claim_verdict, compare_samples, compare_time_averages
-from .references import Reference, rigid_body_uniform_energy_cdf
-from .report import _report_wide_holm, figure_tags, write_report
-from .strategies import STRATEGIES, strategy_for
+from fokker_planck.io.cases import Case
+from fokker_planck.errors import InvalidParameterError
+from fokker_planck.io.provenance import provenance
+from fokker_planck.validation.statistics import holm
+from fokker_planck.validation.checks import FAMILY_ALPHA, SADDLE_WINDOW, SOLVER_TOL, _energy_law_checks, _uniform_limit_claim, claim_verdict, compare_samples, compare_time_averages
+from fokker_planck.validation.references import Reference, rigid_body_uniform_energy_cdf
+from fokker_planck.validation.report import _report_wide_holm, figure_tags, write_report
+from fokker_planck.validation.strategies import STRATEGIES, strategy_for
 
 __all__ = ["validate_case", "validate_cases", "compare_samples", "compare_time_averages", "FAMILY_ALPHA", "rigid_body_uniform_energy_cdf",
            "Reference", "claim_verdict", "figure_tags", "SADDLE_WINDOW", "STRATEGIES"]
@@ -88,7 +88,7 @@ def validate_cases(cases: Sequence[Case], *, out: Path, mode: str = "quick", pro
     under Holm over the statistical checks of the cases so far; the final verdicts, over all
     of them, are in the report (they can only be stricter).
     """
-    from .report import case_summary, duration_text
+    from fokker_planck.validation.report import case_summary, duration_text
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

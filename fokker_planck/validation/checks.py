@@ -1,5 +1,5 @@
 """The comparisons: samples, time averages and solver results turned into
-:class:`~fokker_planck.statistics.Check` objects, and the paper's claims as tests.
+:class:`~fokker_planck.validation.statistics.Check` objects, and the paper's claims as tests.
 
 Statistical checks (one Holm family per case, then per report, at :data:`FAMILY_ALPHA`):
   :func:`compare_samples`        iid samples vs a :class:`~.references.Reference`: moments, bins, law of h;
@@ -20,11 +20,11 @@ from dataclasses import asdict
 
 import numpy as np
 
-from ..errors import InvalidParameterError
-from ..model import HeavyTop, Model
-from ..sde import TimeAverage
-from ..statistics import BinGrid, Check, PolynomialTrend, ks_energy, moment_features, paired_mean_z, pearson_chi2, wald_chi2
-from .references import GammaLaws, Reference, rigid_body_uniform_energy_cdf
+from fokker_planck.errors import InvalidParameterError
+from fokker_planck.systems.model import HeavyTop, Model
+from fokker_planck.sampling.sde import TimeAverage
+from fokker_planck.validation.statistics import BinGrid, Check, PolynomialTrend, ks_energy, moment_features, paired_mean_z, pearson_chi2, wald_chi2
+from fokker_planck.validation.references import GammaLaws, Reference, rigid_body_uniform_energy_cdf
 
 __all__ = [
     "FAMILY_ALPHA", "SOLVER_TOL", "BURN_IN_RELAXATION_TIMES", "SADDLE_WINDOW",
@@ -43,20 +43,20 @@ BURN_IN_RELAXATION_TIMES = 8.0
 
 # -- deterministic checks -----------------------------------------------------------------
 def solver_vs_exact_check(st, *, lmax: int) -> Check:
-    """The solver's steady state ``st`` (a :class:`~fokker_planck.steady.SteadyStateResult`) against the exact law."""
+    """The solver's steady state ``st`` (a :class:`~fokker_planck.spectral.sphere.steady.SteadyStateResult`) against the exact law."""
     return Check(name="solver steady state vs exact law (max relative error)", kind="deterministic", statistic=st.error_vs_exact, dof=None, p_value=None,
                  tolerance=SOLVER_TOL, passed=bool(st.error_vs_exact < SOLVER_TOL), detail=f"lmax {lmax}, residual {st.residual:.2e}")
 
 
 def steady_state_check(st) -> Check:
-    """A :class:`~fokker_planck.steady.SteadyStateResult`'s own ``converged`` (residual, resolution, truncation error, conditioning)."""
+    """A :class:`~fokker_planck.spectral.sphere.steady.SteadyStateResult`'s own ``converged`` (residual, resolution, truncation error, conditioning)."""
     return Check(name="solver steady state converged (residual, resolution, truncation error, conditioning)", kind="deterministic",
                  statistic=max(st.residual, st.resolution.tail, st.counters["truncation_error"], st.counters["rounding_sensitivity"]),
                  dof=None, p_value=None, tolerance=st.tolerance, passed=bool(st.converged), detail=st.message)
 
 
 def burn_in_check(burn_in: float, spec) -> Check:
-    """The burn-in against the relaxation time 1/|Re λ₁| of ``spec`` (a :class:`~fokker_planck.spectrum.SpectrumResult`): the initial bias is ≤ e^-8."""
+    """The burn-in against the relaxation time 1/|Re λ₁| of ``spec`` (a :class:`~fokker_planck.spectral.sphere.spectrum.SpectrumResult`): the initial bias is ≤ e^-8."""
     tau = spec.relaxation_time
     return Check(name="burn-in covers >= 8 relaxation times (initial bias <= e^-8)", kind="deterministic", statistic=burn_in / tau, dof=None,
                  p_value=None, tolerance=BURN_IN_RELAXATION_TIMES, passed=bool(spec.converged and burn_in >= BURN_IN_RELAXATION_TIMES * tau),
@@ -65,7 +65,7 @@ def burn_in_check(burn_in: float, spec) -> Check:
 
 
 def evolution_check(ev) -> Check:
-    """An :class:`~fokker_planck.evolution.EvolutionResult`'s own ``converged`` (resolution and sign of the densities)."""
+    """An :class:`~fokker_planck.spectral.sphere.evolution.EvolutionResult`'s own ``converged`` (resolution and sign of the densities)."""
     return Check(name="solver evolution converged (resolution and sign of the densities)", kind="deterministic",
                  statistic=ev.resolution.tail, dof=None, p_value=None, tolerance=ev.resolution.tolerance,
                  passed=bool(ev.converged), detail=ev.message)
@@ -238,7 +238,7 @@ def _uniform_limit_claim(snapshots: dict, *, t_start: float) -> tuple[Check, dic
 
 # -- S² × S² (the SO(4) rigid body) ---------------------------------------------------------
 def so4_steady_state_check(st) -> Check:
-    """An :class:`~fokker_planck.so4_solver.SO4SteadyStateResult`'s own ``converged`` (Krylov residual, tails, truncation)."""
+    """An :class:`~fokker_planck.spectral.sphere_pair.solver.SO4SteadyStateResult`'s own ``converged`` (Krylov residual, tails, truncation)."""
     worst = max([st.residual, *st.tails] + ([st.truncation_error] if st.truncation_error is not None else []))
     return Check(name="solver steady state converged (residual, per-sphere tails, truncation error)", kind="deterministic", statistic=worst,
                  dof=None, p_value=None, tolerance=st.tolerance, passed=bool(st.converged), detail=st.message)
@@ -251,7 +251,7 @@ def so4_solver_vs_exact_check(st) -> Check:
 
 
 def orbit_check(system, X: np.ndarray, *, tol: float = 1e-10) -> Check:
-    """The orbit's invariants (:meth:`fokker_planck.orbits.Orbit.invariants`) kept on the states X, relative to their values."""
+    """The orbit's invariants (:meth:`fokker_planck.geometry.orbits.Orbit.invariants`) kept on the states X, relative to their values."""
     orbit = system.orbit
     want = np.array(orbit.invariant_values())
     dev = float(np.max(np.abs(orbit.invariants(X) - want) / want))
@@ -277,8 +277,8 @@ def z_check(name: str, value: float, standard_error: float, expected: float, *, 
 
 def magnet_harmonics_check(mean: np.ndarray, cov: np.ndarray, expected: np.ndarray, *, detail: str = "", probes: str = "m·e") -> Check:
     """Wald χ² of the sampled Fourier features of ⟨m·e_j⟩(t) over whole periods — (f₀, 2 Re f₁, -2 Im f₁, …, -2 Im f_K),
-    each a block over the F probes e_j, the order of :class:`~fokker_planck.sde.HarmonicAverage` — against the solver's
-    harmonics ``expected`` (K + 1,) complex for one probe or (K + 1, F) (:class:`~fokker_planck.magnets.PeriodicStateResult`:
+    each a block over the F probes e_j, the order of :class:`~fokker_planck.sampling.sde.HarmonicAverage` — against the solver's
+    harmonics ``expected`` (K + 1,) complex for one probe or (K + 1, F) (:class:`~fokker_planck.magnets.problem.PeriodicStateResult`:
     e_j·m_k).  ``probes`` names them in the check's name."""
     expected = np.asarray(expected, dtype=complex)
     if expected.ndim == 1:

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model import HeavyTop
-from ..statistics import BinGrid
+from fokker_planck.systems.model import HeavyTop
+from fokker_planck.validation.statistics import BinGrid
 
 __all__ = ["case_figures", "momentum_figure", "so4_figures", "zscore_figure", "moments_figure", "moment_labels", "Z_BINS"]
 
@@ -36,7 +36,7 @@ def zscore_figure(grid_points, density, points, probs, bins: BinGrid, *, title: 
     import matplotlib.pyplot as plt
     from scipy import stats
 
-    from ..plotting import _density_label, _map, _map_axes, _norm
+    from fokker_planck.io.plotting import _density_label, _map, _map_axes, _norm
 
     n = len(points)
     counts = np.bincount(bins.index(points), minlength=bins.nbins).astype(float)
@@ -65,9 +65,9 @@ def zscore_figure(grid_points, density, points, probs, bins: BinGrid, *, title: 
 
 def moment_labels(count: int) -> list[str]:
     """The labels (l, m) of the moments ⟨B_k⟩, 1 ≤ l ≤ L, in the order of
-    :func:`~fokker_planck.statistics.moment_features` (``count`` = (L + 1)² - 1); the sine
+    :func:`~fokker_planck.validation.statistics.moment_features` (``count`` = (L + 1)² - 1); the sine
     part of order m is labelled (l, -m)."""
-    from ..basis import SpectralLayout
+    from fokker_planck.geometry.harmonics import SpectralLayout
 
     L = int(round(math.sqrt(count + 1))) - 1
     if (L + 1) ** 2 - 1 != count:
@@ -104,7 +104,7 @@ def case_figures(out: Path, tag: str, *, problem, x, law, points, ref_exact, ene
     ``moment_checks`` with z-scores; ``convergence`` [(lmax, error)] or empty.  The density
     figure is :func:`zscore_figure` of the states ``points`` against the solver's bin
     probabilities.  A figure whose data is missing is left out."""
-    from ..plotting import parameter_line, save
+    from fokker_planck.io.plotting import parameter_line, save
     import matplotlib.pyplot as plt
 
     figs = {}
@@ -145,7 +145,7 @@ def momentum_figure(out: Path, tag: str, *, name: str, ht: HeavyTop, snapshots: 
     """The law of |Π|² at (at most five of) the snapshot times, with the bound (|Π₀| + mg|χ| t)² of paper §6.3."""
     import matplotlib.pyplot as plt
 
-    from ..plotting import save
+    from fokker_planck.io.plotting import save
 
     fig, ax = plt.subplots(figsize=(6.5, 4))
     shown = sorted(snapshots)
@@ -167,7 +167,7 @@ def momentum_figure(out: Path, tag: str, *, name: str, ht: HeavyTop, snapshots: 
 def so4_figures(out: Path, tag: str, *, problem, x, points, name: str) -> dict:
     """S² × S²: the solver's marginals against the sampler's histograms on each sphere (192
     equal-area bins) and the law of u = n₊·n₋, solver (14.8) against the sampler's histogram."""
-    from ..plotting import plot_density_pair, save
+    from fokker_planck.io.plotting import plot_density_pair, save
     import matplotlib.pyplot as plt
 
     figs = {}

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..basis import SphereBasis
-from ..measures import exact_invariant_density, sphere_quadrature
-from ..model import HeavyTop, Model
-from ..statistics import BinGrid, EnergyLaw, moment_reference
+from fokker_planck.geometry.harmonics import SphereBasis
+from fokker_planck.systems.laws import exact_invariant_density, sphere_quadrature
+from fokker_planck.systems.model import HeavyTop, Model
+from fokker_planck.validation.statistics import BinGrid, EnergyLaw, moment_reference
 
 __all__ = ["Reference", "exact_reference", "rigid_body_uniform_energy_cdf", "GammaLaws", "heavy_top_gamma_laws", "backward_means"]
 
@@ -83,7 +83,7 @@ def rigid_body_uniform_energy_cdf(E: np.ndarray, inertia, radius: float, nodes: 
 class GammaLaws:
     """Two candidate Γ-marginals of the dissipative heavy top (θ > 0) on a quadrature of S².
 
-    ``points`` (n, 3), ``weights`` (n,): :func:`~fokker_planck.measures.sphere_quadrature`;
+    ``points`` (n, 3), ``weights`` (n,): :func:`~fokker_planck.systems.laws.sphere_quadrature`;
     ``claimed`` (n,): the paper's §3 law ∝ exp(-2θ mg Γ·χ/σ²), written exp(κ(Γ·μ - 1)) with
     μ = -χ/|χ|, κ = 2θ mg|χ|/σ², and σ² taken as tr(S)/3 (S = σᵀσ);
     ``gibbs`` (n,): the Γ-marginal of the joint Gibbs law exp(-βh) on the orbit, β = 2θ/σ²;
@@ -145,8 +145,8 @@ def backward_means(matrix, a: np.ndarray, start: np.ndarray, times, *, lmax: int
     """
     import scipy.sparse.linalg as spla
 
-    from ..basis import real_harmonics
-    from ..resolution import spectral_tail
+    from fokker_planck.geometry.harmonics import real_harmonics
+    from fokker_planck.geometry.resolution import spectral_tail
 
     GT = matrix.T.tocsr()
     Y = real_harmonics(lmax=lmax, points=np.asarray(start, dtype=float)[None, :])[0]

@@ -24,9 +24,9 @@ import re
 from pathlib import Path
 from typing import Sequence
 
-from ..files import write_json
-from ..statistics import Check, holm
-from .checks import FAMILY_ALPHA, claim_verdict
+from fokker_planck.io.files import write_json
+from fokker_planck.validation.statistics import Check, holm
+from fokker_planck.validation.checks import FAMILY_ALPHA, claim_verdict
 
 __all__ = ["figure_tags", "write_report", "case_summary", "duration_text", "COMPARED"]
 

@@ -1,6 +1,6 @@
 """One strategy per kind of validation ([validation] kind): what to run (solver, sampler) and
 which checks of :mod:`.checks` to apply.  :data:`STRATEGIES` is the registry, keyed by the
-names of :data:`fokker_planck.options.VALIDATION_KINDS`; a new kind is one new entry.
+names of :data:`fokker_planck.schema.VALIDATION_KINDS`; a new kind is one new entry.
 
 =============  =========  =================================================================
 kind           systems    runs, and checks
@@ -30,7 +30,7 @@ magnet-        so3        a magnet from the point start m = [validation] start: 
 transient      (magnet)   [validation] times, iid paths vs the backward equation
 =============  =========  =================================================================
 
-"systems" are names of :data:`fokker_planck.systems.SYSTEMS`.  :func:`strategy_for` picks a
+"systems" are names of :data:`fokker_planck.systems.registry.SYSTEMS`.  :func:`strategy_for` picks a
 case's strategy: its kind's, if that applies to the case's system; else the system's only
 strategy if it has one (the heavy top: its case files may leave [validation] kind at the
 default); else an InvalidParameterError naming the [system] kinds the kind needs.  A magnet case
@@ -51,27 +51,27 @@ from typing import Callable
 
 import numpy as np
 
-from ..cases import Case
-from ..errors import InvalidParameterError
-from ..model import HeavyTop, Model
-from ..problem import FokkerPlanckProblem
-from ..sde import TimeAverage, VonMisesFisherInitial
-from ..sde import sample as _sample
-from ..statistics import BinGrid, Check, ks_energy, moment_features
-from ..systems import SYSTEMS
-from ..observables import ProductHarmonicFeatures
-from .checks import (
+from fokker_planck.io.cases import Case
+from fokker_planck.errors import InvalidParameterError
+from fokker_planck.systems.model import HeavyTop, Model
+from fokker_planck.spectral.sphere.problem import FokkerPlanckProblem
+from fokker_planck.sampling.sde import TimeAverage, VonMisesFisherInitial
+from fokker_planck.sampling.sde import sample as _sample
+from fokker_planck.validation.statistics import BinGrid, Check, ks_energy, moment_features
+from fokker_planck.systems.registry import SYSTEMS
+from fokker_planck.sampling.observables import ProductHarmonicFeatures
+from fokker_planck.validation.checks import (
     magnet_harmonics_check, magnet_transient_check, z_check, BURN_IN_RELAXATION_TIMES,
     orbit_check, product_moment_check, so4_solver_vs_exact_check, so4_steady_state_check,
     _energy_law_checks, _uniform_limit_claim, burn_in_check, casimirs_check, compare_samples, compare_time_averages, evolution_check,
     gamma_marginal_claims, momentum_bound_check, solver_vs_exact_check, stationarity_check, steady_state_check,
 )
-from .figures import case_figures, momentum_figure, so4_figures
-from .references import Reference, backward_means, exact_reference, heavy_top_gamma_laws
+from fokker_planck.validation.figures import case_figures, momentum_figure, so4_figures
+from fokker_planck.validation.references import Reference, backward_means, exact_reference, heavy_top_gamma_laws
 
 
 def sample(*args, **kw):
-    """:func:`fokker_planck.sde.sample`, whole: a check is never made on an interrupted run's part."""
+    """:func:`fokker_planck.sampling.sde.sample`, whole: a check is never made on an interrupted run's part."""
     return _sample(*args, **kw).whole()
 
 __all__ = ["Outcome", "Strategy", "STRATEGIES", "strategy_for"]
@@ -92,7 +92,7 @@ class Outcome:
 @dataclass(frozen=True)
 class Strategy:
     """One [validation] kind: ``runs`` maps each system it applies to (names of
-    :data:`~fokker_planck.systems.SYSTEMS`) to its ``run(case, out, tag) -> Outcome``."""
+    :data:`~fokker_planck.systems.registry.SYSTEMS`) to its ``run(case, out, tag) -> Outcome``."""
 
     name: str
     runs: dict[str, Callable[[Case, Path | None, str], Outcome]]
@@ -121,7 +121,7 @@ def minimum_particles(degree: int, bins: int) -> int:
 
 # -- picklable features (worker processes receive the accumulators' factories) --------------
 class _Moments:
-    """States (n, d) -> :func:`~fokker_planck.statistics.moment_features` of degree ``degree`` of the
+    """States (n, d) -> :func:`~fokker_planck.validation.statistics.moment_features` of degree ``degree`` of the
     columns ``columns`` (a 3-vector per state): a plain object, so it pickles (no closure)."""
 
     def __init__(self, degree: int, columns: slice = slice(None)) -> None:
@@ -282,7 +282,7 @@ def _so4_features(case: Case):
 def _so4_invariant(case: Case, out: Path | None, tag: str) -> Outcome:
     """The invariant law on S² × S²: the solver's steady state against the exact law (when known) and the
     sampler's time averages of B_k(n₊)B_k'(n₋) after the burn-in against both."""
-    from ..so4_operator import gibbs_coefficients
+    from fokker_planck.spectral.sphere_pair.operator import gibbs_coefficients
 
     v, mc = case["validation"], case["monte-carlo"]
     seed, model = mc["seed"], case.system
@@ -364,7 +364,7 @@ def _exponent_sum(case: Case, out: Path | None, tag: str) -> Outcome:
     from the spectral steady state (docs/maths.md §13): a two-sided z-test, Holm-controlled with the
     report's other statistical checks.  The scheme's dt bias is not in the error bar: the case's dt
     must make it small (Strang: O(dt²)); the check's detail states dt and the scheme."""
-    from ..lyapunov import compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents
+    from fokker_planck.dynamics.lyapunov import compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents
 
     mc, model = case["monte-carlo"], case.system
     timings: dict[str, float] = {}
@@ -388,7 +388,7 @@ def _exponent_sum(case: Case, out: Path | None, tag: str) -> Outcome:
 
 # -- magnets: the sampler under the same B(t) as the solver ----------------------------------------
 class _PointStart:
-    """All paths at Π₀ (picklable initial law of :func:`~fokker_planck.sde.sample`)."""
+    """All paths at Π₀ (picklable initial law of :func:`~fokker_planck.sampling.sde.sample`)."""
 
     def __init__(self, point) -> None:
         self.point = np.asarray(point, dtype=float)
@@ -421,7 +421,7 @@ def _probe(case: Case, mp, default=None) -> np.ndarray:
 
 
 def _magnet_with_field(magnet, field):
-    from ..magnets import Magnet
+    from fokker_planck.magnets.problem import Magnet
 
     return Magnet(anisotropy=magnet.anisotropy, volume=magnet.volume, saturation_magnetisation=magnet.saturation_magnetisation,
                   temperature=magnet.temperature, damping=magnet.damping, field=field, gyromagnetic_ratio=magnet.gyromagnetic_ratio)
@@ -430,19 +430,19 @@ def _magnet_with_field(magnet, field):
 def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
     """The periodic state under B(t) = B₀ + B₁(e cos ωt + e′ sin ωt): the harmonic-balance solution against the sampler.
 
-    The sampler runs the same B(t) (:class:`~fokker_planck.sde.PeriodicDrive`) for a burn-in of whole periods
+    The sampler runs the same B(t) (:class:`~fokker_planck.sampling.sde.PeriodicDrive`) for a burn-in of whole periods
     (≥ [monte-carlo] burn_in) and then [validation] periods more, recording the probes m·e_j [validation]
     records_per_period times per period; each path's Fourier coefficients over that window
-    (:class:`~fokker_planck.sde.HarmonicAverage`) are independent across paths, so their mean has the CLT covariance.
+    (:class:`~fokker_planck.sampling.sde.HarmonicAverage`) are independent across paths, so their mean has the CLT covariance.
     The probes: e (the AC direction), e′ for a rotating or elliptic field ([system] ac_sine_direction), and
     [validation] probe when it is another direction.  The loss per cycle -μ∮⟨m⟩·dB = -2πμB₁[Im(e·m₁) + Re(e′·m₁)] is
     a linear function of the first two probes' features.  dt is the largest step ≤ [monte-carlo] dt that divides
     the record spacing (whole steps per period).  The scheme's dt bias is not in the error bar: the case's dt must
     make it small against it (Strang, weak order 2: at magnet-ac.toml's particle Im e·m₁ is off by about 1e-3 at
     dt = 0.038 τ_N and by 1e-4 at 0.01; validation/bench_magnet_sampler.py measures the order)."""
-    from ..magnet_commands import ac_directions
-    from ..magnets import MagnetProblem
-    from ..sde import HarmonicAverage, PeriodicDrive
+    from fokker_planck.cli.magnet import ac_directions
+    from fokker_planck.magnets.problem import MagnetProblem
+    from fokker_planck.sampling.sde import HarmonicAverage, PeriodicDrive
 
     magnet = _magnet_of(case)
     ac = case.ac_field
@@ -537,7 +537,7 @@ def _magnet_transient(case: Case, out: Path | None, tag: str) -> Outcome:
     """From the point start m = [validation] start (every path): ⟨m·e⟩ at [validation] times, the sampler's iid
     paths (the same paths at every time: the covariance across times) against the backward equation
     (:func:`~.references.backward_means`), at lmax and lmax + 8 (their agreement the solver's check)."""
-    from ..magnets import MagnetProblem, _unit_coefficients
+    from fokker_planck.magnets.problem import MagnetProblem, _unit_coefficients
 
     magnet = _magnet_of(case)
     v, mc, sol = case["validation"], case["monte-carlo"], case["solver"]

@@ -1,0 +1,1 @@
+"""The command line: ``fokker-planck COMMAND`` (a thin layer over the library)."""

@@ -1,0 +1,1 @@
+"""Case files, output directories, sweeps, figures and provenance."""

@@ -1,0 +1,1 @@
+"""Magnetic nanoparticles in SI units: Brown's equation (docs/maths.md §15)."""

@@ -1,0 +1,1 @@
+"""The sampler's compiled (numba) kernels, one group-action step per scheme."""

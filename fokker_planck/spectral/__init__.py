@@ -1,0 +1,1 @@
+"""The spectral Fokker–Planck solvers (docs/maths.md §8–§10)."""
