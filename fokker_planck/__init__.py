@@ -32,7 +32,7 @@ _LAZY = {
     "SphereBasis": "geometry.harmonics", "real_harmonics": "geometry.harmonics",
     "FokkerPlanckError": "errors", "InvalidParameterError": "errors", "InvalidTypeError": "errors", "SolverError": "errors", "CaseError": "errors",
     "EvolutionResult": "spectral.sphere.evolution", "evolve": "spectral.sphere.evolution",
-    "GibbsDensity": "systems.laws", "exact_invariant_density": "systems.laws", "sphere_quadrature": "systems.laws", "von_mises_fisher": "systems.laws",
+    "GibbsDensity": "systems.laws", "exact_invariant_density": "systems.laws", "sphere_quadrature": "geometry.quadrature", "von_mises_fisher": "systems.laws",
     "Dissipation": "systems.model", "FunctionHamiltonian": "systems.model", "Hamiltonian": "systems.model", "HeavyTop": "systems.model", "Model": "systems.model", "Noise": "systems.model",
     "QuadraticHamiltonian": "systems.model", "rigid_body": "systems.model",
     "FokkerPlanckOperator": "spectral.sphere.operator", "coordinate_multipliers": "spectral.sphere.operator", "rotation_generators": "spectral.sphere.operator",
@@ -79,7 +79,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
     from fokker_planck.geometry.harmonics import SphereBasis, real_harmonics  # noqa: F401
     from fokker_planck.errors import CaseError, FokkerPlanckError, InvalidParameterError, InvalidTypeError, SolverError  # noqa: F401
     from fokker_planck.spectral.sphere.evolution import EvolutionResult, evolve  # noqa: F401
-    from fokker_planck.systems.laws import GibbsDensity, exact_invariant_density, sphere_quadrature, von_mises_fisher  # noqa: F401
+    from fokker_planck.geometry.quadrature import sphere_quadrature  # noqa: F401
+    from fokker_planck.systems.laws import GibbsDensity, exact_invariant_density, von_mises_fisher  # noqa: F401
     from fokker_planck.systems.model import Dissipation, FunctionHamiltonian, Hamiltonian, HeavyTop, Model, Noise, QuadraticHamiltonian, rigid_body  # noqa: F401
     from fokker_planck.spectral.sphere.operator import FokkerPlanckOperator, coordinate_multipliers, rotation_generators  # noqa: F401
     from fokker_planck.spectral.sphere.problem import FokkerPlanckProblem  # noqa: F401

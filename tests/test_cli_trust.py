@@ -246,12 +246,12 @@ def test_output_under_a_file_or_without_permission_is_one_line(tmp_path, monkeyp
 
 
 def _cli(*argv, **kw):
-    return subprocess.run([sys.executable, "-m", "fokker_planck.cli.main", *argv], cwd=ROOT, capture_output=kw.pop("capture", True), text=True, timeout=120, **kw)
+    return subprocess.run([sys.executable, "-m", "fokker_planck.cli", *argv], cwd=ROOT, capture_output=kw.pop("capture", True), text=True, timeout=120, **kw)
 
 
 def test_stdout_on_a_full_device_is_one_line():
     with open("/dev/full", "w") as full:
-        r = subprocess.run([sys.executable, "-m", "fokker_planck.cli.main", "spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], cwd=ROOT,
+        r = subprocess.run([sys.executable, "-m", "fokker_planck.cli", "spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], cwd=ROOT,
                            stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
     assert r.returncode == EXIT_BAD_INPUT
     err = r.stderr.strip().splitlines()
@@ -260,7 +260,7 @@ def test_stdout_on_a_full_device_is_one_line():
 
 @pytest.mark.parametrize("argv", [["spectrum", PAPER, "--lmax", "8", "--k", "2", "--json"], ["solve", "--help"]])
 def test_a_closed_pipe_ends_quietly(argv):
-    p = subprocess.Popen([sys.executable, "-m", "fokker_planck.cli.main", *argv], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = subprocess.Popen([sys.executable, "-m", "fokker_planck.cli", *argv], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     p.stdout.close()  # like `| head -c 0`: the reader is gone before anything is written
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == (141 if argv[0] != "solve" else 0)  # argparse itself ignores a failed write of --help

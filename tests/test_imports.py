@@ -56,3 +56,74 @@ def test_option_names_repeat_the_registries():
 
     p = fp.FokkerPlanckProblem(fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5)), lmax=4)
     assert tuple(observables(p.operator, p.initial("uniform"), t=0.0)) == options.OBSERVABLE_NAMES
+
+
+# -- the layers ----------------------------------------------------------------------------
+#: the package's layers, lowest first: a module may import its own layer and the ones below
+LAYERS = (
+    ("errors", "conventions", "schema", "checks", "resources", "executors", "threads"),
+    ("geometry",),
+    ("systems",),
+    ("spectral", "sampling"),
+    ("dynamics", "magnets"),
+    ("io",),
+    ("validation",),
+    ("cli",),
+)
+RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}
+
+
+def _package_imports() -> dict[str, set[str]]:
+    """module -> the package's modules it imports (at the top or inside a function)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(fp.__file__).parent
+    modules = {".".join(("fokker_planck", *f.relative_to(root).with_suffix("").parts)).removesuffix(".__init__"): f
+               for f in root.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        out = graph.setdefault(name, set())
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("fokker_planck"):
+                found = {f"{node.module}.{a.name}" for a in node.names} & modules.keys()
+                out |= found or ({node.module} & modules.keys())
+            elif isinstance(node, ast.Import):
+                out |= {a.name for a in node.names} & modules.keys()
+    return graph
+
+
+def _layer(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else None
+
+
+def test_every_module_belongs_to_a_layer():
+    missing = {m for m in _package_imports() if _layer(m) not in RANK and _layer(m) not in (None, "__main__")}
+    assert not missing, f"modules outside LAYERS: {sorted(missing)}"
+
+
+def test_dependencies_point_down_the_layers():
+    upward = sorted(f"{m} -> {t}" for m, targets in _package_imports().items() if _layer(m) in RANK
+                    for t in targets if _layer(t) in RANK and RANK[_layer(t)] > RANK[_layer(m)])
+    assert not upward, "imports that run back up:\n" + "\n".join(upward)
+
+
+def test_no_import_circle():
+    graph = _package_imports()
+    graph = {m: {t for t in ts if t != "fokker_planck"} for m, ts in graph.items() if m != "fokker_planck"}
+    state: dict[str, int] = {}
+
+    def visit(m: str, path: list[str]) -> list[str] | None:
+        state[m] = 1
+        for t in sorted(graph.get(m, ())):
+            if state.get(t) == 1:
+                return path[path.index(t):] + [t] if t in path else [m, t]
+            if t not in state and (cycle := visit(t, path + [t])):
+                return cycle
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (cycle := visit(m, [m])):
+            raise AssertionError("import circle: " + " -> ".join(cycle))

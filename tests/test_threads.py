@@ -66,7 +66,7 @@ def test_a_bad_variable_is_refused_in_one_line_naming_it_and_what_was_expected(m
 
 
 def test_the_command_line_refuses_a_bad_variable_or_option_with_status_2_and_one_line():
-    base = [sys.executable, "-m", "fokker_planck.cli.main", "spectrum", PAPER, "--lmax", "4", "--k", "1"]
+    base = [sys.executable, "-m", "fokker_planck.cli", "spectrum", PAPER, "--lmax", "4", "--k", "1"]
     env = {**os.environ, threads.THREADS_ENV: "many"}
     bad = ((base, {"env": env}, threads.THREADS_ENV), ([*base, "--threads", "0"], {}, "--threads"))
     for argv, kw, name in bad:

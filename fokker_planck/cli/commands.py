@@ -19,13 +19,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from fokker_planck.io.cases import APPLIES_TO, Case, CaseError, apply_overrides, load_case
-from fokker_planck.cli.main import _OVERRIDES, UsageError, _flag, _given_options, _option_value, _Progress
+from fokker_planck.cli.shared import (UsageError, _case, _figure_formats, _output, _Progress,  # noqa: F401
+                                       law_failure)
 from fokker_planck.errors import EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
 from fokker_planck.io.files import OutputDirectory, foreign_files, jsonable, record_files, write_json, write_npz
 from fokker_planck.schema import OBSERVABLE_NAMES
 from fokker_planck.io.provenance import provenance
 
-__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "cmd_compare", "cmd_sweep", "cmd_magnet", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
+__all__ = ["cmd_solve", "cmd_spectrum", "cmd_sample", "cmd_validate", "cmd_plot", "cmd_compare", "cmd_sweep", "run_parameters", "SOLUTION_FORMAT_VERSION", "SOLUTION_NORMALISATION"]
 
 #: version of the layout of solution.npz and of the snapshot files (README "Output files")
 SOLUTION_FORMAT_VERSION = 1
@@ -35,16 +36,6 @@ SOLUTION_NORMALISATION = (
     "so the uniform law is 1/(4 pi c^2)); B_k real spherical harmonics orthonormal on the unit sphere with the Condon-Shortley phase: "
     "B = Y_l0 (m = 0), sqrt(2) Re Y_lm (part 0, m > 0), sqrt(2) Im Y_lm (part 1); (l, m, part) of index k are l[k], m[k], part[k]"
 )
-
-
-def _case(path: str, args) -> Case:
-    case = load_case(path)
-    over, labels = {}, {}
-    for k, text in _given_options(args).items():
-        sec, key, kind = _OVERRIDES[k]
-        over[(sec, key)] = _option_value(_flag(k), text, kind)
-        labels[(sec, key)] = f"{_flag(k)} {text}"
-    return apply_overrides(case, over, options=labels)
 
 
 def _problem(case: Case):
@@ -62,30 +53,6 @@ def _problem(case: Case):
         raise CaseError(f"{case.origin('solver', 'lmax')}: too large for this machine (out of memory); use a smaller lmax") from None
 
 
-def law_failure(case: Case, exc: FokkerPlanckError) -> FokkerPlanckError:
-    """``exc``, a failure of the exact Gibbs law exp(-βh)/Z (its message names beta), blamed on the
-    case keys that set β and h: a magnet's own SI keys (a magnet case never sets β), else [noise]
-    sigma and [dissipation] theta.  The same class (a SolverError stays a numerical failure)."""
-    text = str(exc)
-    if "beta" not in text:
-        return exc
-    magnet = case.magnet
-    if magnet is not None:  # its law is exp(-E/kT): E/kT from the magnet's own keys
-        given = case.raw.get("system") or {}
-        names = ("k1", "k2", "tensor", "volume", "saturation_magnetisation", "field", "temperature")
-        keys = ", ".join(k for k in names if k in given)
-        why = ("its peak is too narrow for the cubature of its normaliser" if "out of reach" in text
-               else text.split("; expected")[0])
-        return SolverError(
-            f"{case.source}: the magnet's Gibbs law exp(-E/kT) is out of reach ({why}): anisotropy "
-            f"energy K V/kT = {magnet.anisotropy_kT:.4g}, Zeeman energy mu|B|/kT = "
-            f"{magnet.zeeman_kT:.4g}; expected smaller energies against kT: change [system] {keys}")
-    if case.system.dissipation.form != "noise-matched":
-        text = text.replace("beta", "beta = 2 theta / sigma^2", 1)
-    blamed = case.blame(type(exc)(text), ("noise", "sigma"), ("dissipation", "theta"))
-    return SolverError(str(blamed)) if isinstance(exc, SolverError) else blamed
-
-
 def _exact_law(case: Case, problem) -> None:
     """Build the exact invariant law now, before any output (failures: :func:`law_failure`)."""
     try:
@@ -98,14 +65,9 @@ def _exact_law(case: Case, problem) -> None:
 def _static_only(case: Case, command: str) -> None:
     """Refuse (status 2) a magnet case with an AC field in a command that cannot honour a drive: it would run the static field."""
     if case["system"]["kind"] == "magnet":
-        from fokker_planck.cli.magnet import refuse_ac
+        from fokker_planck.cli.shared import refuse_ac
 
         refuse_ac(case, command)
-
-
-def _output(args, inputs: Sequence[str]) -> OutputDirectory:
-    """The output directory of a run, checked now (nothing is created until the run writes)."""
-    return OutputDirectory(args.out, force=args.force, command=args.argv, inputs=inputs, label="--out")
 
 
 def _not_converged(summary: dict, what: str) -> None:
@@ -218,7 +180,7 @@ def run_parameters(case: Case, *, command: str, direct: bool = False, steady: bo
         mc = case["monte-carlo"]
         out["monte-carlo"] = {k: (case.mc_t_end if k == "t_end" else mc[k]) for k in ("particles", "dt", "t_end", "seed", "scheme", "block", "workers")}
     if kind == "magnet":
-        from fokker_planck.cli.magnet import magnet_parameters
+        from fokker_planck.io.magnet_cases import magnet_parameters
 
         magnet_parameters(case, out)
     return out
@@ -383,18 +345,6 @@ def _reference_values(case: Case, problem, evolution: bool) -> dict:
     return ref
 
 
-def _figure_formats(args) -> tuple[str, ...]:
-    """The formats of --format (png by default), or a usage error naming the option."""
-    from fokker_planck.io.plotting import FORMATS
-
-    text = getattr(args, "formats", None) or "png"
-    formats = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
-    bad = [f for f in formats if f not in FORMATS]
-    if bad or not formats:
-        raise UsageError(f"--format {text}: expected formats among {', '.join(FORMATS)}, separated by commas")
-    return formats
-
-
 def cmd_spectrum(args) -> dict:
     """``fokker-planck spectrum``: the slowest eigenvalues of the generator and the relaxation time 1/|Re λ₁| (nothing is written)."""
     case = _case(args.case, args)
@@ -473,7 +423,7 @@ def cmd_sample(args) -> dict:
     choice = _sample_executor_choice(args)
     drive, drive_info = (None, None)
     if case["system"]["kind"] == "magnet":  # a magnet's AC field ([system] ac_*) drives the sampler
-        from fokker_planck.cli.magnet import ac_drive
+        from fokker_planck.io.magnet_cases import ac_drive
 
         try:
             drive, drive_info = ac_drive(case)
@@ -807,13 +757,6 @@ def cmd_sweep(args) -> dict:
 def _magnet_si(case: Case, summary: dict, command: str) -> None:
     """Add a magnet case's SI quantities to ``summary`` (nothing for other kinds)."""
     if case["system"]["kind"] == "magnet":
-        from fokker_planck.cli.magnet import add_si
+        from fokker_planck.io.magnet_cases import add_si
 
         add_si(case, summary, command)
-
-
-def cmd_magnet(args) -> dict:
-    """``fokker-planck magnet``: :func:`fokker_planck.cli.magnet.cmd_magnet` (SI results of a magnet case)."""
-    from fokker_planck.cli.magnet import cmd_magnet as run
-
-    return run(args)

@@ -23,6 +23,8 @@ import os
 import sys
 from typing import Sequence
 
+from fokker_planck.cli.shared import (_FLAGS, _METAVAR, _OVERRIDES, UsageError, _flag,  # noqa: F401
+                                       _given_options, _option_value, _Progress)
 from fokker_planck.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, CaseError, FokkerPlanckError, SolverError
 from fokker_planck.schema import OUTPUT_MARKER as MARKER
 from fokker_planck.schema import schema_text
@@ -54,10 +56,6 @@ file, a directory of yours, or one holding a case file. It is replaced only afte
 input has been checked and the run has finished, so a failed run keeps the earlier result."""
 
 
-class UsageError(Exception):
-    """A command-line mistake: exit status 2."""
-
-
 class _StdoutGone(Exception):
     """Standard output could not be written (a closed pipe, a full device)."""
 
@@ -71,89 +69,7 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _duration(seconds: float) -> str:
-    """3 s, 2 min 05 s, 1 h 03 min."""
-    s = int(round(seconds))
-    if s < 60:
-        return f"{s} s"
-    if s < 3600:
-        return f"{s // 60} min {s % 60:02d} s"
-    return f"{s // 3600} h {s % 3600 // 60:02d} min"
-
-
-class _Progress:
-    """A one-line progress bar on stderr, only when stderr is a terminal."""
-
-    def __init__(self, label: str, enabled: bool | None = None) -> None:
-        self.label = label
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self._start = None
-        self._last = -1.0
-
-    def __call__(self, done: float, total: float) -> None:
-        if not self.enabled:
-            return
-        import time
-
-        now = time.monotonic()
-        if self._start is None:
-            self._start = now
-        frac = min(1.0, done / total) if total else 1.0
-        if frac < 1.0 and now - self._last < 0.2:  # at most 5 redraws a second
-            return
-        self._last = now
-        elapsed = now - self._start
-        eta = f", ETA {_duration(elapsed * (1 - frac) / frac)}" if 0 < frac < 1 and elapsed > 0.5 else ""
-        bar = "#" * int(30 * frac)
-        print(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}% elapsed {_duration(elapsed)}{eta}   ", end="", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.enabled:
-            print(file=sys.stderr)
-
-
 # -- options ------------------------------------------------------------------------
-#: dest -> (section, key, kind of value); kinds: "int", "float", "str", "lmax" (an int or "auto")
-_OVERRIDES = {
-    "lmax": ("solver", "lmax", "lmax"),
-    "method": ("solver", "method", "str"),
-    "theta": ("dissipation", "theta", "float"),
-    "sigma": ("noise", "sigma", "float"),
-    "radius": ("system", "radius", "float"),
-    "t_end": ("time", "t_end", "float"),
-    "particles": ("monte-carlo", "particles", "int"),
-    "mc_dt": ("monte-carlo", "dt", "float"),
-    "mc_t_end": ("monte-carlo", "t_end", "float"),
-    "seed": ("monte-carlo", "seed", "int"),
-    "scheme": ("monte-carlo", "scheme", "str"),
-}
-_FLAGS = {"t_end": "--t-end", "mc_dt": "--dt", "mc_t_end": "--t-end"}
-_METAVAR = {"int": "N", "float": "X", "str": "NAME", "lmax": "N|auto"}
-
-
-def _flag(dest: str) -> str:
-    return _FLAGS.get(dest, "--" + dest)
-
-
-def _option_value(flag: str, text: str, kind: str):
-    """The value of an option as typed; a number that does not parse is blamed on the option."""
-    if kind == "str" or (kind == "lmax" and text == "auto"):
-        return text
-    try:
-        if kind == "float":
-            return float(text)
-        try:
-            return int(text)
-        except ValueError:
-            v = float(text)  # 1e5 particles
-            if v.is_integer():
-                return int(v)
-    except (ValueError, OverflowError):
-        pass
-    expected = {"float": "a number", "int": "an integer", "lmax": 'an integer or "auto"'}[kind]
-    raise UsageError(f"{flag} {text}: expected {expected}")
-
-
 def _add_overrides(p: argparse.ArgumentParser, keys: Sequence[str]) -> None:
     g = p.add_argument_group("overrides of the case file")
     for k in keys:
@@ -167,11 +83,6 @@ def _add_figure_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--scale", choices=("auto", "linear", "log"), default="auto",
                    help="colour scale of the densities; auto (default): log when max P / min P > 1e3, else linear")
     g.add_argument("--log", dest="scale", action="store_const", const="log", help="log colour scale (same as --scale log)")
-
-
-def _given_options(args) -> dict[str, str]:
-    """dest -> the text typed, for the override options given."""
-    return {k: getattr(args, k) for k in _OVERRIDES if getattr(args, k, None) is not None}
 
 
 def _add_sample_executor_options(p: argparse.ArgumentParser) -> None:
@@ -378,7 +289,11 @@ def _main(argv: list[str], signals: _Signals) -> int:
                 set_threads(parse_threads(args.threads, source="--threads"))
             thread_count()  # a bad $FOKKER_PLANCK_THREADS is refused before any work
             claim_process()
-            from fokker_planck.cli import commands  # the numerics, imported only to run a command
+            # the numerics, imported only to run a command
+            if args.func == "magnet":
+                from fokker_planck.cli import magnet as commands
+            else:
+                from fokker_planck.cli import commands
 
             with limited():
                 result = getattr(commands, f"cmd_{args.func}")(args)
@@ -427,7 +342,4 @@ def _main(argv: list[str], signals: _Signals) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    # run as `python -m fokker_planck.cli.main`: use the package's module, whose UsageError the commands raise
-    from fokker_planck.cli.main import main as _main
-
-    sys.exit(_main())
+    sys.exit(main())

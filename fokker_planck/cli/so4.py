@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from fokker_planck.geometry.harmonics import SpectralLayout
-from fokker_planck.cli.main import UsageError, _flag, _Progress
+from fokker_planck.cli.shared import UsageError, _flag, _Progress
 from fokker_planck.errors import FokkerPlanckError, SolverError
 from fokker_planck.io.files import jsonable, write_json, write_npz
 from fokker_planck.io.provenance import provenance
@@ -118,7 +118,7 @@ def solve_so4(d: Path, args, case, problem, steady: bool, direct: bool) -> dict:
     _write_solution(d / "solution.npz", problem, x, t_final, model_json)
     if not args.no_plot:
         with np.load(d / "solution.npz") as z:
-            from fokker_planck.cli.commands import _figure_formats
+            from fokker_planck.cli.shared import _figure_formats
 
             figure_from_solution(z, d / "solution.png", f"{case.name}, t = {t_final:g}, lmax {problem.lmax}", formats=_figure_formats(args),
                                  scale=getattr(args, "scale", "auto"))

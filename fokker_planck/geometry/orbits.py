@@ -136,7 +136,7 @@ class Sphere(Orbit):
 
     def quadrature(self, *, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Gauss–Legendre × trapezoid rule: points (2n², 3), area weights; exact to degree 2n - 1."""
-        from fokker_planck.systems.laws import sphere_quadrature
+        from fokker_planck.geometry.quadrature import sphere_quadrature
 
         return sphere_quadrature(n=n, radius=self.radius)
 
@@ -185,7 +185,7 @@ class SpherePair(Orbit):
 
     def quadrature(self, *, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The product of two sphere rules: points (4n⁴, 6), weights (4n⁴,) summing to the area."""
-        from fokker_planck.systems.laws import sphere_quadrature
+        from fokker_planck.geometry.quadrature import sphere_quadrature
 
         p1, w1 = sphere_quadrature(n=n, radius=self.radii[0])
         p2, w2 = sphere_quadrature(n=n, radius=self.radii[1])

@@ -499,7 +499,7 @@ class _Progress:
             self.failed += res["status"] == "failed"
         if not self.enabled:
             return
-        from fokker_planck.cli.main import _duration
+        from fokker_planck.io.progress import duration as _duration
 
         elapsed = time.monotonic() - self.t0
         left = self.total - self.already - self.done

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fokker_planck.geometry.harmonics import SphereBasis
-from fokker_planck.systems.laws import exact_invariant_density, sphere_quadrature
+from fokker_planck.geometry.quadrature import sphere_quadrature
+from fokker_planck.systems.laws import exact_invariant_density
 from fokker_planck.systems.model import HeavyTop, Model
 from fokker_planck.validation.statistics import BinGrid, EnergyLaw, moment_reference
 
@@ -83,7 +84,7 @@ def rigid_body_uniform_energy_cdf(E: np.ndarray, inertia, radius: float, nodes: 
 class GammaLaws:
     """Two candidate Γ-marginals of the dissipative heavy top (θ > 0) on a quadrature of S².
 
-    ``points`` (n, 3), ``weights`` (n,): :func:`~fokker_planck.systems.laws.sphere_quadrature`;
+    ``points`` (n, 3), ``weights`` (n,): :func:`~fokker_planck.geometry.quadrature.sphere_quadrature`;
     ``claimed`` (n,): the paper's §3 law ∝ exp(-2θ mg Γ·χ/σ²), written exp(κ(Γ·μ - 1)) with
     μ = -χ/|χ|, κ = 2θ mg|χ|/σ², and σ² taken as tr(S)/3 (S = σᵀσ);
     ``gibbs`` (n,): the Γ-marginal of the joint Gibbs law exp(-βh) on the orbit, β = 2θ/σ²;

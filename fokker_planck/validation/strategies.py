@@ -440,7 +440,7 @@ def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
     the record spacing (whole steps per period).  The scheme's dt bias is not in the error bar: the case's dt must
     make it small against it (Strang, weak order 2: at magnet-ac.toml's particle Im e·m₁ is off by about 1e-3 at
     dt = 0.038 τ_N and by 1e-4 at 0.01; validation/bench_magnet_sampler.py measures the order)."""
-    from fokker_planck.cli.magnet import ac_directions
+    from fokker_planck.io.magnet_cases import ac_directions
     from fokker_planck.magnets.problem import MagnetProblem
     from fokker_planck.sampling.sde import HarmonicAverage, PeriodicDrive
 
