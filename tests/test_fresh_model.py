@@ -36,9 +36,16 @@ AXIS_ALIGNED = [
     [[1.0, 0, 0], [2.0, 0, 0]],  # two vectors on one axis: rank 1, column norm √5
     [[1.0, 0, 0], [0, -3.0, 0], [0, 0, 0], [0, 0, 7e-13]],  # negative entries, a zero row, a tiny one
     [[0, 0, 1.0]],
-    1e-200 * np.diag([1.0, 3.0, 1e-13]),  # tiny scale: the squares would underflow unscaled
-    1e200 * np.diag([1.0, 3.0, 1e-13]),  # huge scale: the squares would overflow unscaled
+    1e-140 * np.diag([1.0, 3.0, 1e-13]),  # tiny scale, the smallest noise a model takes
+    1e140 * np.diag([1.0, 3.0, 1e-13]),  # huge scale, the largest
 ]
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e200])
+def test_noise_whose_covariance_leaves_the_floats_is_refused(scale):
+    # σ² = 1e±400 would underflow to 0 or overflow: the covariance, the rank and every rate built on it
+    with pytest.raises(fp.InvalidParameterError, match=r"noise sigma = .* is outside \[1e-150, 1e\+150\]"):
+        fp.Noise(vectors=scale * np.diag([1.0, 3.0, 1e-13]))
 
 
 @pytest.mark.parametrize("vectors", AXIS_ALIGNED)

@@ -163,9 +163,12 @@ def test_magnet_k_beyond_the_basis_is_blamed_on_k(tmp_path, capsys):
 
 def test_noise_so_weak_that_beta_overflows_names_sigma(tmp_path, capsys):
     case = _write(tmp_path, "[solver]\nlmax = 8\n")
-    assert main(["solve", case, "--direct", "--no-plot", "--out", str(tmp_path / "o"), "--sigma", "1e-160"]) == 2
+    assert main(["solve", case, "--direct", "--no-plot", "--out", str(tmp_path / "o"), "--sigma", "1e-140", "--theta", "1e30"]) == 2
     line = _one_line(capsys)
-    assert "--sigma 1e-160" in line and "[dissipation] theta = 0.5" in line and "beta = 2 theta / sigma^2" in line
+    assert "--sigma 1e-140" in line and "--theta 1e30" in line and "beta = 2 theta / sigma^2" in line
+    assert main(["solve", case, "--direct", "--no-plot", "--out", str(tmp_path / "o"), "--sigma", "1e-160"]) == 2
+    line = _one_line(capsys)  # sigma^2 itself would underflow: refused with the range a model takes
+    assert "--sigma 1e-160" in line and "outside [1e-150, 1e+150]" in line
 
 
 def test_a_bad_initial_mean_in_sample_is_blamed_on_initial_mean(tmp_path, capsys):
@@ -188,10 +191,9 @@ def test_a_snapshot_after_t_end_names_the_snapshots_and_the_value(tmp_path, caps
 
 @pytest.mark.parametrize("model, words", [
     (lambda: fp.Model(hamiltonian=fp.rigid_body([1e-300, 1, 1]), noise=fp.Noise.isotropic(0.5)), "drift rates"),
-    (lambda: fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(1e-300)), "diffusion underflows to 0"),
     (lambda: fp.Model(hamiltonian=fp.FunctionHamiltonian(lambda P: np.full(P.shape[:-1], np.nan), lambda P: np.full(P.shape, np.nan), degree=2),
                       noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(theta=0.5)), "drift of the generator is not finite"),
-], ids=["rates-1e300", "sigma-1e-300", "nan-hamiltonian"])
+], ids=["rates-1e300", "nan-hamiltonian"])
 def test_a_singular_generator_names_its_numerical_cause(model, words):
     with pytest.raises(SolverError, match=words) as info:
         fp.FokkerPlanckProblem(model(), lmax=8).steady_state()

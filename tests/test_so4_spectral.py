@@ -189,7 +189,7 @@ def test_steady_state_verdict_tests_its_error_not_the_size_of_its_top_degrees():
     op = SO4Operator(casimir_model(sigma=0.5, theta=0.5), lmax=8)
     r = so4_steady_state(op, tol=1e-6)
     assert max(r.tails) > 10 * 1e-6 and r.converged, r.message
-    assert r.error_vs_exact <= 1e-6 and r.truncation_error >= 0.5 * r.error_vs_exact
+    assert r.error_vs_exact <= 1e-6 and r.truncation_error >= 0.5 * r.l2_error_vs_exact  # (both L² relative)
     fine = so4_steady_state(op, tol=1e-10)
     assert not fine.converged and "truncation error" in fine.message
 
