@@ -38,7 +38,7 @@ from fokker_planck.io.files import jsonable, write_json
 from fokker_planck.io.magnet_cases import _direction, ac_directions, si_description
 from fokker_planck.io.provenance import provenance
 
-__all__ = ["cmd_magnet", "add_si", "magnet_parameters", "parse_curve", "parse_chi", "parse_ac", "ac_directions", "ac_drive", "refuse_ac"]
+__all__ = ["cmd_magnet", "parse_curve", "parse_chi", "parse_ac"]
 
 
 def _range(flag: str, text: str, *, positive: bool) -> tuple[float, float, int]:
