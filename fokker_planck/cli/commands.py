@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 import time
 import zipfile
 from pathlib import Path
@@ -18,11 +17,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fokker_planck.io.cases import APPLIES_TO, Case, CaseError, apply_overrides, load_case
-from fokker_planck.cli.shared import (UsageError, _case, _figure_formats, _output, _Progress,  # noqa: F401
+from fokker_planck.io.cases import APPLIES_TO, Case, CaseError
+from fokker_planck.cli.shared import (UsageError, _case, _figure_formats, _flag, _output, _Progress,  # noqa: F401
                                        law_failure)
 from fokker_planck.errors import EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
-from fokker_planck.io.files import OutputDirectory, foreign_files, jsonable, record_files, write_json, write_npz
+from fokker_planck.io.files import foreign_files, jsonable, record_files, write_json, write_npz
 from fokker_planck.schema import OBSERVABLE_NAMES
 from fokker_planck.io.provenance import provenance
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -22,8 +22,8 @@ from scipy import special
 from fokker_planck.checks import real
 from fokker_planck.geometry.harmonics import SphereBasis
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError, SolverError
-from fokker_planck.systems.model import Hamiltonian, Model, QuadraticHamiltonian
-from fokker_planck.geometry.quadrature import adaptive_sphere_cubature, sphere_quadrature
+from fokker_planck.systems.model import Hamiltonian, Model
+from fokker_planck.geometry.quadrature import _first_level_nodes, adaptive_sphere_cubature
 from fokker_planck.geometry.resolution import TAIL_DEGREES
 
 __all__ = [
