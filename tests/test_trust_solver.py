@@ -110,7 +110,7 @@ def test_lmax_auto_for_peaked_magnets(K):
 
 
 def test_lmax_auto_refuses_when_no_degree_resolves(monkeypatch):
-    monkeypatch.setattr(fp.problem, "AUTO_MAX", 64)  # the same path as at the real cap, faster
+    monkeypatch.setattr("fokker_planck.spectral.sphere.problem.AUTO_MAX", 64)  # the same path as at the real cap, faster
     with pytest.raises(fp.SolverError, match="no degree up to 64"):
         m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(0.5), radius=100.0)
         fp.FokkerPlanckProblem(m, lmax="auto", tol=1e-10)

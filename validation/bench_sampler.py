@@ -69,7 +69,7 @@ def workers_ratio(system, steps: int = 1000, pairs: int = 3) -> dict:
             walls[name].append(time.perf_counter() - t)
             used = r.workers if w is None else used
     ratio = min(walls["default"]) / min(walls["one"])
-    return {"particles": 400_000, "steps": steps, "scheme": fp.options.DEFAULT_SDE_SCHEME, "usable_cores": fp.resources.usable_cores(),
+    return {"particles": 400_000, "steps": steps, "scheme": fp.schema.DEFAULT_SDE_SCHEME, "usable_cores": fp.resources.usable_cores(),
             "default_workers": used, "wall_s_one_worker": walls["one"], "wall_s_default": walls["default"],
             "best_default_over_best_one": ratio, "target": 0.6}
 
