@@ -44,7 +44,8 @@ L²(π) into a symmetric part, the noise and dissipation, with the Dirichlet for
 
 and an antisymmetric part, the Hamiltonian transport X_h·∇ (X_h = Π × ∇h, div(π X_h) = 0).
 For a real eigenpair λ = -E(f, f)/⟨f, f⟩_π: a ratio of sums of non-negative terms, with
-no cancellation.  Such precision-limited eigenvalues (ε‖𝓛'‖₁ > tol |λ|) are recomputed
+no cancellation.  Such precision-limited eigenvalues ((r + ε)‖𝓛'‖₁ > tol |λ| with the backward
+error r at round-off) are recomputed
 so: the backward eigenvectors of the p of them span the dominant invariant subspace of
 𝓛'⁻ᵀ (block inverse iteration at 0: its rate |λ_p/λ_{p+1}| is tiny exactly there), and
 λ is the eigenvalue of the p × p pencil (-E + T) c = λ M c with T_ij = ⟨f_i, X_h·∇f_j⟩_π,
@@ -99,6 +100,8 @@ ARNOLDI_SEED = 20180101
 EPS = float(np.finfo(float).eps)
 #: the share of Re λ_k by which the map's slow eigenvalues are looked for beyond λ_k
 SELECTION_MARGIN = 0.1
+#: a backward error at most this is round-off (the eigenpair converged): an error over tol is then precision's
+ROUND_OFF_RESIDUAL = 1e3 * EPS
 #: how much the trusted radius of a disc is shrunk (eigenvalues on its rim are not trusted)
 RIM = 1e-6
 
@@ -199,8 +202,9 @@ def _spectrum_at(operator: FokkerPlanckOperator, *, k: int, tol: float) -> Spect
     resid = np.array([np.linalg.norm(Gp @ vecs[:, i] - lam[i] * vecs[:, i]) / (gnorm * np.linalg.norm(vecs[:, i])) for i in range(k)])
     errors = (resid + EPS) * gnorm / np.abs(lam)
     refined = np.zeros(k, bool)
-    # precision-limited: tiny against ‖𝓛'‖ (not merely a poor residual), the p smallest in modulus
-    limited = np.flatnonzero(EPS * gnorm > tol * np.abs(lam))
+    # precision-limited: the error estimate is over tol while the residual is at round-off (a converged
+    # eigenpair whose |λ| is small against ‖𝓛'‖), not a poor iteration
+    limited = np.flatnonzero((errors > tol) & (resid <= ROUND_OFF_RESIDUAL))
     extra: list[Resolution] = []
     if limited.size:
         lam, errors, refined, extra = _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, notes)

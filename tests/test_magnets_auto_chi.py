@@ -1,5 +1,8 @@
-"""lmax = "auto" for χ(ω): a susceptibility held back only by the slow modes' spectral tail is recomputed at a
-higher degree (it was returned NOT CONVERGED with "raise lmax", though "auto" means the tool picks the degree)."""
+"""lmax = "auto" for χ(ω): the susceptibility is computed at a degree where its truncation error (against lmax + ΔL)
+meets tol (it was returned NOT CONVERGED with "raise lmax", though "auto" means the tool picks the degree); the raising
+itself is tested on a closed form in tests/test_truncation.py."""
+
+import re
 
 import math
 
@@ -19,14 +22,15 @@ def _oblique(barrier=20.0, damping=0.1, xi=2.0):
                      damping=damping, field=xi * KT / (MS * V) * d)
 
 
-def test_auto_raises_lmax_until_the_slow_tail_meets_tol():
+def test_auto_returns_chi_converged_at_a_degree_whose_truncation_meets_tol():
     m = _oblique()
     w = np.logspace(-12, 3, 200) / m.neel_time
     P = mg.MagnetProblem(m)
     chi = P.susceptibility(w, direction=(1.0, 0.0, 1.0))
     assert chi.converged, chi.message
-    assert chi.lmax > P.lmax  # computed where the slow mode is resolved, and says where
-    assert chi.error <= P.tol
+    assert chi.lmax >= P.lmax and chi.error <= P.tol  # computed where the truncation meets tol, and says where
+    trunc, ref = re.search(r"truncation error ([0-9.e+-]+) of var\(A\) \(against lmax (\d+)\)", chi.message).groups()
+    assert float(trunc) <= chi.error and int(ref) > chi.lmax
     # the answer is right to its tolerance: a finer degree agrees (χ relative to the static value)
     ref = mg.MagnetProblem(m, lmax=chi.lmax + 6).susceptibility(w, direction=(1.0, 0.0, 1.0))
     assert ref.converged

@@ -228,13 +228,14 @@ def test_tiny_rate_without_gibbs_law_is_not_converged():
 # -- 3. resolution --------------------------------------------------------------------------------
 def test_under_resolved_high_barrier_is_not_converged():
     """Issue 8.3: at 40 kT λ₁ moves from ~-1e-2 (lmax 24) and ~-1e-5 (lmax 32) to -1.2e-15 (lmax 96);
-    before, lmax 24 and 32 were reported converged (τ off by 1e11).  The eigenvector's tail flags them."""
+    before, lmax 24 and 32 were reported converged (τ off by 1e11).  The truncation estimate (the same spectrum
+    at lmax + ΔL) flags them: its error is of order one (no digit right), not a small number."""
     fine = fp.FokkerPlanckProblem(magnet(40.0), lmax=96).spectrum(k=1)
     for lmax in (24, 32):
         s = fp.FokkerPlanckProblem(magnet(40.0), lmax=lmax).spectrum(k=1)
         assert abs(s.eigenvalues[0]) > 1e6 * abs(fine.eigenvalues[0])  # the number is wrong ...
-        assert not s.converged and not s.resolution.resolved  # ... and says so
-        assert s.lmax == lmax and s.resolution.lmax == lmax and "under-resolved" in s.message
+        assert not s.converged and s.errors[0] >= 1.0 and s.truncation[0] >= 1.0  # ... and says so
+        assert s.lmax == lmax and s.reference_lmax > lmax and "truncation" in s.message and "raise lmax" in s.message
 
 
 def test_paper_case_is_resolved_and_converged(paper_model):
