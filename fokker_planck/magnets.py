@@ -567,6 +567,8 @@ def _anisotropy_frame(magnet: "Magnet", prefer: np.ndarray | None = None) -> tup
 #: harmonic systems (15.15) up to this many unknowns are solved by one sparse LU (fill-in is harmless there; the
 #: preconditioned GMRES stalls at low damping and large amplitudes), larger ones by GMRES
 PERIODIC_DIRECT_LIMIT = 12000
+#: the most harmonics ``harmonics="auto"`` tries for a periodic state
+MAX_HARMONICS = 256
 
 
 # -- the problem ------------------------------------------------------------------------------
@@ -857,14 +859,16 @@ class MagnetProblem:
             """Right-preconditioned GMRES (:func:`_gmres`) to a true residual ≤ rtol‖b‖ (restarts from the true residual)."""
             y = np.zeros(N, complex) if y0 is None else y0.astype(complex)
             nb = float(np.linalg.norm(b))
-            its = 0
+            its, last = 0, math.inf
             for _ in range(6):
                 r = b - apply(y)
-                if not np.linalg.norm(r) > rtol * nb:
+                nr = float(np.linalg.norm(r))
+                if not nr > rtol * nb or not nr < 0.5 * last:  # converged, stagnating or not finite
                     break
+                last = nr
                 # the Krylov basis is (m + 1) × N complex: at most 120 vectors and about 200 MB
                 m_ = int(min(120, max(20, 2e8 // (16 * N))))
-                d, k = _gmres(apply, precondition, r, rtol=rtol * nb / float(np.linalg.norm(r)), maxiter=m_)
+                d, k = _gmres(apply, precondition, r, rtol=rtol * nb / nr, maxiter=m_)
                 y = y + d
                 its += k
             return y, its
@@ -887,17 +891,21 @@ class MagnetProblem:
                 P[k, idx[k % 2]] = y[offs[K + k]:offs[K + k + 1]]
             return P, res, (apply, precondition, N, y, its, rhs, direct)
 
+        def failed(P, res):
+            """The solve did not reach its residual (the preconditioner fails for a strong drive) or overflowed."""
+            return not res <= self.tol or not np.all(np.isfinite(P))
+
         if harmonics == "auto":
             K, P = 8, None
             while True:
                 P, res, sysinfo = solve(K, P)
                 tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
-                if tail <= self.tol or K >= 256:
+                if tail <= self.tol or K >= MAX_HARMONICS or failed(P, res):  # more harmonics cannot mend a failed solve
                     break
                 # the geometric decay of ‖P_k‖ over the upper half predicts the K that meets tol (a margin of 4)
                 rho = (np.linalg.norm(P[K]) / max(np.linalg.norm(P[K // 2]), 1e-300)) ** (2.0 / K)
                 guess = K + int(math.ceil(math.log(self.tol / tail) / math.log(rho))) + 4 if 0 < rho < 1 else 2 * K
-                K = int(min(256, max(K + 4, guess)))
+                K = int(min(MAX_HARMONICS, max(K + 4, guess)))
         else:
             K = harmonics
             P, res, sysinfo = solve(K)
@@ -905,10 +913,13 @@ class MagnetProblem:
         # statistical condition estimation as for the steady state (fokker_planck.steady.rounding_sensitivity):
         # δ = 16ε s∘(|A||y|) with random signs, ‖A⁻¹δ‖/‖y‖ (two draws)
         apply, precondition, N, y, its, rhs, direct = sysinfo
+        broken = failed(P, res)
+        if broken:  # nothing to estimate: the state is not a solution (its values are not reported)
+            P[:] = np.nan
         rng = np.random.default_rng(0)
         ay = apply(np.abs(y).astype(complex), absolute=True)
-        rounding = 0.0
-        for _ in range(2):
+        rounding = math.nan if broken else 0.0
+        for _ in range(0 if broken else 2):
             delta = ROUNDING_FACTOR * EPS * rng.choice([-1.0, 1.0], size=N) * ay
             z, _ = krylov(apply, precondition, N, delta.astype(complex), rtol=1e-2, direct=direct)  # a norm estimate: two digits suffice
             rounding = max(rounding, float(np.linalg.norm(z) / np.linalg.norm(y)))
@@ -930,13 +941,16 @@ class MagnetProblem:
         stail = max(spectral_tail(np.real(P[k]), op.lmax) * np.linalg.norm(np.real(P[k])) + spectral_tail(np.imag(P[k]), op.lmax) * np.linalg.norm(np.imag(P[k]))
                     for k in range(K + 1)) / n0
         problems = []
-        if not tail <= self.tol:
+        if broken or (not tail <= self.tol and K >= MAX_HARMONICS):
+            problems.append(self._drive_too_strong(B1, w, f"the solve's residual {res:.2g} > {self.tol:g} at K = {K} harmonics"
+                                                   if broken else f"harmonic tail {tail:.2g} > {self.tol:g} at K = {K} harmonics"))
+        elif not tail <= self.tol:
             problems.append(f"harmonic tail {tail:.2g} > {self.tol:g} at K = {K}")
-        if not res <= self.tol:
+        if not res <= self.tol and not broken:
             problems.append(f"residual {res:.2g} > {self.tol:g}")
-        if not solve_error <= self.tol:
+        if not solve_error <= self.tol and not broken:
             problems.append(f"the iterative solve's error estimate {solve_error:.2g} > {self.tol:g}")
-        if not rounding <= self.tol:
+        if not rounding <= self.tol and not broken:
             problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} (the slow inter-well mode is in the "
                             "harmonic system: no rotation by pi exchanges the wells while mapping the static field to itself and the "
                             "oscillating one to minus itself, e.g. B0 != 0 or a field rotating about the easy axis, at a high barrier; "
@@ -951,6 +965,14 @@ class MagnetProblem:
                                    message=(how + f", tail {tail:.2g}, residual {res:.2g} (solve error {solve_error:.1g}), rounding sensitivity {rounding:.2g}, "
                                             f"spectral tail {stail:.2g}") if ok else "NOT CONVERGED: " + "; ".join(problems) + f" ({how})",
                                    sine_direction=None if e2 is None else _frozen(e2), symmetric=symmetric, unknowns=N)
+
+    def _drive_too_strong(self, B1: float, w: float, what: str) -> str:
+        """Why the harmonic balance gave up on this AC drive, and what works instead (one line)."""
+        xi = self.magnet.moment * B1 / (BOLTZMANN * self.magnet.temperature)
+        return (f"the AC drive is too strong for the harmonic balance ({what}): amplitude B1 = {B1:g} T (mu B1/kT = {xi:.3g}) "
+                f"at omega tau_N = {w * self.magnet.neel_time:.3g}; the harmonics needed grow with mu B1/kT and the preconditioned "
+                "solve fails for strong drives: use a smaller amplitude (--ac B1:F, [system] ac_amplitude), or the sampler "
+                "('fokker-planck sample' or 'validate' with the case's [system] ac_* keys), which takes any drive")
 
     def _correlation(self, e: np.ndarray) -> "_Correlation":
         cache = self.__dict__.setdefault("_corr", {})
@@ -1643,19 +1665,26 @@ def _gmres(apply, precondition, b: np.ndarray, *, rtol: float, maxiter: int) -> 
     y = np.zeros(0, complex)
     j = 0
     for j in range(maxiter):
-        w = apply(precondition(V[j]))
-        Vj = V[: j + 1]
-        for _ in range(2):
-            h = np.conj(Vj @ np.conj(w))
-            w = w - h @ Vj
-            H[: j + 1, j] += h
-        H[j + 1, j] = np.linalg.norm(w)
+        with np.errstate(over="ignore", invalid="ignore"):  # a useless preconditioner can overflow: caught below
+            w = apply(precondition(V[j]))
+            Vj = V[: j + 1]
+            for _ in range(2):
+                h = np.conj(Vj @ np.conj(w))
+                w = w - h @ Vj
+                H[: j + 1, j] += h
+            H[j + 1, j] = np.linalg.norm(w)
+        if not np.all(np.isfinite(H[: j + 2, j])):  # overflow: keep the last finite least-squares solution
+            H[: j + 2, j] = 0.0
+            j -= 1
+            break
         if H[j + 1, j] > 0:
             V[j + 1] = w / H[j + 1, j]
         y, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], g[: j + 2], rcond=None)
         if np.linalg.norm(H[: j + 2, : j + 1] @ y - g[: j + 2]) <= rtol * nb or H[j + 1, j] == 0:
             break
-    return precondition(V[: j + 1].T @ y), j + 1
+    if y.size == 0:
+        return np.zeros_like(b), max(j + 1, 0)
+    return precondition(V[: y.size].T @ y), j + 1
 
 
 def _block_inverse(solve, n: int, q: int, *, seed: int, iters: int, converge: bool = False) -> np.ndarray | None:

@@ -47,7 +47,8 @@ def compare_degrees(compute: Callable[[int], R], lmax: int, *, difference: Calla
     ``error(q)``: the result's own error (precision, iterations), the part a higher degree does not
     change.  With ``cap`` (lmax = "auto"), L is raised while own error + truncation > tol and the own
     error is ≤ tol (a higher degree cannot cure the rest), up to ``cap``: first to L' and then to
-    the degree that the geometric decay of the last two truncation estimates predicts.
+    the degree that the geometric decay of the last two truncation estimates predicts.  A non-finite
+    own error (a failed result) returns (q(L), q(L), inf, L) without computing q(L').
     """
     cache: dict[int, R] = {}
 
@@ -59,9 +60,12 @@ def compare_degrees(compute: Callable[[int], R], lmax: int, *, difference: Calla
     L, history = int(lmax), []
     while True:
         Lf = L + degree_step(L)
-        q, qf = at(L), at(Lf)
-        trunc = TRUNCATION_FACTOR * np.asarray(difference(q, qf), dtype=float)
+        q = at(L)
         own = np.asarray(error(q), dtype=float)
+        if not np.all(np.isfinite(own)):  # a failed result: no reference degree can say more
+            return q, q, np.full(own.shape, math.inf), L
+        qf = at(Lf)
+        trunc = TRUNCATION_FACTOR * np.asarray(difference(q, qf), dtype=float)
         worst = float(np.max(own + trunc, initial=0.0))
         if cap is None or not worst > tol or not float(np.max(own, initial=0.0)) <= tol or Lf >= cap:
             return q, qf, trunc, Lf

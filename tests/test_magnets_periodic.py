@@ -142,3 +142,15 @@ def test_large_amplitude_20kT_converges_in_harmonics_and_degree():
     rK = P.periodic_state(**kw, harmonics=r.harmonic_count + 6)
     rL = mg.MagnetProblem(m, lmax=P.lmax + 8).periodic_state(**kw)
     assert np.max(np.abs(rK.mean - r.mean)) <= 1e-9 and np.max(np.abs(rL.mean - r.mean)) <= 1e-9
+
+
+def test_a_drive_too_strong_for_the_harmonic_balance_is_not_converged_and_says_what_works():
+    """μB₁/kT ≈ 14 at ωτ_N = 0.14 (0.1 T at 15.9 MHz on the uniaxial case): the harmonics needed pass the direct
+    solve's size and the preconditioned GMRES fails.  Before: overflow warnings, then numpy's "SVD did not converge"."""
+    m = mg.Magnet(anisotropy=mg.UniaxialAnisotropy(k1=1.1e4), volume=1.2e-24, saturation_magnetisation=4.8e5,
+                  temperature=300.0, damping=0.3, field=[0.005, 0.0, 0.008660254037844387])
+    with np.errstate(all="raise"):  # no overflow on the way either
+        r = mg.MagnetProblem(m, lmax=8).periodic_state(amplitude=0.1, frequency=2 * math.pi * 1.5915e7)
+    assert not r.converged and "\n" not in r.message
+    assert "too strong" in r.message and "--ac" in r.message and "sampler" in r.message
+    assert np.all(np.isnan(r.harmonics))  # no number is reported as the state
