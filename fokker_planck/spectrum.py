@@ -44,8 +44,8 @@ L²(π) into a symmetric part, the noise and dissipation, with the Dirichlet for
 
 and an antisymmetric part, the Hamiltonian transport X_h·∇ (X_h = Π × ∇h, div(π X_h) = 0).
 For a real eigenpair λ = -E(f, f)/⟨f, f⟩_π: a ratio of sums of non-negative terms, with
-no cancellation.  Such precision-limited eigenvalues ((r + ε)‖𝓛'‖₁ > tol |λ| with the backward
-error r at round-off) are recomputed
+no cancellation.  Such precision-limited eigenvalues ((r + ε)‖𝓛'‖₁ > tol |λ| / 10 with the backward
+error r at round-off: precision may take a tenth of tol) are recomputed
 so: the backward eigenvectors of the p of them span the dominant invariant subspace of
 𝓛'⁻ᵀ (block inverse iteration at 0: its rate |λ_p/λ_{p+1}| is tiny exactly there), and
 λ is the eigenvalue of the p × p pencil (-E + T) c = λ M c with T_ij = ⟨f_i, X_h·∇f_j⟩_π,
@@ -102,6 +102,9 @@ EPS = float(np.finfo(float).eps)
 SELECTION_MARGIN = 0.1
 #: a backward error at most this is round-off (the eigenpair converged): an error over tol is then precision's
 ROUND_OFF_RESIDUAL = 1e3 * EPS
+#: the share of tol an eigenvalue's precision may take (the rest is the truncation's); beyond it the Dirichlet
+#: form recomputes the eigenvalue where the model has a Gibbs law
+PRECISION_SHARE = 0.1
 #: how much the trusted radius of a disc is shrunk (eigenvalues on its rim are not trusted)
 RIM = 1e-6
 
@@ -160,11 +163,16 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
     model, L0 = operator.model, operator.lmax
     t0 = time.perf_counter()
 
-    def at(L: int) -> SpectrumResult:
-        return _spectrum_at(operator if L == L0 else FokkerPlanckOperator(model, lmax=L), k=k, tol=tol)
+    operators = {L0: operator}
 
-    s, ref, trunc, _ = compare_degrees(at, L0, difference=_eigenvalue_difference, error=lambda r: r.errors, tol=tol,
-                                       cap=lmax_cap)
+    def op(L: int) -> FokkerPlanckOperator:
+        if L not in operators:
+            operators[L] = FokkerPlanckOperator(model, lmax=L)
+        return operators[L]
+
+    s, ref, trunc, _ = compare_degrees(lambda L: _spectrum_at(op(L), k=k, tol=tol), L0, difference=_eigenvalue_difference,
+                                       error=lambda r: r.errors, tol=tol, cap=lmax_cap,
+                                       reference=lambda L, q: _spectrum_at(op(L), k=k, tol=tol, near=q.eigenvalues))
     errors = s.errors + trunc
     rate = -float(s.eigenvalues[0].real)
     precise = bool(np.all(errors <= tol))
@@ -186,8 +194,10 @@ def _eigenvalue_difference(a: SpectrumResult, b: SpectrumResult) -> np.ndarray:
     return np.array([np.min(np.abs(ref - z)) / abs(z) for z in lam])
 
 
-def _spectrum_at(operator: FokkerPlanckOperator, *, k: int, tol: float) -> SpectrumResult:
-    """The spectrum at this degree, ``errors`` its precision only (no truncation)."""
+def _spectrum_at(operator: FokkerPlanckOperator, *, k: int, tol: float, near: np.ndarray | None = None) -> SpectrumResult:
+    """The spectrum at this degree, ``errors`` its precision only (no truncation).  With ``near``
+    (the truncation reference): the eigenvalue nearest each of ``near`` instead of a certified
+    selection (:func:`_nearest_each`), refined and checked as the selection's are."""
     n = operator.size - 1
     if k > n - 2:
         raise InvalidParameterError(f"k must be <= {n - 2} for lmax={operator.lmax}, got {k}")
@@ -197,14 +207,17 @@ def _spectrum_at(operator: FokkerPlanckOperator, *, k: int, tol: float) -> Spect
     counter = {"solves": 0, "runs": 0}
     notes: list[str] = []
 
-    lam, vecs, certified = _select(operator, Gp, k, tol, counter, notes)
+    if near is None:
+        lam, vecs, certified = _select(operator, Gp, k, tol, counter, notes)
+    else:
+        lam, vecs, certified = *_nearest_each(operator, Gp, np.asarray(near), tol, counter), True
     _refuse_degenerate(operator, lam, gnorm)
     resid = np.array([np.linalg.norm(Gp @ vecs[:, i] - lam[i] * vecs[:, i]) / (gnorm * np.linalg.norm(vecs[:, i])) for i in range(k)])
     errors = (resid + EPS) * gnorm / np.abs(lam)
     refined = np.zeros(k, bool)
-    # precision-limited: the error estimate is over tol while the residual is at round-off (a converged
+    # precision-limited: the error estimate is over its share of tol while the residual is at round-off (a converged
     # eigenpair whose |λ| is small against ‖𝓛'‖), not a poor iteration
-    limited = np.flatnonzero((errors > tol) & (resid <= ROUND_OFF_RESIDUAL))
+    limited = np.flatnonzero((errors > PRECISION_SHARE * tol) & (resid <= ROUND_OFF_RESIDUAL))
     extra: list[Resolution] = []
     if limited.size:
         lam, errors, refined, extra = _refine_limited(operator, Gp, lam, errors, limited, tol, gnorm, counter, notes)
@@ -296,6 +309,36 @@ def _nearest(Gp: sp.csc_matrix, shift: complex, count: int, tol: float, operator
     lam = shift + 1.0 / mu
     radius = float(np.max(np.abs(lam - shift))) if lam.size else 0.0
     return lam, V, radius * (1 - RIM), ok
+
+
+#: the shift for the eigenvalue nearest λ is λ(1 + this): never exactly on an eigenvalue, and nearer the one
+#: sought than any other unless the two lie within this share of |λ|
+NEAR_OFFSET = 1e-7
+
+
+def _nearest_each(operator, Gp, targets: np.ndarray, tol: float, counter: dict):
+    """For each target z (a degree-L eigenvalue), the eigenpair of 𝓛' nearest z: one shift-invert run per
+    cluster of targets within 1 % of each other (conjugate pairs from one run).  Not a selection: the truncation
+    reference (:func:`relaxation_spectrum`) only needs the degree-L' continuation of each degree-L eigenvalue."""
+    lam = np.empty(targets.size, complex)
+    vecs = np.empty((Gp.shape[0], targets.size), complex)
+    done = np.zeros(targets.size, bool)
+    for i, z in enumerate(targets):
+        if done[i]:
+            continue
+        zc = complex(z.real, abs(z.imag))
+        group = [j for j in range(targets.size) if not done[j]
+                 and abs(complex(targets[j].real, abs(targets[j].imag)) - zc) <= 0.01 * abs(zc)]
+        shift = zc * (1 + NEAR_OFFSET)
+        mu, V, _, _ = _nearest(Gp, shift, min(Gp.shape[0] - 2, len(group) + 2), tol, operator, counter)
+        cand, cvec = list(mu), list(V.T)
+        if shift.imag != 0:  # the mirror eigenvalues come free: 𝓛' is real
+            cand, cvec = cand + [np.conj(x) for x in mu], cvec + [np.conj(v) for v in V.T]
+        cand = np.array(cand)
+        for j in group:
+            b = int(np.argmin(np.abs(cand - targets[j])))
+            lam[j], vecs[:, j], done[j] = cand[b], cvec[b], True
+    return lam, vecs
 
 
 def _gather(runs: list) -> tuple[np.ndarray, np.ndarray]:

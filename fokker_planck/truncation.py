@@ -40,17 +40,22 @@ def relative_difference(a, b, scale=None) -> np.ndarray:
 
 
 def compare_degrees(compute: Callable[[int], R], lmax: int, *, difference: Callable[[R, R], np.ndarray],
-                    error: Callable[[R], np.ndarray], tol: float, cap: int | None = None):
+                    error: Callable[[R], np.ndarray], tol: float, cap: int | None = None,
+                    reference: Callable[[int, R], R] | None = None):
     """(q(L), q(L'), truncation, L') for the results ``compute(L)``: ``truncation`` is
     :data:`TRUNCATION_FACTOR` · ``difference(q(L), q(L'))`` (module docstring).
 
     ``error(q)``: the result's own error (precision, iterations), the part a higher degree does not
-    change.  With ``cap`` (lmax = "auto"), L is raised while own error + truncation > tol and the own
-    error is ≤ tol (a higher degree cannot cure the rest), up to ``cap``: first to L' and then to
-    the degree that the geometric decay of the last two truncation estimates predicts.  A non-finite
+    change.  With ``cap`` (lmax = "auto"), L is raised while own error + truncation > tol, up to
+    ``cap``, unless the difference is within the two results' own errors (TRUNCATION_FACTOR ·
+    (own(L) + own(L')) ≥ truncation: a higher degree cannot reduce it): first to L' and then to the
+    degree that the geometric decay of the last two truncation estimates predicts.  A non-finite
     own error (a failed result) returns (q(L), q(L), inf, L) without computing q(L').
+    ``reference(L', q(L))``: q(L') as the comparison needs it (e.g. only the eigenvalues nearest
+    q(L)'s), cheaper than ``compute(L')``; a degree that becomes L is computed in full.
     """
     cache: dict[int, R] = {}
+    refs: dict[int, R] = {}
 
     def at(L: int) -> R:
         if L not in cache:
@@ -64,10 +69,14 @@ def compare_degrees(compute: Callable[[int], R], lmax: int, *, difference: Calla
         own = np.asarray(error(q), dtype=float)
         if not np.all(np.isfinite(own)):  # a failed result: no reference degree can say more
             return q, q, np.full(own.shape, math.inf), L
-        qf = at(Lf)
+        if reference is None or Lf in cache:
+            qf = at(Lf)
+        else:
+            qf = refs[Lf] = refs[Lf] if Lf in refs else reference(Lf, q)
         trunc = TRUNCATION_FACTOR * np.asarray(difference(q, qf), dtype=float)
         worst = float(np.max(own + trunc, initial=0.0))
-        if cap is None or not worst > tol or not float(np.max(own, initial=0.0)) <= tol or Lf >= cap:
+        noise = TRUNCATION_FACTOR * (own + np.asarray(error(qf), dtype=float))
+        if cap is None or not worst > tol or Lf >= cap or np.all(trunc <= noise):
             return q, qf, trunc, Lf
         history.append((L, float(np.max(trunc, initial=0.0))))
         nxt = Lf

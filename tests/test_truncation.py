@@ -31,13 +31,31 @@ def test_a_fixed_degree_is_not_raised_and_reports_its_truncation():
     assert Lf == 16 + degree_step(16) and trunc[0] == pytest.approx(2 * (0.9 ** 16 - 0.9 ** Lf))
 
 
-def test_auto_stops_when_the_own_error_is_over_tol():
-    """A higher degree cannot cure a precision limit: the degree is not raised past it."""
+def test_auto_stops_when_the_difference_is_within_the_own_errors():
+    """A higher degree cannot cure a precision limit: the degree is raised while the difference of two degrees
+    exceeds their own errors (2^-16 against 1e-6), and no further once it does not (2^-20)."""
     seen = []
 
     def compute(L):
         seen.append(L)
         return np.array([0.5 ** L])
 
-    compare_degrees(compute, 16, difference=lambda a, b: np.abs(a - b), error=lambda a: np.array([1e-6]), tol=1e-10, cap=400)
-    assert max(seen) == 16 + degree_step(16)
+    q, *_ = compare_degrees(compute, 16, difference=lambda a, b: np.abs(a - b), error=lambda a: np.array([1e-6]),
+                            tol=1e-10, cap=400)
+    assert q[0] == 0.5 ** 20 and max(seen) == 20 + degree_step(20)
+
+
+def test_a_reference_function_serves_the_comparison_and_a_raised_degree_is_computed_in_full():
+    full, cheap = [], []
+
+    def compute(L):
+        full.append(L)
+        return np.array([1.0 + 0.6 ** L])
+
+    def reference(L, q):
+        cheap.append(L)
+        return np.array([1.0 + 0.6 ** L])
+
+    q, qf, trunc, Lf = compare_degrees(compute, 16, difference=lambda a, b: np.abs(a - b), error=lambda a: np.zeros(1),
+                                       tol=1e-8, cap=1000, reference=reference)
+    assert trunc[0] <= 1e-8 and Lf in cheap and Lf not in full and max(full) > 16  # raised, q(L) in full
