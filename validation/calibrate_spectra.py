@@ -3,8 +3,8 @@
 For each model and tolerance: the reported error of λ₁ (spectra) or τ_int (magnets) at a modest lmax, against the
 true error from a much finer solve (lmax 56 for rigid bodies, 120 for magnets, tol 1e-12).  The estimate is
 calibrated when true ≤ reported ≤ 10 true (a reported error below the solver's precision floor counts as
-calibrated when the true error is below it too).  Writes validation/results/calibration-spectra.json and prints
-the table.  Run: python validation/calibrate_spectra.py (a few minutes).
+calibrated when the true error is below it too).  Writes validation/results/calibration-{spectra,magnets}.json and prints
+the table.  Run: python validation/calibrate_spectra.py [spectra|magnets] (a few minutes each).
 """
 
 from __future__ import annotations
@@ -66,15 +66,17 @@ def verdict(reported: float, true: float) -> str:
     return "ok" if reported <= 10 * max(true, FLOOR) else "over x10"
 
 
-def main() -> None:
+def main(part: str = "all") -> None:
+    """Run ``part`` ("spectra", "magnets" or "all"); each part's rows are kept in its own file and the table
+    printed is of every part run so far (the parts can be run one at a time on a busy machine)."""
     rows = []
-    for name, model, L, tol in SPECTRA:
+    for name, model, L, tol in SPECTRA if part in ("spectra", "all") else ():
         s = fp.FokkerPlanckProblem(model, lmax=L, tol=tol).spectrum(k=1)
         ref = fp.FokkerPlanckProblem(model, lmax=56, tol=1e-12).spectrum(k=1)
         true = float(abs(s.eigenvalues[0] - ref.eigenvalues[0]) / abs(ref.eigenvalues[0]))
         rows.append(dict(model=name, quantity="lambda_1", lmax=L, tol=tol, reported=float(s.errors[0]), true=true,
                          converged=s.converged))
-    for name, mag, L, tol in MAGNETS:
+    for name, mag, L, tol in MAGNETS if part in ("magnets", "all") else ():
         r = M.MagnetProblem(mag, lmax=L, tol=tol).relaxation(k=0)
         ref = M.MagnetProblem(mag, lmax=120, tol=1e-12).relaxation(k=0)
         true = abs(r.integral_time / ref.integral_time - 1)
@@ -83,9 +85,14 @@ def main() -> None:
     for row in rows:
         row["ratio"] = row["reported"] / max(row["true"], 1e-300)
         row["verdict"] = verdict(row["reported"], row["true"])
-    out = pathlib.Path(__file__).with_name("results") / "calibration-spectra.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(rows, indent=1) + "\n")
+    results = pathlib.Path(__file__).with_name("results")
+    results.mkdir(exist_ok=True)
+    for name in ("spectra", "magnets"):
+        mine = [r for r in rows if (r["quantity"] == "lambda_1") == (name == "spectra")]
+        if mine:
+            (results / f"calibration-{name}.json").write_text(json.dumps(mine, indent=1) + "\n")
+    rows = [r for name in ("spectra", "magnets") if (results / f"calibration-{name}.json").exists()
+            for r in json.loads((results / f"calibration-{name}.json").read_text())]
     print("| model | quantity | lmax | tol | reported | true | reported/true | verdict |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
@@ -94,4 +101,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(sys.argv[1] if len(sys.argv) > 1 else "all")
