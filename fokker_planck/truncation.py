@@ -48,7 +48,8 @@ def compare_degrees(compute: Callable[[int], R], lmax: int, *, difference: Calla
     ``error(q)``: the result's own error (precision, iterations), the part a higher degree does not
     change.  With ``cap`` (lmax = "auto"), L is raised while own error + truncation > tol, up to
     ``cap``, unless the difference is within the two results' own errors (TRUNCATION_FACTOR ·
-    (own(L) + own(L')) ≥ truncation: a higher degree cannot reduce it): first to L' and then to the
+    (own(L) + own(L')) ≥ truncation) and own(L') > own(L)/2 (a higher degree does not reduce them:
+    precision): first to L' and then to the
     degree that the geometric decay of the last two truncation estimates predicts.  A non-finite
     own error (a failed result) returns (q(L), q(L), inf, L) without computing q(L').
     ``reference(L', q(L))``: q(L') as the comparison needs it (e.g. only the eigenvalues nearest
@@ -75,8 +76,11 @@ def compare_degrees(compute: Callable[[int], R], lmax: int, *, difference: Calla
             qf = refs[Lf] = refs[Lf] if Lf in refs else reference(Lf, q)
         trunc = TRUNCATION_FACTOR * np.asarray(difference(q, qf), dtype=float)
         worst = float(np.max(own + trunc, initial=0.0))
-        noise = TRUNCATION_FACTOR * (own + np.asarray(error(qf), dtype=float))
-        if cap is None or not worst > tol or Lf >= cap or np.all(trunc <= noise):
+        own_f = np.asarray(error(qf), dtype=float)
+        # futile: the difference is within the own errors and the higher degree did not reduce them (precision,
+        # not an under-resolved part of the own error, such as a slow block's consistency check)
+        futile = (trunc <= TRUNCATION_FACTOR * (own + own_f)) & (own_f > 0.5 * own)
+        if cap is None or not worst > tol or Lf >= cap or np.all(futile):
             return q, qf, trunc, Lf
         history.append((L, float(np.max(trunc, initial=0.0))))
         nxt = Lf

@@ -59,3 +59,10 @@ def test_a_reference_function_serves_the_comparison_and_a_raised_degree_is_compu
     q, qf, trunc, Lf = compare_degrees(compute, 16, difference=lambda a, b: np.abs(a - b), error=lambda a: np.zeros(1),
                                        tol=1e-8, cap=1000, reference=reference)
     assert trunc[0] <= 1e-8 and Lf in cheap and Lf not in full and max(full) > 16  # raised, q(L) in full
+
+
+def test_auto_keeps_raising_while_the_own_error_falls_with_the_degree():
+    """An own error that is resolution (it falls with L, here 2·0.8^L) is not precision: raised until it meets tol."""
+    q, *_ = compare_degrees(lambda L: np.array([L]), 16, difference=lambda a, b: np.zeros(1),
+                            error=lambda a: np.array([2 * 0.8 ** a[0]]), tol=1e-6, cap=1000)
+    assert 2 * 0.8 ** q[0] <= 1e-6
