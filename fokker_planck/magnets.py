@@ -1298,7 +1298,7 @@ class _Block:
         thr = EPS * self.gnorm / self.mp.tol
         self.p, self.slowest = 0, math.inf
         self.slow_eigenvalues = np.zeros(0, complex)
-        self.slow_problem, self.slow_tail, self.R_consistency = "", 0.0, 0.0
+        self.slow_tail = 0.0
         if n < 3:
             return
         q = min(n - 1, 8)
@@ -1328,10 +1328,6 @@ class _Block:
         Rs = [self._dirichlet(extra) for extra in self._grids(beta)]
         self.R = Rs[1]
         self.R_error = float(np.linalg.norm(Rs[1] - Rs[0]) / np.linalg.norm(Rs[1]))
-        # the Dirichlet form gives 𝓛′ᵀ's block on W only when the backward functions are resolved (the Galerkin
-        # residual of an under-resolved f is not π-orthogonal to f: at lmax 59, 20 kT, transverse field, α = 0.1, the
-        # slow modes' spectral tail is 3e-6 and R is off by 8e-8; at lmax 75 the tail is 1e-8 and R right to 2e-12).
-        # Check: R against the matrix's own R_lu = (VᵀW)⁻¹VᵀGᵀW, right to its rounding ε|W|ᵀ|G||V|/(|WᵀV||λ|) (x10).
         from .resolution import spectral_tail
 
         full = np.zeros(self.op.size)
@@ -1341,20 +1337,11 @@ class _Block:
                 full[1:][self.idx] = M_[:, j]
                 tails.append(spectral_tail(full, self.op.lmax))
         self.slow_tail = float(max(tails))
-        R_lu = np.linalg.solve(self.WV.T, (self.W.T @ (self.G @ self.V)).T)
-        lam_min = float(np.min(np.abs(np.linalg.eigvals(self.R))))
-        self.R_consistency = float(np.linalg.norm(R_lu - self.R) / np.linalg.norm(self.R))
-        rounding = EPS * float(np.max(np.abs(self.W).T @ (abs(self.G) @ np.abs(self.V)))) / (float(np.min(np.abs(np.linalg.svd(self.WV, compute_uv=False)))) * max(lam_min, 1e-300))
-        allowed = 10 * rounding
-        tol = self.mp.tol
-        self.slow_problem = ""
-        if self.R_consistency > max(allowed, tol):
-            self.slow_problem = (f"the Dirichlet form of the slow block and the matrix's differ by {self.R_consistency:.2g} "
-                                 f"(more than the matrix's rounding {allowed:.2g}): the slow modes are under-resolved at lmax {self.op.lmax} "
-                                 f"(spectral tail {self.slow_tail:.2g}; low damping sharpens them); raise lmax")
-        # where R cannot be checked so (allowed > tol), an under-resolved slow mode shows in the truncation error of
-        # every result (MagnetProblem._compare: the same result at lmax + ΔL), not in R's own error
-        self.R_error = max(self.R_error, self.R_consistency if self.R_consistency > allowed else 0.0)
+        # R's own error is its quadrature's.  An under-resolved slow mode (R off when the backward functions are not
+        # resolved: at lmax 59, 20 kT, transverse field, α = 0.1, by 8e-8) shows in the truncation error of every
+        # result (MagnetProblem._compare: the same result at lmax + ΔL), which judges the quantity asked for; R against
+        # the matrix's own (VᵀW)⁻¹VᵀGᵀW, checked here before, is limited by the matrix's rounding (on the cubic magnet at
+        # lmax 138 they differ by 1e-10 while τ_int's truncation error is 7e-12)
         self.slowest = float(np.min(np.abs(np.linalg.eigvals(self.R))))
         self.fast_floor = float(np.sort(np.abs(mu))[p])  # the slowest rate left to the direct solve
         ev = np.linalg.eigvals(self.R)
@@ -1458,8 +1445,6 @@ class _Correlation(_Block):
             u = uf + V @ np.linalg.solve(WV, s_)
             Gu = self.G @ uf + V @ np.linalg.solve(WV, RT @ s_)
             err = max(self.R_error, EPS * self.gnorm / self.fast_floor)
-        if self.p and self.slow_problem:
-            notes.append(self.slow_problem)
         return u, Gu, float(err), notes  # (its truncation error in lmax: MagnetProblem._compare)
 
     #: the extended Krylov space grows by this many vectors (half from 𝓛′⁻¹, half from 𝓛′) per step

@@ -1,7 +1,8 @@
 """Calibration of the reported errors of spectra and responses (docs/maths.md §9.4, docs/calibration.md).
 
-For each model and tolerance: the reported error of λ₁ (spectra) or τ_int (magnets) at a modest lmax, against the
-true error from a much finer solve (lmax 56 for rigid bodies, 120 for magnets, tol 1e-12).  The estimate is
+For each model: the reported errors of λ₁ and λ₄ (spectra, at degrees whose true errors span 1e-2 … 1e-13) or of
+τ_int (magnets, at a modest lmax and tol), against the true error from a much finer solve (lmax 56 for rigid bodies,
+120 for magnets, tol 1e-12).  The estimate is
 calibrated when true ≤ reported ≤ 10 true (a reported error below the solver's precision floor counts as
 calibrated when the true error is below it too).  Writes validation/results/calibration-{spectra,magnets}.json and prints
 the table.  Run: python validation/calibrate_spectra.py [spectra|magnets] (a few minutes each).
@@ -34,17 +35,17 @@ def magnet(kind: str, barrier: float, field=(0.0, 0.0, 0.0), alpha=0.1) -> M.Mag
     return M.Magnet(anisotropy=an, volume=V, saturation_magnetisation=4.8e5, temperature=T, damping=alpha, field=field)
 
 
-SPECTRA = [  # (name, model, lmax, tol)
-    ("rigid 1:2:3, theta 0.5", rigid([1, 2, 3]), 8, 1e-4),
-    ("rigid 1:2:3, theta 2", rigid([1, 2, 3], theta=2.0), 12, 1e-6),
-    ("rigid 1:2:3, theta 4", rigid([1, 2, 3], theta=4.0), 16, 1e-8),
-    ("rigid 1:1.5:4, field (1,2,3)", rigid([1, 1.5, 4], field=(1, 2, 3), theta=1.0), 12, 1e-6),
-    ("rigid prolate, theta 3", rigid([1, 1, 3], theta=3.0), 14, 1e-8),
-    ("rigid, anisotropic noise", rigid([1, 2, 3], theta=0.0, vectors=[[0.8, 0, 0], [0, 0.3, 0.4]]), 10, 1e-10),
+SPECTRA = [  # (name, model, degrees): each degree's λ₁ and λ₄ (k = 4) against lmax 56
+    ("rigid 1:2:3, theta 0.5", rigid([1, 2, 3]), (4, 6, 8)),
+    ("rigid 1:2:3, theta 2", rigid([1, 2, 3], theta=2.0), (4, 6, 8, 10, 12)),
+    ("rigid 1:2:3, theta 4", rigid([1, 2, 3], theta=4.0), (6, 8, 10, 12, 14)),
+    ("rigid 1:1.5:4, field (1,2,3)", rigid([1, 1.5, 4], field=(1, 2, 3), theta=1.0), (8, 10, 12, 14, 16)),
+    ("rigid prolate, theta 3", rigid([1, 1, 3], theta=3.0), (6, 8, 10, 12, 14)),
+    ("rigid, anisotropic noise", rigid([1, 2, 3], theta=0.0, vectors=[[0.8, 0, 0], [0, 0.3, 0.4]]), (4, 6, 8, 10)),
     ("zeeman b=10, two vectors", fp.Model(hamiltonian=fp.QuadraticHamiltonian(matrix=np.zeros((3, 3)), field=(0, 0, 10)),
-                                          noise=fp.Noise(vectors=[[0.5, 0, 0], [0, 0.5, 0]]), dissipation=fp.Dissipation(0.0)), 16, 1e-12),
-    ("rigid 1:2:3, theta 6", rigid([1, 2, 3], theta=6.0), 20, 1e-10),
-    ("rigid oblique field, theta 5", rigid([1, 2, 3], field=(2, -1, 1), theta=5.0), 20, 1e-12),
+                                          noise=fp.Noise(vectors=[[0.5, 0, 0], [0, 0.5, 0]]), dissipation=fp.Dissipation(0.0)), (8, 16)),
+    ("rigid 1:2:3, theta 6", rigid([1, 2, 3], theta=6.0), (8, 10, 12, 14, 16)),
+    ("rigid oblique field, theta 5", rigid([1, 2, 3], field=(2, -1, 1), theta=5.0), (16, 18, 20, 22, 24)),
 ]
 MAGNETS = [  # (name, magnet, lmax, tol)
     ("uniaxial 5 kT", magnet("uniaxial", 5.0), 14, 1e-4),
@@ -70,12 +71,14 @@ def main(part: str = "all") -> None:
     """Run ``part`` ("spectra", "magnets" or "all"); each part's rows are kept in its own file and the table
     printed is of every part run so far (the parts can be run one at a time on a busy machine)."""
     rows = []
-    for name, model, L, tol in SPECTRA if part in ("spectra", "all") else ():
-        s = fp.FokkerPlanckProblem(model, lmax=L, tol=tol).spectrum(k=1)
-        ref = fp.FokkerPlanckProblem(model, lmax=56, tol=1e-12).spectrum(k=1)
-        true = float(abs(s.eigenvalues[0] - ref.eigenvalues[0]) / abs(ref.eigenvalues[0]))
-        rows.append(dict(model=name, quantity="lambda_1", lmax=L, tol=tol, reported=float(s.errors[0]), true=true,
-                         converged=s.converged))
+    for name, model, degrees in SPECTRA if part in ("spectra", "all") else ():
+        ref = fp.FokkerPlanckProblem(model, lmax=56, tol=1e-12).spectrum(k=4)
+        for L in degrees:  # tol only decides where precision is refined; 1e-12 refines wherever it matters
+            s = fp.FokkerPlanckProblem(model, lmax=L, tol=1e-12).spectrum(k=4)
+            for i in (0, 3):
+                true = float(abs(s.eigenvalues[i] - ref.eigenvalues[i]) / abs(ref.eigenvalues[i]))
+                rows.append(dict(model=name, quantity=f"lambda_{i + 1}", lmax=L, tol=1e-12, reported=float(s.errors[i]),
+                                 true=true, converged=s.converged))
     for name, mag, L, tol in MAGNETS if part in ("magnets", "all") else ():
         r = M.MagnetProblem(mag, lmax=L, tol=tol).relaxation(k=0)
         ref = M.MagnetProblem(mag, lmax=120, tol=1e-12).relaxation(k=0)
@@ -88,7 +91,7 @@ def main(part: str = "all") -> None:
     results = pathlib.Path(__file__).with_name("results")
     results.mkdir(exist_ok=True)
     for name in ("spectra", "magnets"):
-        mine = [r for r in rows if (r["quantity"] == "lambda_1") == (name == "spectra")]
+        mine = [r for r in rows if r["quantity"].startswith("lambda") == (name == "spectra")]
         if mine:
             (results / f"calibration-{name}.json").write_text(json.dumps(mine, indent=1) + "\n")
     rows = [r for name in ("spectra", "magnets") if (results / f"calibration-{name}.json").exists()
