@@ -951,10 +951,15 @@ class MagnetProblem:
         if not solve_error <= self.tol and not broken:
             problems.append(f"the iterative solve's error estimate {solve_error:.2g} > {self.tol:g}")
         if not rounding <= self.tol and not broken:
-            problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} (the slow inter-well mode is in the "
-                            "harmonic system: no rotation by pi exchanges the wells while mapping the static field to itself and the "
-                            "oscillating one to minus itself, e.g. B0 != 0 or a field rotating about the easy axis, at a high barrier; "
-                            "the wells' populations are then fixed by rates that double precision resolves only to this)")
+            why = ("the slow inter-well mode is odd under the half-period symmetry and enters through the odd harmonics, whose "
+                   "blocks ik omega - L0 are then ill-conditioned (a drive near or below the inter-well rate, at a high barrier)"
+                   if symmetric else
+                   "the slow inter-well mode is in the harmonic system: no rotation by pi exchanges the wells while mapping the "
+                   "static field to itself and the oscillating one to minus itself, e.g. B0 != 0 or a field rotating about the easy "
+                   "axis, at a high barrier")
+            problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} ({why}; the wells' populations are "
+                            "then fixed by rates that double precision resolves only to this, and the periodic state has no "
+                            "slow-mode split as chi(omega) has: --chi gives the linear response to tol, the sampler any drive)")
         ok = not problems
         how = (f"harmonic balance with K = {K} harmonics on the {'half-period-symmetric sector' if symmetric else 'block'} of "
                f"{N} unknowns, " + ("one sparse LU" if direct is not None else f"{its} preconditioned GMRES steps"))
