@@ -112,3 +112,12 @@ def test_auto_raises_the_degree_until_the_relaxation_times_converge():
     assert r.converged, r.message
     assert abs(r.relaxation_time / ref.relaxation_time - 1) <= 1e-6
     assert abs(r.integral_time / ref.integral_time - 1) <= 1e-6
+
+
+@pytest.mark.slow
+def test_cubic_magnet_relaxation_converges_at_the_default_tol():
+    """Issue: lmax auto picked 83 and ended NOT CONVERGED on the slow block's consistency check (3.6e-5, a check
+    limited by the matrix's rounding) although the answer was right; the truncation estimate of τ_int decides now."""
+    r = M.MagnetProblem(cubic_magnet(), lmax="auto").relaxation(k=1)
+    assert r.converged, r.message
+    assert r.errors["integral_time"] <= 1e-10 and r.errors["spectrum"] <= 1e-10
