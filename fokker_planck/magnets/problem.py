@@ -568,6 +568,8 @@ def _anisotropy_frame(magnet: "Magnet", prefer: np.ndarray | None = None) -> tup
 #: harmonic systems (15.15) up to this many unknowns are solved by one sparse LU (fill-in is harmless there; the
 #: preconditioned GMRES stalls at low damping and large amplitudes), larger ones by GMRES
 PERIODIC_DIRECT_LIMIT = 12000
+#: the most harmonics ``harmonics="auto"`` tries for a periodic state
+MAX_HARMONICS = 256
 
 
 # -- the problem ------------------------------------------------------------------------------
@@ -860,14 +862,16 @@ class MagnetProblem:
             """Right-preconditioned GMRES (:func:`_gmres`) to a true residual ≤ rtol‖b‖ (restarts from the true residual)."""
             y = np.zeros(N, complex) if y0 is None else y0.astype(complex)
             nb = float(np.linalg.norm(b))
-            its = 0
+            its, last = 0, math.inf
             for _ in range(6):
                 r = b - apply(y)
-                if not np.linalg.norm(r) > rtol * nb:
+                nr = float(np.linalg.norm(r))
+                if not nr > rtol * nb or not nr < 0.5 * last:  # converged, stagnating or not finite
                     break
+                last = nr
                 # the Krylov basis is (m + 1) × N complex: at most 120 vectors and about 200 MB
                 m_ = int(min(120, max(20, 2e8 // (16 * N))))
-                d, k = _gmres(apply, precondition, r, rtol=rtol * nb / float(np.linalg.norm(r)), maxiter=m_)
+                d, k = _gmres(apply, precondition, r, rtol=rtol * nb / nr, maxiter=m_)
                 y = y + d
                 its += k
             return y, its
@@ -890,17 +894,21 @@ class MagnetProblem:
                 P[k, idx[k % 2]] = y[offs[K + k]:offs[K + k + 1]]
             return P, res, (apply, precondition, N, y, its, rhs, direct)
 
+        def failed(P, res):
+            """The solve did not reach its residual (the preconditioner fails for a strong drive) or overflowed."""
+            return not res <= self.tol or not np.all(np.isfinite(P))
+
         if harmonics == "auto":
             K, P = 8, None
             while True:
                 P, res, sysinfo = solve(K, P)
                 tail = float(np.linalg.norm(P[-1]) / np.linalg.norm(P[0]))
-                if tail <= self.tol or K >= 256:
+                if tail <= self.tol or K >= MAX_HARMONICS or failed(P, res):  # more harmonics cannot mend a failed solve
                     break
                 # the geometric decay of ‖P_k‖ over the upper half predicts the K that meets tol (a margin of 4)
                 rho = (np.linalg.norm(P[K]) / max(np.linalg.norm(P[K // 2]), 1e-300)) ** (2.0 / K)
                 guess = K + int(math.ceil(math.log(self.tol / tail) / math.log(rho))) + 4 if 0 < rho < 1 else 2 * K
-                K = int(min(256, max(K + 4, guess)))
+                K = int(min(MAX_HARMONICS, max(K + 4, guess)))
         else:
             K = harmonics
             P, res, sysinfo = solve(K)
@@ -908,10 +916,13 @@ class MagnetProblem:
         # statistical condition estimation as for the steady state (fokker_planck.spectral.sphere.steady.rounding_sensitivity):
         # δ = 16ε s∘(|A||y|) with random signs, ‖A⁻¹δ‖/‖y‖ (two draws)
         apply, precondition, N, y, its, rhs, direct = sysinfo
+        broken = failed(P, res)
+        if broken:  # nothing to estimate: the state is not a solution (its values are not reported)
+            P[:] = np.nan
         rng = np.random.default_rng(0)
         ay = apply(np.abs(y).astype(complex), absolute=True)
-        rounding = 0.0
-        for _ in range(2):
+        rounding = math.nan if broken else 0.0
+        for _ in range(0 if broken else 2):
             delta = ROUNDING_FACTOR * EPS * rng.choice([-1.0, 1.0], size=N) * ay
             z, _ = krylov(apply, precondition, N, delta.astype(complex), rtol=1e-2, direct=direct)  # a norm estimate: two digits suffice
             rounding = max(rounding, float(np.linalg.norm(z) / np.linalg.norm(y)))
@@ -933,17 +944,25 @@ class MagnetProblem:
         stail = max(spectral_tail(np.real(P[k]), op.lmax) * np.linalg.norm(np.real(P[k])) + spectral_tail(np.imag(P[k]), op.lmax) * np.linalg.norm(np.imag(P[k]))
                     for k in range(K + 1)) / n0
         problems = []
-        if not tail <= self.tol:
+        if broken or (not tail <= self.tol and K >= MAX_HARMONICS):
+            problems.append(self._drive_too_strong(B1, w, f"the solve's residual {res:.2g} > {self.tol:g} at K = {K} harmonics"
+                                                   if broken else f"harmonic tail {tail:.2g} > {self.tol:g} at K = {K} harmonics"))
+        elif not tail <= self.tol:
             problems.append(f"harmonic tail {tail:.2g} > {self.tol:g} at K = {K}")
-        if not res <= self.tol:
+        if not res <= self.tol and not broken:
             problems.append(f"residual {res:.2g} > {self.tol:g}")
-        if not solve_error <= self.tol:
+        if not solve_error <= self.tol and not broken:
             problems.append(f"the iterative solve's error estimate {solve_error:.2g} > {self.tol:g}")
-        if not rounding <= self.tol:
-            problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} (the slow inter-well mode is in the "
-                            "harmonic system: no rotation by pi exchanges the wells while mapping the static field to itself and the "
-                            "oscillating one to minus itself, e.g. B0 != 0 or a field rotating about the easy axis, at a high barrier; "
-                            "the wells' populations are then fixed by rates that double precision resolves only to this)")
+        if not rounding <= self.tol and not broken:
+            why = ("the slow inter-well mode is odd under the half-period symmetry and enters through the odd harmonics, whose "
+                   "blocks ik omega - L0 are then ill-conditioned (a drive near or below the inter-well rate, at a high barrier)"
+                   if symmetric else
+                   "the slow inter-well mode is in the harmonic system: no rotation by pi exchanges the wells while mapping the "
+                   "static field to itself and the oscillating one to minus itself, e.g. B0 != 0 or a field rotating about the easy "
+                   "axis, at a high barrier")
+            problems.append(f"ill-conditioned: rounding sensitivity {rounding:.2g} > {self.tol:g} ({why}; the wells' populations are "
+                            "then fixed by rates that double precision resolves only to this, and the periodic state has no "
+                            "slow-mode split as chi(omega) has: --chi gives the linear response to tol, the sampler any drive)")
         ok = not problems
         how = (f"harmonic balance with K = {K} harmonics on the {'half-period-symmetric sector' if symmetric else 'block'} of "
                f"{N} unknowns, " + ("one sparse LU" if direct is not None else f"{its} preconditioned GMRES steps"))
@@ -954,6 +973,14 @@ class MagnetProblem:
                                    message=(how + f", tail {tail:.2g}, residual {res:.2g} (solve error {solve_error:.1g}), rounding sensitivity {rounding:.2g}, "
                                             f"spectral tail {stail:.2g}") if ok else "NOT CONVERGED: " + "; ".join(problems) + f" ({how})",
                                    sine_direction=None if e2 is None else _frozen(e2), symmetric=symmetric, unknowns=N)
+
+    def _drive_too_strong(self, B1: float, w: float, what: str) -> str:
+        """Why the harmonic balance gave up on this AC drive, and what works instead (one line)."""
+        xi = self.magnet.moment * B1 / (BOLTZMANN * self.magnet.temperature)
+        return (f"the AC drive is too strong for the harmonic balance ({what}): amplitude B1 = {B1:g} T (mu B1/kT = {xi:.3g}) "
+                f"at omega tau_N = {w * self.magnet.neel_time:.3g}; the harmonics needed grow with mu B1/kT and the preconditioned "
+                "solve fails for strong drives: use a smaller amplitude (--ac B1:F, [system] ac_amplitude), or the sampler "
+                "('fokker-planck sample' or 'validate' with the case's [system] ac_* keys), which takes any drive")
 
     def _correlation(self, e: np.ndarray) -> "_Correlation":
         cache = self.__dict__.setdefault("_corr", {})
@@ -1282,7 +1309,7 @@ class _Block:
         thr = EPS * self.gnorm / self.mp.tol
         self.p, self.slowest = 0, math.inf
         self.slow_eigenvalues = np.zeros(0, complex)
-        self.slow_problem, self.slow_tail, self.R_consistency = "", 0.0, 0.0
+        self.slow_tail = 0.0
         if n < 3:
             return
         q = min(n - 1, 8)
@@ -1312,10 +1339,6 @@ class _Block:
         Rs = [self._dirichlet(extra) for extra in self._grids(beta)]
         self.R = Rs[1]
         self.R_error = float(np.linalg.norm(Rs[1] - Rs[0]) / np.linalg.norm(Rs[1]))
-        # the Dirichlet form gives 𝓛′ᵀ's block on W only when the backward functions are resolved (the Galerkin
-        # residual of an under-resolved f is not π-orthogonal to f: at lmax 59, 20 kT, transverse field, α = 0.1, the
-        # slow modes' spectral tail is 3e-6 and R is off by 8e-8; at lmax 75 the tail is 1e-8 and R right to 2e-12).
-        # Check: R against the matrix's own R_lu = (VᵀW)⁻¹VᵀGᵀW, right to its rounding ε|W|ᵀ|G||V|/(|WᵀV||λ|) (x10).
         from fokker_planck.geometry.resolution import spectral_tail
 
         full = np.zeros(self.op.size)
@@ -1325,20 +1348,11 @@ class _Block:
                 full[1:][self.idx] = M_[:, j]
                 tails.append(spectral_tail(full, self.op.lmax))
         self.slow_tail = float(max(tails))
-        R_lu = np.linalg.solve(self.WV.T, (self.W.T @ (self.G @ self.V)).T)
-        lam_min = float(np.min(np.abs(np.linalg.eigvals(self.R))))
-        self.R_consistency = float(np.linalg.norm(R_lu - self.R) / np.linalg.norm(self.R))
-        rounding = EPS * float(np.max(np.abs(self.W).T @ (abs(self.G) @ np.abs(self.V)))) / (float(np.min(np.abs(np.linalg.svd(self.WV, compute_uv=False)))) * max(lam_min, 1e-300))
-        allowed = 10 * rounding
-        tol = self.mp.tol
-        self.slow_problem = ""
-        if self.R_consistency > max(allowed, tol):
-            self.slow_problem = (f"the Dirichlet form of the slow block and the matrix's differ by {self.R_consistency:.2g} "
-                                 f"(more than the matrix's rounding {allowed:.2g}): the slow modes are under-resolved at lmax {self.op.lmax} "
-                                 f"(spectral tail {self.slow_tail:.2g}; low damping sharpens them); raise lmax")
-        # where R cannot be checked so (allowed > tol), an under-resolved slow mode shows in the truncation error of
-        # every result (MagnetProblem._compare: the same result at lmax + ΔL), not in R's own error
-        self.R_error = max(self.R_error, self.R_consistency if self.R_consistency > allowed else 0.0)
+        # R's own error is its quadrature's.  An under-resolved slow mode (R off when the backward functions are not
+        # resolved: at lmax 59, 20 kT, transverse field, α = 0.1, by 8e-8) shows in the truncation error of every
+        # result (MagnetProblem._compare: the same result at lmax + ΔL), which judges the quantity asked for; R against
+        # the matrix's own (VᵀW)⁻¹VᵀGᵀW, checked here before, is limited by the matrix's rounding (on the cubic magnet at
+        # lmax 138 they differ by 1e-10 while τ_int's truncation error is 7e-12)
         self.slowest = float(np.min(np.abs(np.linalg.eigvals(self.R))))
         self.fast_floor = float(np.sort(np.abs(mu))[p])  # the slowest rate left to the direct solve
         ev = np.linalg.eigvals(self.R)
@@ -1442,8 +1456,6 @@ class _Correlation(_Block):
             u = uf + V @ np.linalg.solve(WV, s_)
             Gu = self.G @ uf + V @ np.linalg.solve(WV, RT @ s_)
             err = max(self.R_error, EPS * self.gnorm / self.fast_floor)
-        if self.p and self.slow_problem:
-            notes.append(self.slow_problem)
         return u, Gu, float(err), notes  # (its truncation error in lmax: MagnetProblem._compare)
 
     #: the extended Krylov space grows by this many vectors (half from 𝓛′⁻¹, half from 𝓛′) per step
@@ -1649,19 +1661,26 @@ def _gmres(apply, precondition, b: np.ndarray, *, rtol: float, maxiter: int) -> 
     y = np.zeros(0, complex)
     j = 0
     for j in range(maxiter):
-        w = apply(precondition(V[j]))
-        Vj = V[: j + 1]
-        for _ in range(2):
-            h = np.conj(Vj @ np.conj(w))
-            w = w - h @ Vj
-            H[: j + 1, j] += h
-        H[j + 1, j] = np.linalg.norm(w)
+        with np.errstate(over="ignore", invalid="ignore"):  # a useless preconditioner can overflow: caught below
+            w = apply(precondition(V[j]))
+            Vj = V[: j + 1]
+            for _ in range(2):
+                h = np.conj(Vj @ np.conj(w))
+                w = w - h @ Vj
+                H[: j + 1, j] += h
+            H[j + 1, j] = np.linalg.norm(w)
+        if not np.all(np.isfinite(H[: j + 2, j])):  # overflow: keep the last finite least-squares solution
+            H[: j + 2, j] = 0.0
+            j -= 1
+            break
         if H[j + 1, j] > 0:
             V[j + 1] = w / H[j + 1, j]
         y, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], g[: j + 2], rcond=None)
         if np.linalg.norm(H[: j + 2, : j + 1] @ y - g[: j + 2]) <= rtol * nb or H[j + 1, j] == 0:
             break
-    return precondition(V[: j + 1].T @ y), j + 1
+    if y.size == 0:
+        return np.zeros_like(b), max(j + 1, 0)
+    return precondition(V[: y.size].T @ y), j + 1
 
 
 def _block_inverse(solve, n: int, q: int, *, seed: int, iters: int, converge: bool = False) -> np.ndarray | None:
