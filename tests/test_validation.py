@@ -15,7 +15,7 @@ from fokker_planck.systems.model import LEVI_CIVITA
 from fokker_planck.io.cases import apply_overrides, load_case
 from fokker_planck.sampling.sde import TimeAverage
 from fokker_planck.validation.statistics import BinGrid, Check, holm, ks_energy, moment_features
-from fokker_planck.validation import Reference, compare_time_averages, rigid_body_uniform_energy_cdf, validate_case, validate_cases
+from fokker_planck.validation import Reference, compare_time_averages, rigid_body_uniform_energy_cdf, validate_cases
 
 from .conftest import mc_seed
 

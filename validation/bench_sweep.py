@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 from fokker_planck.io.cases import parse_case  # noqa: E402
 from fokker_planck.io.files import write_json  # noqa: E402
 from fokker_planck.io.provenance import provenance  # noqa: E402
-from fokker_planck.io.sweep import plan_sweep, read_table, run_sweep  # noqa: E402
+from fokker_planck.io.sweep import plan_sweep, run_sweep  # noqa: E402
 
 #: the paper's rigid body (validation/cases/paper-rigid-body.toml without its von Mises-Fisher start: uniform, as the paper's runs)
 BASE = {"system": {"kind": "rigid-body", "inertia": [1.0, 2.0, 3.0], "radius": 1.0}, "noise": {"sigma": 0.5},

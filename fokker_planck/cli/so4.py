@@ -18,7 +18,7 @@ import numpy as np
 from fokker_planck.geometry.harmonics import SpectralLayout
 from fokker_planck.cli.shared import UsageError, _flag, _Progress
 from fokker_planck.errors import FokkerPlanckError, SolverError
-from fokker_planck.io.files import jsonable, write_json, write_npz
+from fokker_planck.io.files import jsonable, write_npz
 from fokker_planck.io.provenance import provenance
 
 __all__ = ["solve_so4", "spectrum_so4", "SO4_SOLUTION_NORMALISATION", "CORRELATION_POINTS"]

@@ -250,7 +250,6 @@ def lyapunov_exponents(
             f"beyond the limit of {sde.MAX_RUN_SECONDS:g} s; expected fewer particles or a larger dt")
     kernel = _resolve_tangent_kernel(kind, scheme)
     args = kind.sampler_arguments(system)
-    d = system.orbit.state_dim
     n_streams = (particles + sde.STREAM_SIZE - 1) // sde.STREAM_SIZE
     if streams is None:
         todo = tuple(range(n_streams))

@@ -125,7 +125,6 @@ def so3_lie_trotter_tangent(P, T, logs, nsteps, step0, every, flush, dt, A, bvec
     P (n, 3) the states and T (n, 2, 3) their two tangent vectors u, w, updated in place; logs (n, 2): the
     accumulated log r₁, log r₂ of the re-orthonormalisations (module docstring)."""
     sq = math.sqrt(dt)
-    k = sig.shape[0]
     C = _so3_coefficients(A, bvec, Km)
     for s in range(nsteps):
         ortho = (step0 + s + 1) % every == 0 or (flush and s == nsteps - 1)
@@ -350,7 +349,6 @@ def heavy_top_lie_trotter_tangent(X, T, logs, nsteps, step0, every, flush, dt, A
     tangent map.  X (n, 6) the states, T (n, 4, 6) the tangent vectors, logs (n, 4); as
     :func:`so3_lie_trotter_tangent` otherwise."""
     sq = math.sqrt(dt)
-    k = sig.shape[0]
     H = _ht_coefficients(A, mgchi, theta, casimir_kind)
     for s in range(nsteps):
         ortho = (step0 + s + 1) % every == 0 or (flush and s == nsteps - 1)

@@ -171,7 +171,6 @@ def _so3_lie_trotter_pass(P, dt, C, sig, rng):
     """One Lie–Trotter step of every particle with the drift coefficients C: the Lie–Euler drift
     rotation, then the noise rotation exp(-ξ̂), ξ = Σ_i σ_i ΔW_i (particle by particle, noise in order)."""
     sq = math.sqrt(dt)
-    k = sig.shape[0]
     for i in range(P.shape[0]):
         p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
         o0, o1, o2 = _omega(p0, p1, p2, C)
@@ -276,7 +275,6 @@ def heavy_top_lie_trotter(X, nsteps, dt, A, mgchi, theta, casimir_kind, sig, eta
     noise generator -(Σ_i σ_i ΔW_i, Σ_i η_i ΔW_i), as the paper's split step.  X (n, 6) =
     (Π, Γ), updated in place.  Weak order 1."""
     sq = math.sqrt(dt)
-    k = sig.shape[0]
     H = _ht_coefficients(A, mgchi, theta, casimir_kind)
     for _ in range(nsteps):
         for i in range(X.shape[0]):

@@ -318,7 +318,6 @@ def _omega_ladder_coefficients(c: float, w0, W1, W2) -> tuple[list, list, list]:
     before it multiplies: products of complex numbers only, whose rounding (signed zeros and
     non-finite values included) every Python version shares (from 3.14 a float times a complex is
     not promoted)."""
-    U, T = _U_OF_LADDER, _T_OF_NU
     w0, W1, W2 = (np.asarray(a, dtype=float).tolist() for a in (w0, W1, W2))
     w0 = [complex(x) for x in w0]
     W1 = [[complex(x) for x in row] for row in W1]

@@ -176,7 +176,6 @@ def relaxation_spectrum(operator: FokkerPlanckOperator, *, k: int = 6, tol: floa
                                        error=lambda r: r.errors, tol=tol, cap=lmax_cap,
                                        reference=lambda L, q: _spectrum_at(op(L), k=k, tol=tol, near=q.eigenvalues))
     errors = s.errors + trunc
-    rate = -float(s.eigenvalues[0].real)
     precise = bool(np.all(errors <= tol))
     notes = [] if s.converged else [s.message.split("NOT CONVERGED: ", 1)[-1]]
     if s.converged and not precise:

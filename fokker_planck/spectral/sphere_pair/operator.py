@@ -45,7 +45,6 @@ Applied matrix-free through the factors, X ↦ Σ_t A_t X B_tᵀ on the (n, n) r
 
 from __future__ import annotations
 
-import math
 from functools import cached_property
 
 import numpy as np
