@@ -2,7 +2,7 @@
 
 Spectral (SHTns) Fokker–Planck solver and structure-preserving Monte Carlo sampler for
 stochastic Lie–Poisson systems on coadjoint orbits: the spheres of so(3) (rigid body,
-magnets in physical units: :mod:`fokker_planck.magnets.problem`), S² × S² of so(4) (the SO(4) rigid
+magnets in physical units: :mod:`fokker_planck.magnets`), S² × S² of so(4) (the SO(4) rigid
 body: :mod:`fokker_planck.systems.so4`), and the heavy top (sampler only).  The mathematics,
 signs and factors follow ``docs/maths.md``; conventions are in
 :mod:`fokker_planck.conventions`.
@@ -52,8 +52,8 @@ _LAZY = {
     "exponent_sum_prediction": "dynamics.lyapunov", "compare_exponent_sum": "dynamics.lyapunov",
     "KickedRigidBody": "dynamics.kicked", "kicked_map": "dynamics.kicked", "kicked_lyapunov": "dynamics.kicked", "kicked_attractors": "dynamics.kicked",
     "common_noise_lie_trotter": "dynamics.kicked", "common_noise_heavy_top": "dynamics.kicked",
-    "Magnet": "magnets.problem", "MagnetModel": "magnets.problem", "MagnetProblem": "magnets.problem", "UniaxialAnisotropy": "magnets.problem",
-    "CubicAnisotropy": "magnets.problem", "TensorAnisotropy": "magnets.problem",
+    "Magnet": "magnets", "MagnetModel": "magnets", "MagnetProblem": "magnets", "UniaxialAnisotropy": "magnets",
+    "CubicAnisotropy": "magnets", "TensorAnisotropy": "magnets",
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]
@@ -98,4 +98,4 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
     from fokker_planck.sampling.observables import StateObservables  # noqa: F401
     from fokker_planck.dynamics.kicked import KickedRigidBody, common_noise_heavy_top, common_noise_lie_trotter, kicked_attractors, kicked_lyapunov, kicked_map  # noqa: F401
     from fokker_planck.dynamics.lyapunov import LyapunovResult, combine_lyapunov_results, compare_exponent_sum, exponent_sum_prediction, lyapunov_exponents  # noqa: F401
-    from fokker_planck.magnets.problem import CubicAnisotropy, Magnet, MagnetModel, MagnetProblem, TensorAnisotropy, UniaxialAnisotropy  # noqa: F401
+    from fokker_planck.magnets import CubicAnisotropy, Magnet, MagnetModel, MagnetProblem, TensorAnisotropy, UniaxialAnisotropy  # noqa: F401

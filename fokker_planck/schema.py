@@ -42,7 +42,7 @@ SDE_SCHEME_NAMES = ("lie-trotter", "strang")
 #: the scheme of every entry point that samples (fp.sample, fp.lyapunov_exponents, case files, the CLI): weak order 2
 DEFAULT_SDE_SCHEME = "strang"
 SYSTEM_KINDS = ("rigid-body", "quadratic", "heavy-top", "so4-rigid-body", "magnet")
-#: anisotropies of a magnet (:mod:`fokker_planck.magnets.problem`)
+#: anisotropies of a magnet (:mod:`fokker_planck.magnets`)
 MAGNET_ANISOTROPIES = ("uniaxial", "cubic", "tensor")
 #: the keys of :data:`fokker_planck.validation.STRATEGIES`
 VALIDATION_KINDS = ("invariant", "transient", "energy-law", "heavy-top", "exponent-sum", "magnet-ac", "magnet-transient")

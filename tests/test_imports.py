@@ -84,7 +84,11 @@ def _package_imports() -> dict[str, set[str]]:
     graph: dict[str, set[str]] = {}
     for name, path in modules.items():
         out = graph.setdefault(name, set())
-        for node in ast.walk(ast.parse(path.read_text())):
+        tree = ast.parse(path.read_text())
+        for block in ast.walk(tree):  # imports for annotations only (`if TYPE_CHECKING:`) never run
+            if isinstance(block, ast.If) and ast.unparse(block.test) == "TYPE_CHECKING":
+                block.body = []
+        for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("fokker_planck"):
                 found = {f"{node.module}.{a.name}" for a in node.names} & modules.keys()
                 out |= found or ({node.module} & modules.keys())

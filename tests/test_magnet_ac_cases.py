@@ -155,7 +155,7 @@ def test_rotating_field_sampler_agrees_with_the_solver_and_rejects_the_wrong_sen
     """magnet-rotating.toml (quick, 4096 paths): the Wald χ² of the sampled harmonics of (m·x, m·y) against
     periodic_state(sine_direction = y) and the loss z-test pass (p > 1e-3); against the periodic state of the
     opposite sense (sine_direction = -y) and of a 20 % smaller amplitude the same features give p < 1e-8."""
-    from fokker_planck.magnets.problem import MagnetProblem
+    from fokker_planck.magnets import MagnetProblem
     from fokker_planck.validation.strategies import strategy_for
 
     case = load_case(ROTATING).with_mode("quick")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fokker_planck.magnets import problem as mg
+from fokker_planck import magnets as mg
 from fokker_planck.io.cases import CaseError, load_case, parse_case
 from fokker_planck.cli.main import main
 

@@ -17,7 +17,7 @@ import pytest
 from scipy.integrate import quad
 
 import fokker_planck as fp
-from fokker_planck.magnets import problem as mg
+from fokker_planck import magnets as mg
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError
 
 T = 300.0

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from fokker_planck.magnets import problem as mg
+from fokker_planck import magnets as mg
 
 KT = 1.380649e-23 * 300.0
 MS = 4.8e5

@@ -13,7 +13,8 @@ import pytest
 import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 
-from fokker_planck.magnets import problem as mg
+from fokker_planck import magnets as mg
+from fokker_planck.magnets import response as magnet_response
 from fokker_planck.errors import InvalidParameterError
 from fokker_planck.spectral.sphere.operator import rotation_generators
 
@@ -22,7 +23,7 @@ from .test_magnets import KT, uniaxial
 
 def _m_of(P: mg.MagnetProblem, X: np.ndarray) -> np.ndarray:
     """⟨m⟩ (…, 3) of coefficient vectors X (size, …) (c = 1)."""
-    a = np.array([mg._unit_coefficients(P.lmax, u) for u in np.eye(3)])
+    a = np.array([magnet_response._unit_coefficients(P.lmax, u) for u in np.eye(3)])
     return (a @ X).T
 
 

@@ -128,7 +128,7 @@ def test_rotation_rate_reproduces_the_stated_drift(rng):
 
 # -- a non-quadratic h: the couplings come from the model's symmetries, not from the fit's round-off ------------
 def _quartic_models():
-    from fokker_planck.magnets import problem as mg
+    from fokker_planck import magnets as mg
 
     kT = mg.BOLTZMANN * 300.0
     V = 3.0 * kT / 1e4  # a 3 kT cubic barrier with 1 kT of field

@@ -19,7 +19,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import fokker_planck as fp
-from fokker_planck.magnets import problem as mg
+from fokker_planck import magnets as mg
+from fokker_planck.magnets import response as magnet_response
 from fokker_planck.cli.main import main
 from fokker_planck.errors import InvalidParameterError, InvalidTypeError
 from fokker_planck.systems.laws import GibbsDensity, _polynomial_normaliser, exact_invariant_density
@@ -183,7 +184,7 @@ def _whole_space_harmonics(P: mg.MagnetProblem, B1: float, w: float, e, e2, K: i
     rhs = np.zeros((2 * K + 1) * n, complex)
     rhs[K * n] = 1.0 / math.sqrt(4.0 * math.pi)
     Pk = spla.spsolve(M.tocsc(), rhs).reshape(2 * K + 1, n)[K:]
-    a = np.array([mg._unit_coefficients(P.lmax, u) for u in np.eye(3)])
+    a = np.array([magnet_response._unit_coefficients(P.lmax, u) for u in np.eye(3)])
     return (a @ Pk.T).T
 
 
@@ -226,7 +227,7 @@ def test_periodic_state_at_a_tiny_frequency_is_the_quasi_static_curve():
     B1 = KT / m.moment
     L0 = P.problem.operator.matrix.toarray()
     L1 = P._field_drift(B1 * np.array([0.0, 0.0, 1.0])).toarray()
-    a = np.array([mg._unit_coefficients(8, u) for u in np.eye(3)])
+    a = np.array([magnet_response._unit_coefficients(8, u) for u in np.eye(3)])
     M = 64
     ms = []
     for j in range(M):

@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg as sla
 
 import fokker_planck as fp
-import fokker_planck.magnets.problem as M
+from fokker_planck import magnets as M
 from fokker_planck.spectral.sphere.spectrum import commutes_with_rotations_about_e3
 from tests.conftest import mc_seed
 

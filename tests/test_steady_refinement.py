@@ -13,7 +13,7 @@ import scipy.sparse as sp
 
 import fokker_planck as fp
 from fokker_planck.geometry.harmonics import SpectralLayout
-from fokker_planck.magnets.problem import Magnet, UniaxialAnisotropy
+from fokker_planck.magnets import Magnet, UniaxialAnisotropy
 
 KT = 1.380649e-23 * 300.0
 LONG_DOUBLE_IS_EXTENDED = np.finfo(np.longdouble).eps < np.finfo(float).eps

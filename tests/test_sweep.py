@@ -369,7 +369,7 @@ def test_magnet_sweep_reports_relaxation_times_in_seconds(tmp_path):
     """Over temperature the magnet's time unit τ_N changes from point to point, so model times are not
     comparable: a magnet sweep carries relaxation_time_s = (model time) × (the point's τ_N in seconds), and
     that column, not the model time, is what agrees with the magnet API's SI relaxation time."""
-    from fokker_planck.magnets import problem as mg
+    from fokker_planck import magnets as mg
     from fokker_planck.cli.main import main
 
     out = tmp_path / "msw"

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fokker_planck.magnets.problem import Magnet, MagnetProblem, UniaxialAnisotropy
+from fokker_planck.magnets import Magnet, MagnetProblem, UniaxialAnisotropy
 from fokker_planck.sampling.sde import HarmonicAverage, PeriodicDrive, sample
 from fokker_planck.io.provenance import provenance
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import quad
 
-from fokker_planck.magnets import problem as mg
+from fokker_planck import magnets as mg
 from fokker_planck.io.files import write_json
 from fokker_planck.io.provenance import provenance
 

@@ -16,7 +16,7 @@ import pathlib
 import numpy as np
 
 import fokker_planck as fp
-import fokker_planck.magnets.problem as M
+from fokker_planck import magnets as M
 
 #: errors at or below this are round-off, not truncation: the ratio is not judged there
 FLOOR = 1e-12

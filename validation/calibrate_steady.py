@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 import fokker_planck as fp  # noqa: E402
 from fokker_planck.geometry.harmonics import SpectralLayout, SphereBasis  # noqa: E402
 from fokker_planck.io.cases import load_case  # noqa: E402
-from fokker_planck.magnets.problem import CubicAnisotropy, Magnet, UniaxialAnisotropy  # noqa: E402
+from fokker_planck.magnets import CubicAnisotropy, Magnet, UniaxialAnisotropy  # noqa: E402
 from fokker_planck.spectral.sphere.problem import FokkerPlanckProblem  # noqa: E402
 from fokker_planck.spectral.sphere.steady import steady_state  # noqa: E402
 

@@ -18,7 +18,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fokker_planck.magnets import problem as mg  # noqa: E402
+from fokker_planck import magnets as mg  # noqa: E402
 from tests import test_magnets as T  # noqa: E402
 
 OUT = ROOT / "validation" / "results" / "magnet-table.md"

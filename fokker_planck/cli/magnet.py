@@ -13,7 +13,7 @@ B(t) = B₀ + B₁(e cos 2πFt + e′ sin 2πFt) (B₁ [T], F [Hz]; e = ``--ac-d
 ``--rotating``, default none: a linear field; e′ ⟂ e: a rotating one), written to periodic.csv (t [s], B(t) [T],
 ⟨m⟩(t) and the moment μ⟨m⟩ [A m²]) and hysteresis.png (μ⟨m⟩·e against B·e), with the loss per cycle [J] and
 the loss power [W] (-μ∮⟨m⟩·dB and its rate) and the harmonics of ⟨m⟩ in the summary.  Everything is in SI.
-The numerics are :mod:`fokker_planck.magnets.problem`.
+The numerics are :mod:`fokker_planck.magnets`.
 
 The other commands (solve, spectrum, sample, validate) work on the magnet's model (c = σ = 1, θ = α, model
 time in τ_N); :func:`add_si` adds the SI quantities to their summaries.  A case's AC field ([system] ac_amplitude,
@@ -146,7 +146,7 @@ def cmd_magnet(args) -> dict:
     """``fokker-planck magnet``: a magnet case in SI units — ⟨m⟩, τ_N, the relaxation times, and on request the
     magnetisation curve (``--curve``) and χ(ω) with Debye and Cole–Cole figures (``--chi``)."""
     from fokker_planck.cli.shared import _case, _output, law_failure
-    from fokker_planck.magnets.problem import MU_0, MagnetProblem, magnetisation_curve
+    from fokker_planck.magnets import MU_0, MagnetProblem, magnetisation_curve
 
     case = _case(args.case, args)
     magnet = case.magnet

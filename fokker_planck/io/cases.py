@@ -173,7 +173,7 @@ class Case:
 
     @property
     def magnet(self):
-        """The :class:`~fokker_planck.magnets.problem.Magnet` of a [system] kind = "magnet" case (SI units), else None;
+        """The :class:`~fokker_planck.magnets.Magnet` of a [system] kind = "magnet" case (SI units), else None;
         ``system`` is its dimensionless model (:meth:`Magnet.model`, c = σ = 1: θ = α, times in τ_N)."""
         if self.sections["system"]["kind"] != "magnet":
             return None
@@ -262,7 +262,7 @@ APPLIES_TO = {
     ("system", "mg"): ("heavy-top",),
     ("system", "casimir"): ("heavy-top", "so4-rigid-body"),
     ("noise", "eta"): ("heavy-top",),
-    # a magnet: its noise and dissipation follow from the physics (fokker_planck.magnets.problem), its own keys
+    # a magnet: its noise and dissipation follow from the physics (fokker_planck.magnets), its own keys
     **{("system", k): ("magnet",) for k in ("anisotropy", "k1", "k2", "axis", "axes", "tensor", "volume", "saturation_magnetisation",
                                               "temperature", "damping", "gyromagnetic_ratio", "ac_amplitude", "ac_angular_frequency", "ac_direction",
                                               "ac_sine_direction")},
@@ -315,8 +315,8 @@ _MAGNET_ANISOTROPY_KEYS = {"uniaxial": (("k1",), ("k2", "axes", "tensor")), "cub
 
 
 def _build_magnet(raw: dict, sections: dict, source: str, options: dict):
-    """The Magnet of a [system] kind = "magnet" table (SI units; fokker_planck.magnets.problem)."""
-    from fokker_planck.magnets.problem import ELECTRON_GYROMAGNETIC_RATIO, CubicAnisotropy, Magnet, TensorAnisotropy, UniaxialAnisotropy
+    """The Magnet of a [system] kind = "magnet" table (SI units; fokker_planck.magnets)."""
+    from fokker_planck.magnets import ELECTRON_GYROMAGNETIC_RATIO, CubicAnisotropy, Magnet, TensorAnisotropy, UniaxialAnisotropy
 
     s = sections["system"]
     kind = s["anisotropy"]

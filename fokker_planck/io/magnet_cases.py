@@ -13,7 +13,7 @@ __all__ = ["ac_directions", "ac_drive", "si_description", "add_si", "magnet_para
 
 
 def _direction(magnet) -> np.ndarray:
-    from fokker_planck.magnets.problem import UniaxialAnisotropy
+    from fokker_planck.magnets import UniaxialAnisotropy
 
     B = np.asarray(magnet.field)
     if np.any(B != 0):
@@ -25,7 +25,7 @@ def _direction(magnet) -> np.ndarray:
 
 def ac_directions(case) -> tuple[np.ndarray, np.ndarray | None]:
     """(e, e′) of a magnet case's AC field ([system] ac_direction, ac_sine_direction), normalised; e defaults to the
-    static field's direction, else the uniaxial axis, else e₃ (as :meth:`~fokker_planck.magnets.problem.MagnetProblem.periodic_state`);
+    static field's direction, else the uniaxial axis, else e₃ (as :meth:`~fokker_planck.magnets.MagnetProblem.periodic_state`);
     e′ is None for a linearly polarised field."""
     ac = case.ac_field
     e = _direction(case.magnet) if ac["direction"] is None else np.asarray(ac["direction"], float) / np.linalg.norm(ac["direction"])
@@ -54,7 +54,7 @@ def ac_drive(case):
 
 def si_description(case) -> dict:
     """The magnet in SI units, its dimensionless model and units, and ⟨m⟩ at equilibrium (Gibbs law)."""
-    from fokker_planck.magnets.problem import gibbs_magnetisation
+    from fokker_planck.magnets import gibbs_magnetisation
 
     magnet = case.magnet
     mm = magnet.model()

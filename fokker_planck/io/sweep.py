@@ -405,7 +405,7 @@ def plan_sweep(case: Case, sets: Sequence[str | SweepKey], *, run: str | SweepRu
         c = apply_overrides(case, over, options=labels)
         if c.ac_field is not None:  # no run here can honour an AC field: refused, not silently run static
             raise CaseError(f"{c.origin('system', 'ac_amplitude')}: a sweep works with the static field only and cannot honour the case's "
-                            "AC field ([system] ac_*); loop over fokker_planck.magnets.problem.MagnetProblem.periodic_state, or remove the ac_* keys")
+                            "AC field ([system] ac_*); loop over fokker_planck.magnets.MagnetProblem.periodic_state, or remove the ac_* keys")
         if run.check is not None:
             try:
                 run.check(c)

@@ -442,7 +442,7 @@ class PeriodicDrive:
     @classmethod
     def from_magnet(cls, mapping, *, amplitude: float, frequency: float, direction, direction2=None) -> "PeriodicDrive":
         """The drive of B₁(t) = B₁ (e₁ cos ωt + e₂ sin ωt) [T] on a magnet's model (``mapping`` a
-        :class:`~fokker_planck.magnets.problem.MagnetModel`, its static field B₀ already in h).
+        :class:`~fokker_planck.magnets.MagnetModel`, its static field B₀ already in h).
 
         h is linear in B: b = -κμB/c (κ = 1/energy_unit, μ the moment, c the model's radius), so
         b_c = -κμB₁e₁/c, b_s = -κμB₁e₂/c (zero without ``direction2``: a linearly polarised field);

@@ -278,7 +278,7 @@ def z_check(name: str, value: float, standard_error: float, expected: float, *, 
 def magnet_harmonics_check(mean: np.ndarray, cov: np.ndarray, expected: np.ndarray, *, detail: str = "", probes: str = "m·e") -> Check:
     """Wald χ² of the sampled Fourier features of ⟨m·e_j⟩(t) over whole periods — (f₀, 2 Re f₁, -2 Im f₁, …, -2 Im f_K),
     each a block over the F probes e_j, the order of :class:`~fokker_planck.sampling.sde.HarmonicAverage` — against the solver's
-    harmonics ``expected`` (K + 1,) complex for one probe or (K + 1, F) (:class:`~fokker_planck.magnets.problem.PeriodicStateResult`:
+    harmonics ``expected`` (K + 1,) complex for one probe or (K + 1, F) (:class:`~fokker_planck.magnets.PeriodicStateResult`:
     e_j·m_k).  ``probes`` names them in the check's name."""
     expected = np.asarray(expected, dtype=complex)
     if expected.ndim == 1:

@@ -421,7 +421,7 @@ def _probe(case: Case, mp, default=None) -> np.ndarray:
 
 
 def _magnet_with_field(magnet, field):
-    from fokker_planck.magnets.problem import Magnet
+    from fokker_planck.magnets import Magnet
 
     return Magnet(anisotropy=magnet.anisotropy, volume=magnet.volume, saturation_magnetisation=magnet.saturation_magnetisation,
                   temperature=magnet.temperature, damping=magnet.damping, field=field, gyromagnetic_ratio=magnet.gyromagnetic_ratio)
@@ -441,7 +441,7 @@ def _magnet_ac(case: Case, out: Path | None, tag: str) -> Outcome:
     make it small against it (Strang, weak order 2: at magnet-ac.toml's particle Im e·m₁ is off by about 1e-3 at
     dt = 0.038 τ_N and by 1e-4 at 0.01; validation/bench_magnet_sampler.py measures the order)."""
     from fokker_planck.io.magnet_cases import ac_directions
-    from fokker_planck.magnets.problem import MagnetProblem
+    from fokker_planck.magnets import MagnetProblem
     from fokker_planck.sampling.sde import HarmonicAverage, PeriodicDrive
 
     magnet = _magnet_of(case)
@@ -537,7 +537,8 @@ def _magnet_transient(case: Case, out: Path | None, tag: str) -> Outcome:
     """From the point start m = [validation] start (every path): ⟨m·e⟩ at [validation] times, the sampler's iid
     paths (the same paths at every time: the covariance across times) against the backward equation
     (:func:`~.references.backward_means`), at lmax and lmax + 8 (their agreement the solver's check)."""
-    from fokker_planck.magnets.problem import MagnetProblem, _unit_coefficients
+    from fokker_planck.magnets import MagnetProblem
+    from fokker_planck.magnets.response import _unit_coefficients
 
     magnet = _magnet_of(case)
     v, mc, sol = case["validation"], case["monte-carlo"], case["solver"]
