@@ -131,3 +131,17 @@ def test_no_import_circle():
     for m in sorted(graph):
         if m not in state and (cycle := visit(m, [m])):
             raise AssertionError("import circle: " + " -> ".join(cycle))
+
+
+def test_every_registry_reference_resolves():
+    """The registry names its pieces as "module:attribute" strings (resolved on first use): each must exist."""
+    from dataclasses import fields
+
+    from fokker_planck.systems.registry import SYSTEMS, resolve
+
+    for kind in SYSTEMS.values():
+        for f in fields(kind):
+            value = getattr(kind, f.name)
+            refs = value.values() if isinstance(value, dict) else [value] if isinstance(value, str) and ":" in value else []
+            for ref in refs:
+                assert callable(resolve(ref)) or resolve(ref) is not None, f"{kind.name}.{f.name}: {ref}"

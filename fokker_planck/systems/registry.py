@@ -36,7 +36,7 @@ class SystemKind:
     """One kind of system.
 
     ``kernels``: SDE scheme name -> its compiled kernel; ``kernel_args``: system -> the
-    kernel's coefficient arrays; ``drift_rates``: (system, scales) -> :class:`~fokker_planck.sampling.sde.DriftRates`;
+    kernel's coefficient arrays; ``drift_rates``: (system, scales) -> :class:`~fokker_planck.sampling.rates.DriftRates`;
     ``state_scaled_rates``: the rates grow with the states (checked again during a run);
     ``spectral``: the Fokker–Planck solver applies; ``problem``: its problem class (what
     :class:`~fokker_planck.spectral.sphere.problem.FokkerPlanckProblem` builds); ``case_kinds``: its [system] kinds;
@@ -87,14 +87,14 @@ SYSTEMS: dict[str, SystemKind] = {
         SystemKind(
             name="so3", model="systems.model:Model", case_kinds=("rigid-body", "quadratic", "magnet"),
             kernels={"lie-trotter": "sampling.kernels.rotations:so3_lie_trotter", "strang": "sampling.kernels.rotations:so3_strang"},
-            kernel_args="sampling.sde:so3_kernel_args", drift_rates="sampling.sde:so3_drift_rates", problem="spectral.sphere.problem:FokkerPlanckProblem",
+            kernel_args="sampling.sde:so3_kernel_args", drift_rates="sampling.rates:so3_drift_rates", problem="spectral.sphere.problem:FokkerPlanckProblem",
             tangent_kernels={"lie-trotter": "dynamics.tangent_kernels:so3_lie_trotter_tangent", "strang": "dynamics.tangent_kernels:so3_strang_tangent"},
             drift_divergence="dynamics.lyapunov:so3_drift_divergence",
         ),
         SystemKind(
             name="heavy-top", model="systems.model:HeavyTop", case_kinds=("heavy-top",),
             kernels={"lie-trotter": "sampling.kernels.rotations:heavy_top_lie_trotter", "strang": "sampling.kernels.rotations:heavy_top_strang"},
-            kernel_args="sampling.sde:heavy_top_kernel_args", drift_rates="sampling.sde:heavy_top_drift_rates",
+            kernel_args="sampling.sde:heavy_top_kernel_args", drift_rates="sampling.rates:heavy_top_drift_rates",
             state_scaled_rates=True, spectral=False,
             tangent_kernels={"lie-trotter": "dynamics.tangent_kernels:heavy_top_lie_trotter_tangent", "strang": "dynamics.tangent_kernels:heavy_top_strang_tangent"},
             drift_divergence="dynamics.lyapunov:heavy_top_drift_divergence",
@@ -102,7 +102,7 @@ SYSTEMS: dict[str, SystemKind] = {
         SystemKind(
             name="so4", model="systems.so4:SO4Model", case_kinds=("so4-rigid-body",),
             kernels={"lie-trotter": "sampling.kernels.so4:so4_lie_trotter", "strang": "sampling.kernels.so4:so4_strang"},
-            kernel_args="sampling.kernels.so4:so4_kernel_args", drift_rates="sampling.sde:so4_drift_rates", problem="spectral.sphere_pair.problem:SO4Problem",
+            kernel_args="sampling.kernels.so4:so4_kernel_args", drift_rates="sampling.rates:so4_drift_rates", problem="spectral.sphere_pair.problem:SO4Problem",
         ),
     )
 }

@@ -56,8 +56,8 @@ from fokker_planck.sampling.kernels.rotations import (
     _cayley,
     _draw_buffers,
     _rodrigues,
-    _tan_ratio,
     _sin_vers_series,
+    _tan_ratio,
     _unit_axes,
 )
 
