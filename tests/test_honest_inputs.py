@@ -86,10 +86,12 @@ def solved(tmp_path_factory):
 
 @pytest.mark.parametrize("damage, words", [
     ({"density": lambda z: z["density"] * np.nan}, "non-finite value(s) (NaN or inf)"),
-    ({"radius": lambda z: np.array(-1.0)}, "radius = -1 is not positive"),
+    ({"radius": lambda z: np.array(-1.0)}, "radius = -1 is not a positive number"),
+    ({"radius": lambda z: np.array(1e308)}, "radius = 1e+308 is not a positive number up to"),
     ({"weights": lambda z: 0 * z["weights"]}, "area weights are not"),
     ({"format_version": lambda z: np.array(99)}, "format_version = 99; expected 1"),
-], ids=["nan-density", "negative-radius", "zero-weights", "format-version"])
+    ({"density": lambda z: z["density"] + 1j}, "density are not real numbers"),
+], ids=["nan-density", "negative-radius", "huge-radius", "zero-weights", "format-version", "complex-density"])
 def test_plot_refuses_a_file_that_cannot_be_a_density(solved, tmp_path, capsys, damage, words):
     import shutil
 
@@ -209,3 +211,22 @@ def test_so4_noise_on_the_first_block_only_is_refused_before_solving():
             call()
     with pytest.raises(SolverError, match="dimension 3 < 6"):
         fp.FokkerPlanckProblem(body, lmax="auto")
+
+
+def test_an_evolution_too_long_for_its_method_names_t_end_or_dt(tmp_path, capsys):
+    m = fp.Model(hamiltonian=fp.rigid_body([1, 2, 3]), noise=fp.Noise.isotropic(0.5), dissipation=fp.Dissipation(theta=0.5))
+    p = fp.FokkerPlanckProblem(m, lmax=8)
+    x0 = p.initial("uniform")
+    with pytest.raises(fp.InvalidParameterError, match=r"t_end = 1e\+308: t_end·‖𝓛‖₁ = .* beyond the exponential propagator"):
+        p.evolve(x0, t_end=1e308)
+    with pytest.raises(fp.InvalidParameterError, match=r"dt = 1e-308: t / dt = .* expected at most"):
+        p.evolve(x0, t_end=1.0, method="bdf2", dt=1e-308)
+    case = _write(tmp_path, "[solver]\nlmax = 8\n")
+    assert main(["solve", case, "--no-plot", "--out", str(tmp_path / "o"), "--t-end", "1e308"]) == 2
+    assert "--t-end 1e308" in _one_line(capsys)
+
+
+def test_a_kick_whose_angle_overflows_is_refused_by_name():
+    body = fp.KickedRigidBody(inertia=[1, 2, 3], theta=0.1, kick=[1e300, 1e300, 0])
+    with pytest.raises(fp.InvalidParameterError, match="kick must have a finite angle"):
+        fp.kicked_map(body, np.array([0.0, 0.0, 1.0]), kicks=3)

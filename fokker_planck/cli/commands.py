@@ -592,20 +592,29 @@ def _check_format_version(path: Path, version) -> None:
                          "this version of fokker-planck reads (was it written by another version?)")
 
 
+#: the largest radius of a density file (4πc² and the densities' products stay finite)
+RADIUS_MAX = 1e100
+
+
 def _check_density_file(path: Path, z: dict) -> None:
     """Refuse a density file whose numbers cannot be a density on its sphere: a radius that is not
     positive, points off that sphere, area weights that are not positive or do not sum to its area,
     a density that is not finite (a figure of it would be garbage or a traceback)."""
+    arrays = {k: np.asarray(z[k]) for k in ("radius", "points", "weights", "density")}
+    complex_ = [k for k, a in arrays.items() if a.dtype.kind not in "biuf"]
+    if complex_:
+        raise UsageError(f"{path}: {', '.join(complex_)} are not real numbers (dtype "
+                         f"{arrays[complex_[0]].dtype}); expected a file written by 'fokker-planck solve'")
     try:
-        radius, pts = float(z["radius"]), np.asarray(z["points"], dtype=float).reshape(-1, 3)
-        w, dens = (np.asarray(z[k], dtype=float).ravel() for k in ("weights", "density"))
+        radius, pts = float(arrays["radius"]), arrays["points"].astype(float).reshape(-1, 3)
+        w, dens = (arrays[k].astype(float).ravel() for k in ("weights", "density"))
     except (TypeError, ValueError) as exc:
         raise UsageError(f"{path}: radius, points, weights or density are not numbers of the "
                          f"expected shapes ({exc})") from None
-    area = 4 * math.pi * radius**2
+    area = 4 * math.pi * min(abs(radius), RADIUS_MAX) ** 2 if math.isfinite(radius) else math.nan
     why = None
-    if not (math.isfinite(radius) and radius > 0):
-        why = f"radius = {radius:g} is not positive"
+    if not (math.isfinite(radius) and 0 < radius <= RADIUS_MAX):
+        why = f"radius = {radius:g} is not a positive number up to {RADIUS_MAX:g}"
     elif not (np.isfinite(pts).all() and np.allclose(np.linalg.norm(pts, axis=1), radius, rtol=1e-9, atol=0)):
         why = f"the points are not on the sphere of radius {radius:g}"
     elif not (w.size == dens.size == pts.shape[0] and np.isfinite(w).all() and (w > 0).all()

@@ -82,6 +82,8 @@ def kick_rotation(kick) -> np.ndarray:
         raise InvalidParameterError(f"kick must be a finite vector of shape (3,), got {kick!r}")
     a = -s
     phi = float(np.linalg.norm(a))
+    if not math.isfinite(phi):
+        raise InvalidParameterError(f"kick must have a finite angle |kick|, got |kick| = {phi} for {kick!r}")
     if phi == 0.0:
         return np.eye(3)
     n = a / phi

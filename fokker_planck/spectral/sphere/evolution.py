@@ -56,6 +56,11 @@ __all__ = ["EvolutionResult", "evolve", "observables", "OBSERVABLE_NAMES", "STAB
 STABILITY_SLACK = 1e-6
 #: relative tolerance of "a whole number of steps"
 WHOLE_STEP_RTOL = 1e-9
+#: most time steps a fixed-step run may take (a day of steps at ~10 µs each)
+MAX_STEPS = 10**10
+#: largest t·‖𝓛‖₁ the exponential propagator takes in one run (its cost grows with it; the steady
+#: state itself is one direct solve away)
+MAX_EXPONENT_NORM = 1e9
 
 
 def observables(operator: FokkerPlanckOperator, x: np.ndarray, *, t: float, exact_grid: np.ndarray | None = None,
@@ -121,7 +126,13 @@ class EvolutionResult:
 def steps_for(times: np.ndarray, dt: float) -> np.ndarray:
     """Whole step counts n_k with n_k·dt = t_k, or InvalidParameterError naming a time that is not one
     and a step that fits every time."""
-    n = np.rint(times / dt)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        ratio = times / dt
+    if not np.all(np.isfinite(ratio)) or float(np.max(ratio, initial=0.0)) > MAX_STEPS:
+        raise InvalidParameterError(
+            f"dt = {dt:g}: t / dt = {float(np.max(ratio)):g} steps to t = {float(np.max(times)):g}; expected at most "
+            f"{MAX_STEPS:.0e} steps (a larger dt, a shorter t_end, or the direct steady state)")
+    n = np.rint(ratio)
     bad = np.abs(n * dt - times) > WHOLE_STEP_RTOL * np.maximum(times, dt)
     if np.any(bad) or np.any(n < 1):
         t_bad = float(times[np.argmax(bad | (n < 1))])
@@ -235,6 +246,12 @@ def evolve(
     if method == "exponential":
         if dt is not None:
             raise InvalidParameterError("dt is not used by method='exponential'; pass a scheme name to step with dt")
+        reach = t_end * float(abs(operator.matrix).sum(axis=0).max())
+        if not reach <= MAX_EXPONENT_NORM:
+            raise InvalidParameterError(
+                f"t_end = {t_end:g}: t_end·‖𝓛‖₁ = {reach:.3g} is beyond the exponential propagator (expected at most "
+                f"{MAX_EXPONENT_NORM:.0e}, t_end <= {t_end * MAX_EXPONENT_NORM / reach:.3g}); for the long-time law "
+                "use the direct steady state")
         stepper = None
     else:
         scheme = get_scheme(method)
