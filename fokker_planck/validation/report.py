@@ -25,8 +25,9 @@ from pathlib import Path
 from typing import Sequence
 
 from fokker_planck.io.files import write_json
-from fokker_planck.validation.statistics import Check, holm
+from fokker_planck.io.progress import duration
 from fokker_planck.validation.checks import FAMILY_ALPHA, claim_verdict
+from fokker_planck.validation.statistics import Check, holm
 
 __all__ = ["figure_tags", "write_report", "case_summary", "duration_text", "COMPARED"]
 
@@ -48,12 +49,7 @@ def duration_text(seconds: float | None) -> str:
         return "—"
     if seconds < 10:
         return f"{seconds:.2g} s" if seconds < 1 else f"{seconds:.1f} s"
-    s = int(round(seconds))
-    if s < 60:
-        return f"{s} s"
-    if s < 3600:
-        return f"{s // 60} min {s % 60:02d} s"
-    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    return duration(seconds)
 
 
 def _compared(r: dict) -> str:
