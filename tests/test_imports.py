@@ -128,9 +128,8 @@ def test_no_import_circle():
         state[m] = 2
         return None
 
-    for m in sorted(graph):
-        if m not in state and (cycle := visit(m, [m])):
-            raise AssertionError("import circle: " + " -> ".join(cycle))
+    cycles = [c for m in sorted(graph) if m not in state and (c := visit(m, [m]))]
+    assert not cycles, "import circle: " + " -> ".join(cycles[0])
 
 
 def test_every_registry_reference_resolves():
