@@ -119,13 +119,13 @@ def test_spectrum_and_sample(tmp_path, capsys):
 
 def test_interrupted_solve_keeps_written_snapshots(tmp_path, monkeypatch, capsys):
     """A Ctrl-C during the run: status 130, and the snapshots and rows already written are intact."""
-    import fokker_planck.cli.main as cli
+    from fokker_planck.cli.shared import _Progress
 
     def interrupt_late(self, done, total):
         if done >= 1.0:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli._Progress, "__call__", interrupt_late)
+    monkeypatch.setattr(_Progress, "__call__", interrupt_late)
     case = _write(tmp_path, "[time]\nt_end = 2.0\nsnapshots = [0.5, 1.0]\noutputs = 4\n[solver]\nlmax = 12\n")
     out = tmp_path / "run"
     assert main(["solve", case, "--out", str(out), "--no-plot"]) == 130

@@ -420,13 +420,13 @@ def test_help_documents_the_exit_statuses_and_force(capsys):
 
 
 def test_interrupt_keeps_what_was_finished_and_marks_it_incomplete(tmp_path, monkeypatch, capsys):
-    import fokker_planck.cli.main as cli
+    from fokker_planck.cli.shared import _Progress
 
     def interrupt_late(self, done, total):
         if done >= 1.0:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli._Progress, "__call__", interrupt_late)
+    monkeypatch.setattr(_Progress, "__call__", interrupt_late)
     case = _write(tmp_path, SMALL + "[time]\nt_end = 2.0\nsnapshots = [0.5]\noutputs = 4\n")
     assert main(["solve", case, "--no-plot", "--out", str(tmp_path / "o")]) == EXIT_INTERRUPTED
     marker = json.loads((tmp_path / "o" / MARKER).read_text())

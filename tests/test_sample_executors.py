@@ -115,7 +115,7 @@ def _interrupted_run(case_file, out, monkeypatch):
     """``sample --executor local --workers 2`` with a Ctrl-C as soon as the first batch is absorbed
     (raised by the progress callback, which the parent calls after each batch); returns the
     status and the executors that were stopped (their stop(), not a wait for the other batches)."""
-    import fokker_planck.cli.main as cli
+    from fokker_planck.cli.shared import _Progress
     import fokker_planck.executors as executors
 
     stopped = []
@@ -130,7 +130,7 @@ def _interrupted_run(case_file, out, monkeypatch):
             raise KeyboardInterrupt
 
     monkeypatch.setattr(executors, "stop_executor", record_stop)
-    monkeypatch.setattr(cli._Progress, "__call__", interrupt)
+    monkeypatch.setattr(_Progress, "__call__", interrupt)
     return main(["sample", str(case_file), "--out", str(out), "--executor", "local", "--workers", "2"]), stopped
 
 

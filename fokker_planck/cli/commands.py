@@ -18,7 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from fokker_planck.io.cases import APPLIES_TO, Case, CaseError
-from fokker_planck.cli.shared import (UsageError, _case, _figure_formats, _flag, _output, _Progress,  # noqa: F401
+from fokker_planck.cli.shared import (UsageError, _case, _figure_formats, _flag, _output, _Progress,
                                        law_failure)
 from fokker_planck.errors import EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, FokkerPlanckError, SolverError
 from fokker_planck.io.files import foreign_files, jsonable, record_files, write_json, write_npz

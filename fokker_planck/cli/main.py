@@ -23,8 +23,7 @@ import os
 import sys
 from typing import Sequence
 
-from fokker_planck.cli.shared import (_FLAGS, _METAVAR, _OVERRIDES, UsageError, _flag,  # noqa: F401
-                                       _given_options, _option_value, _Progress)
+from fokker_planck.cli.shared import _METAVAR, _OVERRIDES, UsageError, _flag
 from fokker_planck.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NOT_TRUSTED, EXIT_OK, EXIT_VALIDATION_FAILED, CaseError, FokkerPlanckError, SolverError
 from fokker_planck.schema import OUTPUT_MARKER as MARKER
 from fokker_planck.schema import schema_text
